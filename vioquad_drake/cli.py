@@ -1,0 +1,49 @@
+"""`vioquad`: one entry point, a subcommand per task (DESIGN.md, "Command line").
+
+Each subcommand lives in `vioquad_drake/commands/<name>.py` with `add_arguments(parser)` and
+`run(args) -> int`; heavy imports stay inside `run` so that `vioquad --help` is quick.
+A bad scenario or argument prints one `error: ...` line and exits with 2.
+"""
+
+import argparse
+import importlib
+import sys
+
+# name -> (module, one-line help). A command is listed here once its module exists.
+COMMANDS = {
+    "sim": ("vioquad_drake.commands.sim", "build and simulate a scenario's diagram"),
+    "bench": ("vioquad_drake.commands.bench", "measure planner, controller, VIO, AprilTag and real-time factors"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="vioquad", description="Vision-based quadcopter landing on Drake: simulate, "
+        "plan, estimate, benchmark and fly.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name, (module_name, help_text) in COMMANDS.items():
+        module = importlib.import_module(module_name)
+        p = sub.add_parser(name, help=help_text, description=module.__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        module.add_arguments(p)
+        p.set_defaults(_module=module)
+    return parser
+
+
+def main(argv=None) -> int:
+    from vioquad_drake.scenario_loader import ScenarioError
+    args = build_parser().parse_args(argv)
+    try:
+        code = args._module.run(args)
+    except ScenarioError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    return 0 if code is None else int(code)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

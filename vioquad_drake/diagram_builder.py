@@ -1,0 +1,141 @@
+"""Builds the whole diagram of a scenario (Figure 1.1): vehicle, estimator, planner and
+mission, controller, logs and Meshcat.
+
+Components are chosen by the scenario through the factories below; each factory adds its
+system to the builder and wires it to the ports in `Wiring`. A component that a scenario
+asks for but that this build does not have is a ScenarioError, not a silent substitute.
+"""
+
+import dataclasses
+from typing import Callable, Optional
+
+from pydrake.systems.framework import DiagramBuilder
+
+from vioquad_drake.camera_model import CameraModel
+from vioquad_drake.flight_log import FlightLog, ReferenceSampler
+from vioquad_drake.scenario_loader import ScenarioError
+
+
+@dataclasses.dataclass
+class Wiring:
+    """The ports and handles that components connect to while the diagram is built."""
+    builder: DiagramBuilder
+    scenario: object
+    vehicle: object = None
+    params: object = None                 # VehicleParams
+    down_camera: Optional[CameraModel] = None
+    true_state: object = None             # output ports ...
+    state_estimate: object = None
+    reference: object = None
+    control: object = None
+    vehicle_command: object = None
+    mode: object = None
+    pad_estimate: object = None
+    systems: dict = dataclasses.field(default_factory=dict)
+
+
+def make_sim_vehicle(w: Wiring):
+    from vioquad_drake.sim_vehicle import SimVehicle
+    vehicle = w.builder.AddNamedSystem("vehicle", SimVehicle(w.scenario))
+    w.vehicle, w.params = vehicle, vehicle.params
+    w.true_state = vehicle.GetOutputPort("true_state")
+
+
+def make_ground_truth_estimator(w: Wiring):
+    if w.true_state is None:
+        raise ScenarioError("key 'estimator.kind': 'ground_truth' needs a simulated vehicle")
+    w.state_estimate = w.true_state
+
+
+def make_geometric_controller(w: Wiring):
+    from vioquad_drake.geometric_controller import GeometricController
+    controller = w.builder.AddNamedSystem("controller", GeometricController(
+        w.scenario.controller.geometric, w.params.tau_max))
+    w.builder.Connect(w.state_estimate, controller.GetInputPort("state_estimate"))
+    w.builder.Connect(w.reference, controller.GetInputPort("reference"))
+    w.control = controller.GetOutputPort("control")
+    w.systems["controller"] = controller
+
+
+def make_scripted_mission(w: Wiring):
+    from vioquad_drake.scripted_mission import ScriptedMission
+    mission = w.builder.AddNamedSystem("mission", ScriptedMission(w.scenario, w.params.rest_height))
+    w.builder.Connect(w.state_estimate, mission.GetInputPort("state_estimate"))
+    w.reference = mission.GetOutputPort("reference")
+    w.vehicle_command = mission.GetOutputPort("vehicle_command")
+    w.mode = mission.GetOutputPort("mode")
+    w.systems["mission"] = mission
+
+    def close_loop(w: Wiring):
+        w.builder.Connect(w.control, mission.GetInputPort("control"))
+    return close_loop
+
+
+VEHICLES: dict[str, Callable] = {"sim": make_sim_vehicle}
+ESTIMATORS: dict[str, Callable] = {"ground_truth": make_ground_truth_estimator}
+CONTROLLERS: dict[str, Callable] = {"geometric": make_geometric_controller}
+MISSIONS: dict[str, Callable] = {"scripted": make_scripted_mission}
+
+
+def _pick(table: dict, key: str, value: str):
+    if value not in table:
+        raise ScenarioError(f"key '{key}': '{value}' is not available in this build "
+                            f"(available: {sorted(table)})")
+    return table[value]
+
+
+@dataclasses.dataclass
+class BuiltDiagram:
+    diagram: object
+    wiring: Wiring
+    log: FlightLog
+    overlay: object = None
+    visualizer: object = None
+
+
+def build_diagram(scenario, meshcat=None) -> BuiltDiagram:
+    builder = DiagramBuilder()
+    w = Wiring(builder=builder, scenario=scenario)
+    _pick(VEHICLES, "vehicle.kind", scenario.vehicle.kind)(w)
+    w.down_camera = CameraModel.from_camera_config(scenario.sensors.down_camera)
+    _pick(ESTIMATORS, "estimator.kind", scenario.estimator.kind)(w)
+    close_mission = _pick(MISSIONS, "mission.kind", scenario.mission.kind)(w)
+    _pick(CONTROLLERS, "controller.kind", scenario.controller.kind)(w)
+    if close_mission is not None:
+        close_mission(w)
+    builder.Connect(w.control, w.vehicle.GetInputPort("control"))
+    builder.Connect(w.vehicle_command, w.vehicle.GetInputPort("vehicle_command"))
+
+    sampler = builder.AddNamedSystem("reference_sampler", ReferenceSampler())
+    builder.Connect(w.reference, sampler.get_input_port())
+    ports = {"control": w.control, "reference": sampler.get_output_port(), "mode": w.mode,
+             "state_estimate": w.state_estimate}
+    if w.true_state is not None:
+        ports.update(true_state=w.true_state,
+                     true_pad_state=w.vehicle.GetOutputPort("true_pad_state"),
+                     gear_contact=w.vehicle.GetOutputPort("gear_contact"),
+                     rotor_thrusts=w.vehicle.GetOutputPort("rotor_thrusts"))
+    vis = scenario.visualization
+    log = FlightLog.add_to(builder, ports, 1.0 / vis.log_hz,
+                           1.0 / scenario.sensors.down_camera.fps, w.true_state)
+
+    overlay = visualizer = None
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
+        from vioquad_drake.meshcat_overlay import MeshcatOverlay
+        params = MeshcatVisualizerParams(publish_period=1.0 / vis.publish_hz,
+                                         role=Role.kIllustration, prefix="visual")
+        visualizer = MeshcatVisualizer.AddToBuilder(
+            builder, w.vehicle.GetOutputPort("query_object"), meshcat, params)
+        with_estimate = scenario.estimator.kind != "ground_truth"
+        overlay = builder.AddNamedSystem("overlay", MeshcatOverlay(
+            meshcat, 1.0 / vis.trail_hz, with_estimate=with_estimate))
+        builder.Connect(w.true_state if w.true_state is not None else w.state_estimate,
+                        overlay.GetInputPort("true_state"))
+        builder.Connect(w.reference, overlay.GetInputPort("reference"))
+        if with_estimate:
+            builder.Connect(w.state_estimate, overlay.GetInputPort("state_estimate"))
+    diagram = builder.Build()
+    diagram.set_name(f"vioquad_{scenario.name}")
+    return BuiltDiagram(diagram=diagram, wiring=w, log=log, overlay=overlay,
+                        visualizer=visualizer)
