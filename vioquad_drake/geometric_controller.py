@@ -29,6 +29,7 @@ class GeometricGains:
     ki: np.ndarray
     k_attitude: np.ndarray
     integrator_limit: float
+    integrator_radius: float
     max_tilt: float
     tau_min: float
     tau_max: float
@@ -38,7 +39,8 @@ class GeometricGains:
     def from_config(cls, config, tau_max: float) -> "GeometricGains":
         return cls(kp=np.asarray(config.kp), kv=np.asarray(config.kv), ki=np.asarray(config.ki),
                    k_attitude=np.asarray(config.k_attitude),
-                   integrator_limit=config.integrator_limit, max_tilt=config.max_tilt,
+                   integrator_limit=config.integrator_limit,
+                   integrator_radius=config.integrator_radius, max_tilt=config.max_tilt,
                    tau_min=config.tau_min, tau_max=tau_max,
                    omega_max=np.array([config.omega_xy_max, config.omega_xy_max,
                                        config.omega_z_max]))
@@ -54,7 +56,10 @@ def geometric_control(state, x_d, u_d, a_d, integral, gains: GeometricGains, dt:
     R = quat_to_rotation(state[6:10] / np.linalg.norm(state[6:10]))
     e_p = p - x_d[0:3]
     e_v = v - x_d[3:6]
-    integral = np.clip(integral + e_p * dt, -gains.integrator_limit, gains.integrator_limit)
+    # Integrate only near the reference: a large transient would wind the integrator up.
+    near = np.abs(e_p) < gains.integrator_radius
+    integral = np.clip(integral + np.where(near, e_p, 0.0) * dt,
+                       -gains.integrator_limit, gains.integrator_limit)
     F = a_d - gains.kp * e_p - gains.kv * e_v - gains.ki * integral
     F[2] = max(F[2] + GRAVITY, 0.1 * GRAVITY)     # never ask to point the thrust down
     horizontal = np.linalg.norm(F[:2])

@@ -68,6 +68,11 @@ def image_metrics(arrays, camera_model, t_start, t_end):
             float(np.max(dist)) if len(dist) else None)
 
 
+def lands_on_pad(scenario) -> bool:
+    """Pad metrics apply unless a scripted mission lands in place (hover.yaml)."""
+    return not (scenario.mission.kind == "scripted" and scenario.mission.land_on == "here")
+
+
 def compute_summary(arrays, scenario, camera_model, wall_time_s: float, extra: dict) -> dict:
     summary = {k: None for k in SUMMARY_KEYS}
     t_mode, modes = arrays["mode"]
@@ -90,7 +95,8 @@ def compute_summary(arrays, scenario, camera_model, wall_time_s: float, extra: d
         # The last airborne sample: the speed at which the gear met the surface.
         v_body = _interp_rows(t_c[i_before], t_state, X[:, 3:6])[0]
         v_pad = _interp_rows(t_c[i_before], pad_t, pad[:, 3:6])[0]
-        summary["landing_error_m"] = float(np.linalg.norm(p_body[:2] - p_pad[:2]))
+        if lands_on_pad(scenario):
+            summary["landing_error_m"] = float(np.linalg.norm(p_body[:2] - p_pad[:2]))
         summary["touchdown_speed_mps"] = float(np.linalg.norm(v_body - v_pad))
         summary["time_to_land_s"] = float(t_touch - takeoff_time)
     t_contact, contact = arrays["gear_contact"]
@@ -100,9 +106,10 @@ def compute_summary(arrays, scenario, camera_model, wall_time_s: float, extra: d
     landing_start, _ = first_time(t_ref, ref[:, 0].astype(int) == kind_code(KIND_LANDING)) \
         if len(t_ref) else (None, None)
     landing_end = cutoff_time if cutoff_time is not None else sim_time
-    (summary["pad_in_view_fraction"], summary["pad_pixel_dist_mean_px"],
-     summary["pad_pixel_dist_max_px"]) = image_metrics(arrays, camera_model, landing_start,
-                                                       landing_end)
+    if lands_on_pad(scenario):
+        (summary["pad_in_view_fraction"], summary["pad_pixel_dist_mean_px"],
+         summary["pad_pixel_dist_max_px"]) = image_metrics(arrays, camera_model, landing_start,
+                                                           landing_end)
     if "state_estimate" in arrays and scenario.estimator.kind != "ground_truth":
         t_e, E = arrays["state_estimate"]
         truth = _interp_rows(t_e, t_state, X[:, 0:3])

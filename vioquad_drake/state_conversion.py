@@ -10,8 +10,8 @@ from vioquad_drake.rate_model import quat_to_rotation
 
 def drake_to_state(x_drake) -> np.ndarray:
     x_drake = np.asarray(x_drake, dtype=float)
-    q = x_drake[0:4]
-    R_WB = quat_to_rotation(q / np.linalg.norm(q))
+    q = x_drake[0:4] / np.linalg.norm(x_drake[0:4])   # the plant does not renormalise
+    R_WB = quat_to_rotation(q)
     out = np.empty(13)
     out[0:3] = x_drake[4:7]
     out[3:6] = x_drake[10:13]

@@ -1,0 +1,87 @@
+"""summary.json metrics on synthetic logs with answers known by hand."""
+
+import numpy as np
+import pytest
+
+from vioquad_drake.camera_model import CameraModel
+from vioquad_drake.interfaces import kind_code, mode_code
+from vioquad_drake.metrics import SUMMARY_KEYS, compute_summary
+from vioquad_drake.scenario import Scenario
+
+
+def synthetic_flight():
+    """Descend straight onto a pad at (4, 4, 0) at 0.3 m/s; offset 0.05 m in x at touchdown."""
+    t = np.arange(0.0, 10.0, 0.01)
+    X = np.zeros((len(t), 13))
+    X[:, 6] = 1.0
+    X[:, 0], X[:, 1] = 4.05, 4.0
+    z = np.where(t < 1.0, 0.1, np.maximum(1.0 - 0.3 * (t - 4.0), 0.1))
+    z = np.where((t >= 1.0) & (t < 4.0), 1.0, z)
+    X[:, 2] = z
+    X[:, 5] = np.gradient(z, t)
+    touch = 4.0 + 0.9 / 0.3                      # z reaches 0.1 at t = 7
+    contact = ((t < 1.0) | (t >= touch)).astype(float)[:, None]
+    modes = np.full((len(t), 1), mode_code("idle"))
+    modes[t >= 0.5] = mode_code("takeoff")
+    modes[t >= 2.0] = mode_code("landing")
+    modes[t >= touch + 0.1] = mode_code("landed")
+    ref = np.zeros((len(t), 15))
+    ref[:, 0] = np.where(t >= 4.0, kind_code("landing"), kind_code("takeoff"))
+    pad = np.zeros((len(t), 13))
+    pad[:, 0:2] = 4.0
+    pad[:, 6] = 1.0
+    frames = t[::3]
+    arrays = {"true_state": (t, X), "gear_contact": (t, contact), "mode": (t, modes),
+              "reference": (t, ref), "true_pad_state": (t, pad), "control": (t, np.zeros((len(t), 4))),
+              "true_state_at_frames": (frames, X[::3])}
+    return arrays, touch
+
+
+def test_summary_from_a_known_descent():
+    arrays, touch = synthetic_flight()
+    scenario = Scenario()
+    camera = CameraModel.from_camera_config(scenario.sensors.down_camera)
+    s = compute_summary(arrays, scenario, camera, wall_time_s=2.0, extra={})
+    assert set(s) == set(SUMMARY_KEYS)
+    assert s["landed"] is True
+    assert s["landing_error_m"] == pytest.approx(0.05, abs=1e-9)
+    assert s["touchdown_speed_mps"] == pytest.approx(0.3, abs=1e-6)
+    assert s["time_to_land_s"] == pytest.approx(touch - 0.5, abs=0.011)
+    assert s["realtime_factor"] == pytest.approx(s["sim_time_s"] / 2.0)
+    # Over the landing phase the pad centre is 0.05 m behind the camera point on the body x
+    # axis: with image up = body forward it is below the principal point by f * 0.05 / depth.
+    # Image down = body backward: v = 239.5 + f * 0.05 / depth, out of the image past 479.5.
+    frames_t, frames_x = arrays["true_state_at_frames"]
+    window = (frames_t >= 4.0) & (frames_t <= touch + 0.1 + 1e-9)
+    depth = frames_x[window, 2] - 0.05
+    expected_in_view = np.mean(239.5 + 317.07 * 0.05 / depth <= 479.5)
+    assert 0.9 < expected_in_view < 1.0            # the last few cm lose the offset pad
+    assert s["pad_in_view_fraction"] == pytest.approx(expected_in_view, abs=0.02)
+    assert s["pad_pixel_dist_max_px"] == pytest.approx(317.07 * 0.05 / depth.min(), rel=0.05)
+    assert [m for _, m in s["modes"]] == ["idle", "takeoff", "landing", "landed"]
+    assert s["vio_ate_rmse_m"] is None and s["planner_solves"] is None
+
+
+def test_estimate_error_is_reported_for_vio():
+    arrays, _ = synthetic_flight()
+    t, X = arrays["true_state"]
+    E = X.copy()
+    E[:, 0] += 0.03
+    E[:, 1] -= 0.04
+    arrays["state_estimate"] = (t, E)
+    scenario = Scenario()
+    scenario.estimator.kind = "vio"
+    camera = CameraModel.from_camera_config(scenario.sensors.down_camera)
+    s = compute_summary(arrays, scenario, camera, 1.0, {})
+    assert s["vio_ate_rmse_m"] == pytest.approx(0.05, abs=1e-9)
+
+
+def test_no_touchdown_means_not_landed():
+    arrays, _ = synthetic_flight()
+    t, contact = arrays["gear_contact"]
+    arrays["gear_contact"] = (t, np.where(t < 1.0, 1.0, 0.0)[:, None])
+    scenario = Scenario()
+    s = compute_summary(arrays, scenario, CameraModel.from_camera_config(
+        scenario.sensors.down_camera), 1.0, {})
+    assert s["landed"] is False
+    assert s["landing_error_m"] is None and s["touchdown_speed_mps"] is None
