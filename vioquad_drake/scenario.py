@@ -222,6 +222,7 @@ class GeometricConfig:
     ki: list[float] = field(default_factory=_vec(1.0, 1.0, 2.0), length=3, min=0.0)
     k_attitude: list[float] = field(default_factory=_vec(9.0, 9.0, 4.0), length=3, min=0.0)
     integrator_limit: float = field(1.0, min=0.0, doc="|integral of position error|, m s")
+    integrator_radius: float = field(0.1, min=0.0, doc="integrate only within this error, m")
     max_tilt: float = field(0.8, min=0.05, max=1.5)
     tau_min: float = field(2.0, min=0.0)
     omega_xy_max: float = field(3.0, min=0.1)
