@@ -27,8 +27,9 @@ def add_arguments(parser: argparse.ArgumentParser):
                         metavar="KEY=VALUE", help="override a scenario key, e.g. pad.yaw=0.5")
     parser.add_argument("--meshcat", action="store_true", help="serve Meshcat live (prints URL)")
     parser.add_argument("--html", metavar="FILE", help="write a self-contained Meshcat replay")
-    parser.add_argument("--realtime-rate", type=float, default=0.0,
-                        help="target real-time rate (default 0: as fast as possible)")
+    parser.add_argument("--realtime-rate", type=float, default=None,
+                        help="target real-time rate (default: 1 with --meshcat, else as fast "
+                        "as possible)")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
@@ -85,7 +86,7 @@ def simulate(scenario, out: Path, meshcat=None, html: Path | None = None,
     context = simulator.get_mutable_context()
     # Drake's random sources (and any system's random parameters) draw from the scenario seed.
     built.diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
-    if html is not None and meshcat is not None:
+    if meshcat is not None:   # live viewers get the replay under Animations too
         meshcat.StartRecording(frames_per_second=scenario.visualization.publish_hz,
                                set_visualizations_while_recording=True)
     simulator.Initialize()
@@ -111,7 +112,7 @@ def simulate(scenario, out: Path, meshcat=None, html: Path | None = None,
     bar.done()
     if built.overlay is not None:
         built.overlay.finish(t)
-    if html is not None and meshcat is not None:
+    if meshcat is not None:
         meshcat.StopRecording()
         meshcat.PublishRecording()
     return write_outputs(built, context, scenario, out, wall, html=html, meshcat=meshcat)
@@ -127,10 +128,19 @@ def run(args) -> int:
         meshcat = Meshcat(MeshcatParams(host="localhost" if args.meshcat else "127.0.0.1"))
         if args.meshcat:
             print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
+    rate = args.realtime_rate if args.realtime_rate is not None else (1.0 if args.meshcat else 0.0)
     summary = simulate(scenario, out, meshcat=meshcat,
                        html=Path(args.html) if args.html else None,
-                       realtime_rate=args.realtime_rate, progress=not args.quiet)
+                       realtime_rate=rate, progress=not args.quiet)
     print(json.dumps({k: summary[k] for k in ("scenario", "sim_time_s", "realtime_factor",
                                               "landed", "landing_error_m",
                                               "touchdown_speed_mps")}, indent=None))
+    if args.meshcat and sys.stdin.isatty():
+        # The server lives as long as the process: keep it for the user to look around.
+        print(f"Meshcat still serving at {meshcat.web_url()} (the recording is under "
+              "Animations); press Enter to exit.", file=sys.stderr)
+        try:
+            input()
+        except EOFError:
+            pass
     return 0
