@@ -13,6 +13,7 @@ import sys
 COMMANDS = {
     "sim": ("vioquad_drake.commands.sim", "build and simulate a scenario's diagram"),
     "bench": ("vioquad_drake.commands.bench", "measure planner, controller, VIO, AprilTag and real-time factors"),
+    "plan": ("vioquad_drake.commands.plan", "one FOV-constrained landing plan to plan.csv"),
 }
 
 

@@ -130,6 +130,31 @@ class VehicleStatus:
     battery_v: float = float("nan")
 
 
+@dataclasses.dataclass
+class PlanRequest:
+    """`request` into FovMinSnapPlanner: it plans once each time `seq` changes."""
+    seq: int = 0                      # 0: nothing requested yet
+    kind: str = KIND_HOLD             # "search", "landing" or "hold"
+    time: float = 0.0                 # when the request was made
+    duration: float | None = None     # landing: overrides the time allocation
+    reverse: bool = False             # search: fly the lawnmower backwards (repeat passes)
+
+
+@dataclasses.dataclass
+class PlanStatus:
+    """`plan_status` of FovMinSnapPlanner: the outcome of the newest request."""
+    seq: int = 0
+    success: bool = False
+    feasible: bool = False
+    message: str = "no request yet"
+    solve_ms: float = 0.0             # build + solve of the plan
+    max_fov_violation_px: float = 0.0  # pad centre outside the image along the plan
+    t: float = 0.0                    # when it was planned
+    kind: str = KIND_HOLD
+    duration: float = 0.0
+    t_dur: float = 0.0                # landing: the thesis's unfloored time allocation
+
+
 # Mission modes, logged as their index. Both the scripted mission and LandingSupervisor use
 # these names; a new mode is appended, never inserted, so that old logs keep their meaning.
 MODES = ("idle", "takeoff", "hover", "waypoints", "search", "plan_landing", "landing",

@@ -185,6 +185,9 @@ class PlannerConfig:
     alpha_x: float = field(0.5925, min=0.05, max=1.5, doc="half-angle across the image height")
     alpha_y: float = field(0.70, min=0.05, max=1.5, doc="half-angle across the image width")
     fov_samples: int = field(40, min=4, max=400)
+    fov_calibrate: bool = field(True, doc="guaranteed: per-sample budgets from the exact "
+                                "projection of the previous iterate (false: the strict 1-norm "
+                                "cone at min alpha)")
     s_base: float = field(0.43, min=0.01)
     mu: float = 0.45
     t_min: float = field(1.0, min=0.1)

@@ -3,6 +3,7 @@ its figures to the results dict (the layout of bench.json in DESIGN.md) and prin
 figure. Parts never assert: they measure."""
 
 PARTS = [
+    "vioquad_drake.bench.planner",
     "vioquad_drake.bench.realtime",
 ]
 

@@ -1,0 +1,139 @@
+"""FovMinSnapPlanner as a Drake system: plans on a new request seq, keeps the previous reference
+on failure, starts a replan with the current reference's acceleration, reports its solves."""
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.systems.analysis import Simulator
+
+from vioquad_drake.camera_model import CameraModel
+from vioquad_drake.interfaces import PadEstimate, PlanRequest
+from vioquad_drake.planner_system import FovMinSnapPlanner
+from vioquad_drake.scenario import Scenario
+
+PAD = np.array([4.0, 4.0, 0.0])
+
+
+def state(r, v=(0.0, 0.0, 0.0), yaw=0.0):
+    x = np.zeros(13)
+    x[0:3], x[3:6] = r, v
+    x[6:10] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+    return x
+
+
+class Harness:
+    def __init__(self):
+        sc = Scenario()
+        self.system = FovMinSnapPlanner(sc.planner, sc.search,
+                                        CameraModel.from_camera_config(sc.sensors.down_camera),
+                                        rest_height=0.1)
+        self.simulator = Simulator(self.system)
+        self.context = self.simulator.get_mutable_context()
+        self.seq = 0
+        self.set_state(state(PAD + [-0.3, -0.3, 1.5], [-1.0, 0.0, 0.0]))
+        self.set_pad(PadEstimate(X_WA=RigidTransform(RollPitchYaw(0, 0, 1.2), PAD), t_last=0.0,
+                                 visible=True, valid=True))
+        self.system.GetInputPort("request").FixValue(self.context, PlanRequest())
+        self.simulator.Initialize()
+
+    def set_state(self, x):
+        self.system.GetInputPort("state_estimate").FixValue(self.context, x)
+
+    def set_pad(self, pad):
+        self.system.GetInputPort("pad_estimate").FixValue(self.context, pad)
+
+    def request(self, kind, advance=0.05):
+        self.seq += 1
+        t = self.context.get_time()
+        self.system.GetInputPort("request").FixValue(
+            self.context, PlanRequest(seq=self.seq, kind=kind, time=t))
+        self.simulator.AdvanceTo(t + advance)
+        return self.reference(), self.status()
+
+    def reference(self):
+        return self.system.GetOutputPort("reference").Eval(self.context)
+
+    def status(self):
+        return self.system.GetOutputPort("plan_status").Eval(self.context)
+
+
+@pytest.fixture(scope="module")
+def run():
+    """One harness through a sequence of requests; each step's (reference, status) kept."""
+    h = Harness()
+    steps = {"initial": (h.reference(), h.status())}
+    steps["landing"] = h.request("landing")
+    # Mid-plan, a replan through the system's own planning step (no Context): the state
+    # estimate on the reference (as if tracked perfectly), the reference as current.
+    ref = steps["landing"][0]
+    t = ref.t0 + 0.5
+    x, _ = ref.sample(t)
+    steps["replan_time"] = t
+    steps["replan"] = h.system.plan(t, PlanRequest(seq=99, kind="landing", time=t),
+                                    np.concatenate([x, np.zeros(3)]),
+                                    h.system.GetInputPort("pad_estimate").Eval(h.context), ref)
+    # A start below the pad cannot be planned: the previous reference stays.
+    h.set_state(state(PAD + [0.0, 0.0, -0.5]))
+    steps["infeasible"] = h.request("landing")
+    h.set_state(state(PAD + [-0.3, -0.3, 1.5]))
+    h.set_pad(PadEstimate())
+    steps["no_pad"] = h.request("landing")
+    h.set_state(state([0.0, 0.0, 1.5], yaw=0.3))
+    steps["search"] = h.request("search")
+    steps["hold"] = h.request("hold")
+    # The same seq again: nothing new is planned.
+    before = h.system.summary_fields()["planner_solves"]
+    h.simulator.AdvanceTo(h.context.get_time() + 0.1)
+    steps["solves_after_idle"] = (before, h.system.summary_fields()["planner_solves"])
+    steps["summary"] = h.system.summary_fields()
+    return steps
+
+
+def test_plans_landing_on_request(run):
+    initial_ref, initial_status = run["initial"]
+    assert initial_status.seq == 0 and not initial_status.success
+    ref, status = run["landing"]
+    assert status.seq == 1 and status.success and status.feasible and status.kind == "landing"
+    assert ref.kind == "landing" and ref.uid != initial_ref.uid
+    assert status.max_fov_violation_px == 0.0 and status.solve_ms > 0
+    assert status.duration == pytest.approx(ref.duration)
+
+
+def test_replan_starts_with_the_current_acceleration(run):
+    old, _ = run["landing"]
+    new, status = run["replan"]
+    t = run["replan_time"]
+    assert status.success and new.uid != old.uid and new.t0 == pytest.approx(t)
+    pos_old, vel_old, acc_old, *_ = old.flat_outputs_extended(np.array([t]))
+    pos_new, vel_new, acc_new, *_ = new.flat_outputs(np.array([t]))
+    np.testing.assert_allclose(pos_new, pos_old, atol=1e-9)
+    np.testing.assert_allclose(vel_new, vel_old, atol=1e-9)
+    np.testing.assert_allclose(acc_new, acc_old, atol=1e-8)
+
+
+def test_failure_keeps_the_previous_reference(run):
+    replanned, _ = run["landing"]
+    for step in ("infeasible", "no_pad"):
+        ref, status = run[step]
+        assert not status.success and status.message, step
+        assert ref.uid == replanned.uid, step
+    assert "pad" in run["no_pad"][1].message
+
+
+def test_search_and_hold(run):
+    ref, status = run["search"]
+    assert status.success and ref.kind == "search"
+    x, _ = ref.sample(ref.t0)
+    np.testing.assert_allclose(x[0:3], [0.0, 0.0, 1.5], atol=1e-9)
+    ref, status = run["hold"]
+    assert status.success and ref.kind == "hold"
+
+
+def test_summary_fields(run):
+    before, after = run["solves_after_idle"]
+    assert before == after
+    summary = run["summary"]
+    # landing, the replan, infeasible (a plan was attempted) and search; no_pad and hold plan
+    # nothing.
+    assert summary["planner_solves"] == 4
+    assert summary["planner_solve_ms_median"] > 0
