@@ -1,0 +1,42 @@
+"""Closed loop on SimVehicle (MultibodyPlant rigid body, motor lag, PX4-like rate loop):
+the MPC mode of Pampc against the geometric baseline on the default landing plan."""
+
+import numpy as np
+import pytest
+
+from pampc_harness import (CAMERA, LANDING_START, SCENARIO, default_landing_reference,
+                           fly_sim_vehicle)
+from vioquad_drake.geometric_controller import GeometricController
+from vioquad_drake.pampc import Pampc
+
+
+def tracking_rms(reference, t, states) -> float:
+    x_d, _ = reference.sample_many(t)
+    return float(np.sqrt(np.mean(np.sum((states[:, 0:3] - x_d[:, 0:3]) ** 2, axis=1))))
+
+
+@pytest.fixture(scope="module")
+def landing_runs():
+    reference = default_landing_reference()
+    runs = {}
+    for name, make in {
+        "mpc": lambda p: Pampc(SCENARIO.controller.pampc, p.tau_max, CAMERA, perception=False),
+        "geometric": lambda p: GeometricController(SCENARIO.controller.geometric, p.tau_max),
+    }.items():
+        t, x, u, controller = fly_sim_vehicle(make, reference, LANDING_START)
+        runs[name] = dict(rms=tracking_rms(reference, t, x), controls=u, controller=controller)
+    return runs
+
+
+def test_mpc_tracks_the_landing_plan_on_the_rigid_body_within_5_cm(landing_runs):
+    run = landing_runs["mpc"]
+    assert run["rms"] < 0.05
+    pb = run["controller"].problem
+    u = run["controls"]
+    assert np.all(np.isfinite(u)) and np.all(u >= pb.u_min - 1e-6) and np.all(u <= pb.u_max + 1e-6)
+    assert not run["controller"].failures
+
+
+def test_mpc_tracks_better_than_the_geometric_baseline(landing_runs):
+    assert landing_runs["mpc"]["rms"] < landing_runs["geometric"]["rms"], (
+        landing_runs["mpc"]["rms"], landing_runs["geometric"]["rms"])
