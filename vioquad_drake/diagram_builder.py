@@ -57,6 +57,20 @@ def make_geometric_controller(w: Wiring):
     w.systems["controller"] = controller
 
 
+def make_pampc_controller(w: Wiring, perception: bool = True):
+    """Pampc (4.20); perception=False is the plain MPC. The pad estimate is connected when
+    a component before the controller (the mission or pad estimator) has provided it."""
+    from vioquad_drake.pampc import Pampc
+    controller = w.builder.AddNamedSystem("controller", Pampc(
+        w.scenario.controller.pampc, w.params.tau_max, w.down_camera, perception=perception))
+    w.builder.Connect(w.state_estimate, controller.GetInputPort("state_estimate"))
+    w.builder.Connect(w.reference, controller.GetInputPort("reference"))
+    if w.pad_estimate is not None:
+        w.builder.Connect(w.pad_estimate, controller.GetInputPort("pad_estimate"))
+    w.control = controller.GetOutputPort("control")
+    w.systems["controller"] = controller
+
+
 def make_scripted_mission(w: Wiring):
     from vioquad_drake.scripted_mission import ScriptedMission
     mission = w.builder.AddNamedSystem("mission", ScriptedMission(w.scenario, w.params.rest_height))
@@ -74,6 +88,8 @@ def make_scripted_mission(w: Wiring):
 VEHICLES: dict[str, Callable] = {"sim": make_sim_vehicle}
 ESTIMATORS: dict[str, Callable] = {"ground_truth": make_ground_truth_estimator}
 CONTROLLERS: dict[str, Callable] = {"geometric": make_geometric_controller}
+CONTROLLERS["pampc"] = make_pampc_controller
+CONTROLLERS["mpc"] = lambda w: make_pampc_controller(w, perception=False)
 MISSIONS: dict[str, Callable] = {"scripted": make_scripted_mission}
 
 

@@ -4,6 +4,7 @@ figure. Parts never assert: they measure."""
 
 PARTS = [
     "vioquad_drake.bench.planner",
+    "vioquad_drake.bench.controller",
     "vioquad_drake.bench.realtime",
 ]
 
