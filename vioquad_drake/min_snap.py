@@ -265,7 +265,10 @@ class ReducedBasis:
         KKT[n:, :n] = A
         rhs = np.zeros((n + r, r))
         rhs[n:] = np.eye(r)
-        K = np.linalg.solve(KKT, rhs)[:n]                       # x0 = K b
+        try:
+            K = np.linalg.solve(KKT, rhs)[:n]                   # x0 = K b
+        except np.linalg.LinAlgError:                           # dependent rows (consistent)
+            K = np.linalg.lstsq(KKT, rhs, rcond=None)[0][:n]
         _, sv, Vt = np.linalg.svd(A)
         rank = int(np.sum(sv > sv[0] * 1e-10)) if len(sv) else 0
         Z = Vt[rank:].T

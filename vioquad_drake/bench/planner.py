@@ -31,7 +31,8 @@ def measure(config, camera, rest_height, start, repeats: int):
         osqp.append(plan.solve_ms)
     stats = timing_stats(walls)
     stats.update(solve_ms_median=float(np.median(osqp)), solves=plan.solves,
-                 success=bool(plan.success), max_fov_violation_px=plan.max_fov_violation_px)
+                 success=bool(plan.success), message=plan.message,
+                 max_fov_violation_px=(plan.max_fov_violation_px if plan.success else None))
     return stats
 
 
@@ -60,9 +61,10 @@ def run(results: dict, args):
     for key, (config, start) in cases.items():
         s = measure(config, camera, rest_height, start, repeats)
         out[key] = s
+        outcome = (f"FOV violation {s['max_fov_violation_px']:.1f} px" if s["success"]
+                   else f"no plan: {s['message']}")
         print(f"planner {key:22s} median {s['median']:7.2f} ms  p95 {s['p95']:7.2f} ms  "
-              f"(OSQP + setup {s['solve_ms_median']:6.2f} ms, {s['solves']} solve(s), "
-              f"FOV violation {s['max_fov_violation_px']:.1f} px)")
+              f"(OSQP + setup {s['solve_ms_median']:6.2f} ms, {s['solves']} solve(s), {outcome})")
     walls = []
     for _ in range(max(5, repeats // 10)):
         t = time.perf_counter()
