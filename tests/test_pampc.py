@@ -80,6 +80,22 @@ def test_perception_term_keeps_the_pad_nearer_the_image_centre(bias):
     assert means[True] <= 0.8 * means[False], means
 
 
+def test_disturbance_observer_removes_the_steady_height_error_of_a_thrust_loss():
+    """0.5 m/s^2 of thrust lost in the actuation (a thrust-map error): the plain MPC settles
+    below the reference (nothing in it integrates); with the observer the error vanishes."""
+    steady = {}
+    for tc in (0.0, 0.3):
+        controller = Pampc(pampc_config(), TAU_MAX, CAMERA, perception=False,
+                           disturbance_time_constant=tc)
+        t, x, u = fly_rate_model(controller, HoverReference([0.0, 0.0, 1.0]),
+                                 model_state([0.0, 0.0, 1.0]), 6.0,
+                                 control_bias=[-0.5, 0.0, 0.0, 0.0])
+        steady[tc] = float(np.mean(x[t > 4.0, 2]) - 1.0)
+        assert in_bounds(controller, u)
+    assert steady[0.0] < -0.005
+    assert abs(steady[0.3]) < 0.1 * abs(steady[0.0])
+
+
 def test_commands_stay_inside_the_bounds_when_the_reference_is_out_of_reach():
     controller = mpc()
     _, x, u = fly_rate_model(controller, HoverReference([30.0, -30.0, 20.0], 2.5),

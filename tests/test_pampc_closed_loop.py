@@ -1,6 +1,8 @@
 """Closed loop on SimVehicle (MultibodyPlant rigid body, motor lag, PX4-like rate loop):
 the MPC mode of Pampc against the geometric baseline on the default landing plan."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -40,3 +42,24 @@ def test_mpc_tracks_the_landing_plan_on_the_rigid_body_within_5_cm(landing_runs)
 def test_mpc_tracks_better_than_the_geometric_baseline(landing_runs):
     assert landing_runs["mpc"]["rms"] < landing_runs["geometric"]["rms"], (
         landing_runs["mpc"]["rms"], landing_runs["geometric"]["rms"])
+
+
+def test_disturbance_observer_beats_the_baseline_in_a_steady_wind():
+    """A steady 0.58 N wind on the 1.5 kg vehicle from the start: the plain MPC is blown off
+    the plan (nothing integrates); with the observer (0.2 s) it tracks better than the
+    geometric controller with its integrator."""
+    wind = dataclasses.replace(SCENARIO.vehicle.wind, constant=[0.5, 0.3, 0.0])
+    windy = dataclasses.replace(SCENARIO, vehicle=dataclasses.replace(SCENARIO.vehicle,
+                                                                      wind=wind))
+    reference = default_landing_reference()
+    rms = {}
+    for name, make in {
+        "mpc": lambda p: Pampc(windy.controller.pampc, p.tau_max, CAMERA, perception=False),
+        "observer": lambda p: Pampc(windy.controller.pampc, p.tau_max, CAMERA,
+                                    perception=False, disturbance_time_constant=0.2),
+        "geometric": lambda p: GeometricController(windy.controller.geometric, p.tau_max),
+    }.items():
+        t, x, _, _ = fly_sim_vehicle(make, reference, LANDING_START, scenario=windy)
+        rms[name] = tracking_rms(reference, t, x)
+    assert rms["observer"] < 0.5 * rms["mpc"], rms
+    assert rms["observer"] < rms["geometric"], rms

@@ -13,8 +13,9 @@ from pampc_harness import (CAMERA, TAU_MAX, default_landing_reference, pad_estim
                            pampc_config)
 from vioquad_drake.pampc_problem import (DEPTH_FLOOR, NU, NX, HorizonData, PampcProblem,
                                          discrete_jacobian_masks, horizon_data, initial_guess,
-                                         perception_residual, rk4_jacobians, rollout,
-                                         shift_solution, total_cost, trajectory_cost)
+                                         model_step, perception_residual, rk4_jacobians,
+                                         rollout, shift_solution, total_cost, trajectory_cost,
+                                         update_disturbance)
 from vioquad_drake.pampc_qp import RtiSolver
 from vioquad_drake.pampc_reference_nlp import solve_reference_nlp
 from vioquad_drake.rate_model import quat_multiply, rk4_step
@@ -216,18 +217,60 @@ def test_failed_qp_returns_the_guess_and_says_so(problem):
 
 
 def random_start_near(data, rng):
+    """The reference's first node perturbed: 0.1 m in position (scaled down with the height
+    above the pad below 1 m: near is relative to the pad's distance), 0.2 m/s, ~3 deg."""
     x0 = data.x_ref[0].copy()
-    x0[0:3] += rng.normal(scale=0.1, size=3)
+    height = x0[2] - data.pad_W[0, 2]
+    x0[0:3] += rng.normal(scale=0.1 * float(np.clip(height, 0.2, 1.0)), size=3)
     x0[3:6] += rng.normal(scale=0.2, size=3)
     x0[6:10] = quat_multiply(x0[6:10], np.r_[1.0, rng.normal(scale=0.05, size=3)])
     x0[6:10] /= np.linalg.norm(x0[6:10])
     return x0
 
 
+def test_disturbance_increment_is_exact_for_rk4_of_the_disturbed_model():
+    """RK4 of (2.1) plus a constant acceleration, integrated directly, against rk4_step plus
+    the closed-form increment."""
+    rng = np.random.default_rng(8)
+    x, u = random_states(rng, 3)
+    a = np.array([0.4, -0.3, 0.2])
+    h = 0.1
+
+    def f(xi, ui):
+        from vioquad_drake.rate_model import rate_model_dynamics
+        return rate_model_dynamics(xi, ui) + np.r_[0, 0, 0, a, 0, 0, 0, 0]
+    for xi, ui in zip(x, u):
+        k1 = f(xi, ui)
+        k2 = f(xi + h / 2 * k1, ui)
+        k3 = f(xi + h / 2 * k2, ui)
+        k4 = f(xi + h * k3, ui)
+        direct = xi + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        np.testing.assert_allclose(model_step(xi, ui, h, accel_W=a), direct, atol=1e-13)
+
+
+def test_disturbance_observer_converges_to_a_constant_acceleration():
+    a_true = np.array([0.5, -0.2, -0.8])
+    x = np.r_[0, 0, 1, 0.2, 0, 0, 1, 0, 0, 0]
+    u = np.array([9.81, 0.1, 0.0, 0.0])
+    a = np.zeros(3)
+    dt, tc = 0.02, 0.2
+    for k in range(50):
+        x_next = model_step(x, u, dt, accel_W=a_true)
+        a = update_disturbance(a, x, u, x_next, dt, tc, 3.0)
+        x = x_next
+    # A first-order filter of the true value: a = a_true (1 - (1 - dt/tc)^k).
+    np.testing.assert_allclose(a, a_true * (1 - (1 - dt / tc) ** 50), rtol=1e-9)
+    # Never more than the clamp.
+    big = update_disturbance(np.zeros(3), x, u, model_step(x, u, dt, accel_W=[50, 0, 0]),
+                             dt, dt, 3.0)
+    assert np.linalg.norm(big) == pytest.approx(3.0)
+
+
 def test_rti_cost_is_within_one_percent_of_the_converged_nlp(problem):
-    """20 random initial states near the landing plan, perception on: K = 3 Gauss-Newton
-    iterations from a cold start reach the converged optimum's cost within 1 %. The RTI
-    cost is that of its inputs on their own rollout (dynamically exact)."""
+    """20 random initial states near the landing plan, perception on, and a random constant
+    disturbance acceleration (|a| < 0.5 m/s^2, as the observer would supply): K = 3
+    Gauss-Newton iterations from a cold start reach the converged optimum's cost within 1 %.
+    The RTI cost is that of its inputs on their own rollout (dynamically exact)."""
     reference = default_landing_reference()
     solver = RtiSolver(problem)
     rng = np.random.default_rng(11)
@@ -235,6 +278,7 @@ def test_rti_cost_is_within_one_percent_of_the_converged_nlp(problem):
     for _ in range(20):
         data = horizon_data(problem, reference, rng.uniform(0.0, reference.duration),
                             pad_estimate(), True)
+        data.accel_W = rng.uniform(-0.28, 0.28, size=3)
         x0 = random_start_near(data, rng)
         x_guess, u_guess = initial_guess(problem, x0, data)
         result = solver.solve(x0, x_guess, u_guess, data, 3)

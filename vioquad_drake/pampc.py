@@ -21,10 +21,12 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from vioquad_drake.interfaces import (CONTROL_SIZE, GRAVITY, KIND_LANDING, STATE_SIZE,
                                       PadEstimate, hover_control)
 from vioquad_drake.pampc_problem import (NU, NX, PampcProblem, horizon_data, initial_guess,
-                                         shift_solution)
+                                         shift_solution, update_disturbance)
 from vioquad_drake.pampc_qp import RtiSolver
 from vioquad_drake.rate_model import quat_to_rotation
 from vioquad_drake.references import HoverReference
+
+MAX_DISTURBANCE = 3.0    # m/s^2, the most the disturbance observer may attribute to wind
 
 
 def level_hover_command(q, problem: PampcProblem, k_level: float = 3.0) -> np.ndarray:
@@ -49,7 +51,7 @@ class Pampc(LeafSystem):
 
     def __init__(self, config, tau_max: float, camera, perception: bool = True,
                  hold_steps: int = 10, perception_hold_s: float = 0.5,
-                 osqp_settings: dict | None = None):
+                 osqp_settings: dict | None = None, disturbance_time_constant: float = None):
         super().__init__()
         self.problem = PampcProblem.from_config(config, tau_max, camera, perception)
         self.solver = RtiSolver(self.problem, osqp_settings)
@@ -58,6 +60,9 @@ class Pampc(LeafSystem):
         self._period = 1.0 / config.rate_hz
         self._hold_steps = int(hold_steps)
         self._perception_hold_s = float(perception_hold_s)
+        tc = (config.disturbance_time_constant if disturbance_time_constant is None
+              else disturbance_time_constant)
+        self._disturbance_tc = float(tc)            # 0: the plain model (2.1)
         N = self.problem.horizon
         self._nx, self._nu = NX * (N + 1), NU * N
         self._state_in = self.DeclareVectorInputPort("state_estimate", STATE_SIZE)
@@ -65,8 +70,10 @@ class Pampc(LeafSystem):
             "reference", AbstractValue.Make(HoverReference([0.0, 0.0, 0.0])))
         self._pad_in = self.DeclareAbstractInputPort("pad_estimate",
                                                      AbstractValue.Make(PadEstimate()))
-        # [x_bar (10 (N+1)), u_bar (4 N), control (4), failures, solved (0/1), t of the solution]
-        initial = np.zeros(self._nx + self._nu + CONTROL_SIZE + 3)
+        # [x_bar (10 (N+1)), u_bar (4 N), control (4), failures, solved (0/1), t of the solution,
+        #  disturbance acceleration (3), last finite estimate (10), its time (NaN: none)]
+        initial = np.zeros(self._nx + self._nu + CONTROL_SIZE + 3 + 3 + NX + 1)
+        initial[-1] = np.nan
         initial[self._nx + self._nu:self._nx + self._nu + CONTROL_SIZE] = hover_control()
         self._c0 = self._nx + self._nu
         self._state = self.DeclareDiscreteState(BasicVector(initial))
@@ -102,12 +109,20 @@ class Pampc(LeafSystem):
         x_prev = s[:self._nx].reshape(N + 1, NX)
         u_prev = s[self._nx:self._c0].reshape(N, NU)
         failures, solved, t_prev = int(s[self._c0 + 4]), s[self._c0 + 5] > 0.5, s[self._c0 + 6]
+        o = self._c0 + 7
+        accel, x_before, t_before = s[o:o + 3].copy(), s[o + 3:o + 3 + NX], s[o + 3 + NX]
         elapsed = t - t_prev
         warm = solved and 0.0 <= elapsed < N * pb.dt
         if warm:
-            x_guess, u_guess = shift_solution(pb, x_prev, u_prev, elapsed)
+            x_guess, u_guess = shift_solution(pb, x_prev, u_prev, elapsed, accel)
         estimate = np.asarray(self._state_in.Eval(context), dtype=float)[:NX].copy()
         norm_q = np.linalg.norm(estimate[6:10]) if np.all(np.isfinite(estimate)) else 0.0
+        if norm_q >= 0.5 and self._disturbance_tc > 0.0:
+            since = t - t_before
+            if np.isfinite(t_before) and 0.0 < since <= 5 * self._period:
+                accel = update_disturbance(accel, x_before, s[self._c0:self._c0 + CONTROL_SIZE],
+                                           estimate, since, self._disturbance_tc,
+                                           MAX_DISTURBANCE)
 
         reason = None
         if norm_q < 0.5:
@@ -118,7 +133,7 @@ class Pampc(LeafSystem):
             pad = self._pad(context)
             data = horizon_data(pb, reference, t, pad,
                                 self.perception and perception_active(
-                                    reference, pad, t, self._perception_hold_s))
+                                    reference, pad, t, self._perception_hold_s), accel)
             if not warm:
                 x_guess, u_guess = initial_guess(pb, estimate, data)
             if np.dot(estimate[6:10], x_guess[0, 6:10]) < 0.0:
@@ -148,9 +163,13 @@ class Pampc(LeafSystem):
             control, solved = pb.clip_input(hover_control()), False
         if reason is None:
             solved = True
+        if norm_q >= 0.5:
+            x_before, t_before = estimate, t
+        observer = np.concatenate([accel, x_before, [t_before]])
         s_new = np.concatenate([x_new.ravel(), u_new.ravel(), control,
                                 [failures, 1.0 if solved else 0.0, t]])
         if not np.all(np.isfinite(s_new)):
             s_new = np.concatenate([s[:self._c0], control, [failures, 0.0, t]])
+        s_new = np.concatenate([s_new, observer])
         discrete_state.get_mutable_vector(self._state).SetFromVector(s_new)
         self.step_times.append(time.perf_counter() - start)

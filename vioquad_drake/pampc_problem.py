@@ -77,12 +77,14 @@ class PampcProblem:
 @dataclasses.dataclass
 class HorizonData:
     """What the cost tracks over one horizon: x_d (N+1, 10), u_d (N, 4), the pad centre
-    at each node (N+1, 3), and the perception weight of each node (N+1,), before exp(-i/N)
-    (zero where the term is off)."""
+    at each node (N+1, 3), the perception weight of each node (N+1,), before exp(-i/N)
+    (zero where the term is off), and an estimated disturbance acceleration in W held over
+    the horizon (zero: the plain model (2.1))."""
     x_ref: np.ndarray
     u_ref: np.ndarray
     pad_W: np.ndarray
     w_perception: np.ndarray
+    accel_W: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
 
     def __post_init__(self):
         self.w_perception = np.broadcast_to(
@@ -90,7 +92,7 @@ class HorizonData:
 
 
 def horizon_data(problem: PampcProblem, reference, t: float, pad=None,
-                 perception_on: bool = False) -> HorizonData:
+                 perception_on: bool = False, accel_W=None) -> HorizonData:
     """Samples the reference at t + i dt and predicts the pad with its estimated velocity.
 
     The perception weight fades out (linearly over the last DEPTH_FLOOR of depth) at nodes
@@ -108,7 +110,8 @@ def horizon_data(problem: PampcProblem, reference, t: float, pad=None,
     else:
         pad_W, w = np.zeros((problem.horizon + 1, 3)), 0.0
     return HorizonData(x_ref=x_ref, u_ref=np.asarray(u_ref[:-1], float), pad_W=pad_W,
-                       w_perception=w)
+                       w_perception=w, accel_W=np.zeros(3) if accel_W is None
+                       else np.asarray(accel_W, dtype=float))
 
 
 # ---- discretised dynamics ------------------------------------------------------------------
@@ -150,12 +153,40 @@ def discrete_jacobian_masks():
     return np.any(Ad != 0, axis=0), np.any(Bd != 0, axis=0)
 
 
-def rollout(x0, u, dt: float, gravity: float = GRAVITY) -> np.ndarray:
+def disturbance_increment(accel_W, dt: float) -> np.ndarray:
+    """What a constant acceleration a adds to one RK4 step of (2.1): [dt^2/2 a, dt a, 0].
+    Exact: a reaches only r and v, which feed nothing nonlinear, so RK4 integrates it exactly
+    and the Jacobians do not change."""
+    inc = np.zeros(NX)
+    inc[0:3] = 0.5 * dt * dt * np.asarray(accel_W, dtype=float)
+    inc[3:6] = dt * np.asarray(accel_W, dtype=float)
+    return inc
+
+
+def model_step(x, u, dt: float, gravity: float = GRAVITY, accel_W=None) -> np.ndarray:
+    """One RK4 step of (2.1), plus a constant disturbance acceleration when given."""
+    x_next = rk4_step(x, u, dt, gravity)
+    return x_next if accel_W is None else x_next + disturbance_increment(accel_W, dt)
+
+
+def update_disturbance(accel_W, x_before, u_applied, x_now, elapsed: float,
+                       time_constant: float, max_accel: float) -> np.ndarray:
+    """One step of a first-order disturbance observer (offset-free MPC): the velocity the
+    model (with the current estimate a) predicts from the last estimate and the command sent
+    since, against the new estimate; a moves towards the disturbance with `time_constant`."""
+    predicted = model_step(x_before, u_applied, elapsed, accel_W=accel_W)
+    innovation = (x_now[3:6] - predicted[3:6]) / elapsed       # (a_true - a), m/s^2
+    a = accel_W + min(elapsed / time_constant, 1.0) * innovation
+    norm = float(np.linalg.norm(a))
+    return a if norm <= max_accel else a * (max_accel / norm)
+
+
+def rollout(x0, u, dt: float, gravity: float = GRAVITY, accel_W=None) -> np.ndarray:
     """The single-shooting trajectory (N+1, 10) of inputs u (N, 4) from x0."""
     x = np.empty((len(u) + 1, NX))
     x[0] = x0
     for i, ui in enumerate(u):
-        x[i + 1] = rk4_step(x[i], ui, dt, gravity)
+        x[i + 1] = model_step(x[i], ui, dt, gravity, accel_W)
     return x
 
 
@@ -253,7 +284,8 @@ def total_cost(problem: PampcProblem, x, u, data: HorizonData) -> float:
 
 def trajectory_cost(problem: PampcProblem, x0, u, data: HorizonData) -> float:
     """The cost of an input sequence on its own rollout from x0 (dynamically exact)."""
-    return total_cost(problem, rollout(x0, u, problem.dt, problem.gravity), u, data)
+    return total_cost(problem, rollout(x0, u, problem.dt, problem.gravity, data.accel_W), u,
+                      data)
 
 
 # ---- warm start ----------------------------------------------------------------------------
@@ -264,7 +296,7 @@ def normalise_quaternions(x) -> np.ndarray:
     return x
 
 
-def shift_solution(problem: PampcProblem, x, u, elapsed: float):
+def shift_solution(problem: PampcProblem, x, u, elapsed: float, accel_W=None):
     """The previous solution moved `elapsed` seconds on: nodes interpolated at the new times,
     the tail extended with the last input through the model."""
     N, dt = problem.horizon, problem.dt
@@ -277,7 +309,8 @@ def shift_solution(problem: PampcProblem, x, u, elapsed: float):
     x_new[inside] = (1 - a[inside]) * x[ji] + a[inside] * x[ji + 1]
     if np.any(~inside):
         tail = (s[~inside] - N) * dt
-        x_new[~inside] = [rk4_step(x[N], u[N - 1], h, problem.gravity) for h in tail]
+        x_new[~inside] = [model_step(x[N], u[N - 1], h, problem.gravity, accel_W)
+                          for h in tail]
     su = s[:N]
     ju = np.minimum(np.floor(su).astype(int), N - 1)
     au = np.clip(su - ju, 0.0, 1.0)[:, None]

@@ -24,8 +24,8 @@ import scipy.sparse as sp
 
 from vioquad_drake.pampc_problem import (NU, NX, PERCEPTION_STATE_INDICES, HorizonData,
                                          PampcProblem, aligned_reference_quaternions,
-                                         discrete_jacobian_masks, perception_residual,
-                                         rk4_jacobians)
+                                         discrete_jacobian_masks, disturbance_increment,
+                                         perception_residual, rk4_jacobians)
 
 DEFAULT_OSQP_SETTINGS = dict(eps_abs=1e-5, eps_rel=1e-5, max_iter=500, polishing=False,
                              warm_starting=True, verbose=False, check_termination=10)
@@ -131,6 +131,7 @@ class RtiSolver:
         N = pb.horizon
         scale = pb.stage_scale
         x_next, Ad, Bd = rk4_jacobians(x[:-1], u, pb.dt, pb.gravity)
+        x_next = x_next + disturbance_increment(data.accel_W, pb.dt)
         # Cost: diagonal tracking terms plus the Gauss-Newton perception block.
         x_ref = data.x_ref.copy()
         x_ref[:, 6:10] = aligned_reference_quaternions(x[:, 6:10], x_ref[:, 6:10])

@@ -19,8 +19,8 @@ from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver, Solve
 
 from vioquad_drake.pampc_problem import (NU, NX, PERCEPTION_STATE_INDICES, HorizonData,
                                          PampcProblem, aligned_reference_quaternions,
-                                         initial_guess, perception_residual, rk4_jacobians,
-                                         total_cost)
+                                         disturbance_increment, initial_guess,
+                                         perception_residual, rk4_jacobians, total_cost)
 
 
 @dataclasses.dataclass
@@ -46,19 +46,20 @@ def _chain(value, J, z):
     return InitializeAutoDiff(value, J @ grad)
 
 
-def _defect_function(problem: PampcProblem):
+def _defect_function(problem: PampcProblem, data: HorizonData):
     """[x_0..x_N, u_0..u_{N-1}] -> RK4(x_i, u_i) - x_{i+1} for all i (10 N), values or
     AutoDiffXd, in one vectorised evaluation."""
     N = problem.horizon
     n_x = NX * (N + 1)
     rows = np.arange(NX)
+    increment = disturbance_increment(data.accel_W, problem.dt)
 
     def defect(z):
         zv = ExtractValue(z).ravel() if _is_autodiff(z) else np.asarray(z, dtype=float)
         x = zv[:n_x].reshape(N + 1, NX)
         u = zv[n_x:].reshape(N, NU)
         x_next, Ad, Bd = rk4_jacobians(x[:-1], u, problem.dt, problem.gravity)
-        value = (x_next - x[1:]).ravel()
+        value = (x_next + increment - x[1:]).ravel()
         if not _is_autodiff(z):
             return value
         J = np.zeros((NX * N, len(zv)))
@@ -103,7 +104,7 @@ def solve_reference_nlp(problem: PampcProblem, x_hat, data: HorizonData, x_init=
     for i in range(N):
         prog.AddBoundingBoxConstraint(problem.u_min, problem.u_max, U[i])
     zeros = np.zeros(NX * N)
-    prog.AddConstraint(_defect_function(problem), zeros, zeros,
+    prog.AddConstraint(_defect_function(problem, data), zeros, zeros,
                        np.concatenate([X.ravel(), U.ravel()]))
     x_ref = data.x_ref.copy()
     x_ref[:, 6:10] = aligned_reference_quaternions(np.asarray(x_init)[:, 6:10], x_ref[:, 6:10])
@@ -139,6 +140,7 @@ def solve_reference_nlp(problem: PampcProblem, x_hat, data: HorizonData, x_init=
     elapsed = time.perf_counter() - start
     x, u = result.GetSolution(X), result.GetSolution(U)
     x_next, _, _ = rk4_jacobians(x[:-1], u, problem.dt, problem.gravity)
+    x_next += disturbance_increment(data.accel_W, problem.dt)
     return NlpSolution(x=x, u=u, cost=total_cost(problem, x, u, data),
                        success=bool(result.is_success()), solver=solver, solve_time_s=elapsed,
                        max_defect=float(np.max(np.abs(x_next - x[1:]))))

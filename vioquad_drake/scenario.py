@@ -215,6 +215,9 @@ class PampcConfig:
     tau_min: float = field(2.0, min=0.0)
     omega_xy_max: float = field(3.0, min=0.1)
     omega_z_max: float = field(1.0, min=0.1)
+    disturbance_time_constant: float = field(
+        0.0, min=0.0, max=10.0, doc="s; > 0: estimate a constant acceleration disturbance "
+                                    "(wind) and predict with it (offset-free MPC); 0: off")
 
 
 @dataclasses.dataclass
