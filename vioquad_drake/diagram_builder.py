@@ -32,11 +32,13 @@ class Wiring:
     mode: object = None
     pad_estimate: object = None
     systems: dict = dataclasses.field(default_factory=dict)
+    after_build: list = dataclasses.field(default_factory=list)   # f(w) once all are wired
 
 
 def make_sim_vehicle(w: Wiring):
+    from vioquad_drake.sensors import add_sensors
     from vioquad_drake.sim_vehicle import SimVehicle
-    vehicle = w.builder.AddNamedSystem("vehicle", SimVehicle(w.scenario))
+    vehicle = w.builder.AddNamedSystem("vehicle", SimVehicle(w.scenario, add_sensors=add_sensors))
     w.vehicle, w.params = vehicle, vehicle.params
     w.true_state = vehicle.GetOutputPort("true_state")
 
@@ -85,12 +87,47 @@ def make_scripted_mission(w: Wiring):
     return close_loop
 
 
-VEHICLES: dict[str, Callable] = {"sim": make_sim_vehicle}
-ESTIMATORS: dict[str, Callable] = {"ground_truth": make_ground_truth_estimator}
+def make_mavlink_vehicle(w: Wiring):
+    from vioquad_drake.hardware_vehicle import make_mavlink_vehicle as make
+    make(w)
+
+
+def make_fcu_estimator(w: Wiring):
+    from vioquad_drake.hardware_vehicle import make_fcu_estimator as make
+    make(w)
+
+
+def make_vio_estimator(w: Wiring):
+    """GtsamVio on the vehicle's IMU and stereo pair; W starts at the scenario's pose."""
+    from vioquad_drake.vio import GtsamVio
+    for port in ("imu", "stereo_left_image", "stereo_right_image"):
+        if not w.vehicle.HasOutputPort(port):
+            raise ScenarioError(f"key 'estimator.kind': 'vio' needs the vehicle's '{port}' "
+                                "port (sensors.imu.enabled and sensors.stereo.enabled)")
+    vio = w.builder.AddNamedSystem("vio", GtsamVio.from_scenario(
+        w.scenario, getattr(w.params, "rest_height", 0.0)))
+    for port in ("imu", "imu_time", "stereo_left_image", "stereo_right_image",
+                 "stereo_left_image_time", "stereo_right_image_time"):
+        if w.vehicle.HasOutputPort(port):
+            w.builder.Connect(w.vehicle.GetOutputPort(port), vio.GetInputPort(port))
+    w.state_estimate = vio.GetOutputPort("state_estimate")
+    w.systems["vio"] = vio
+
+
+VEHICLES: dict[str, Callable] = {"sim": make_sim_vehicle, "mavlink": make_mavlink_vehicle}
+ESTIMATORS: dict[str, Callable] = {"ground_truth": make_ground_truth_estimator,
+                                   "fcu": make_fcu_estimator}
 CONTROLLERS: dict[str, Callable] = {"geometric": make_geometric_controller}
 CONTROLLERS["pampc"] = make_pampc_controller
 CONTROLLERS["mpc"] = lambda w: make_pampc_controller(w, perception=False)
-MISSIONS: dict[str, Callable] = {"scripted": make_scripted_mission}
+ESTIMATORS["vio"] = make_vio_estimator
+def make_search_and_land(w: Wiring):
+    from vioquad_drake.mission_diagram import make_search_and_land as make
+    return make(w)
+
+
+MISSIONS: dict[str, Callable] = {"scripted": make_scripted_mission,
+                                 "search_and_land": make_search_and_land}
 
 
 def _pick(table: dict, key: str, value: str):
@@ -109,7 +146,8 @@ class BuiltDiagram:
     visualizer: object = None
 
 
-def build_diagram(scenario, meshcat=None) -> BuiltDiagram:
+def build_diagram(scenario, meshcat=None, extras=()) -> BuiltDiagram:
+    """`extras`: more f(w) hooks run with `w.after_build` (e.g. the EuRoC recorder)."""
     builder = DiagramBuilder()
     w = Wiring(builder=builder, scenario=scenario)
     _pick(VEHICLES, "vehicle.kind", scenario.vehicle.kind)(w)
@@ -151,6 +189,10 @@ def build_diagram(scenario, meshcat=None) -> BuiltDiagram:
         builder.Connect(w.reference, overlay.GetInputPort("reference"))
         if with_estimate:
             builder.Connect(w.state_estimate, overlay.GetInputPort("state_estimate"))
+        from vioquad_drake.camera_frustum import add_camera_frustum
+        add_camera_frustum(builder, meshcat, w.vehicle, w.down_camera)
+    for hook in list(w.after_build) + list(extras):
+        hook(w)
     diagram = builder.Build()
     diagram.set_name(f"vioquad_{scenario.name}")
     return BuiltDiagram(diagram=diagram, wiring=w, log=log, overlay=overlay,

@@ -35,6 +35,7 @@ KIND_SEARCH = "search"
 KIND_LANDING = "landing"
 KIND_HOLD = "hold"
 REFERENCE_KINDS = (KIND_TAKEOFF, KIND_SEARCH, KIND_LANDING, KIND_HOLD)
+GOTO = "goto"   # a plan request (not a reference kind): fly to a point and hold there
 
 
 def hover_control() -> np.ndarray:
@@ -131,13 +132,31 @@ class VehicleStatus:
 
 
 @dataclasses.dataclass
+class VioStatus:
+    """`vio_status` of GtsamVio. Fly on the VIO only while `initialised and healthy`."""
+    initialised: bool = False
+    healthy: bool = False
+    tracked_features: int = 0
+    keyframes: int = 0
+    last_update_ms: float = 0.0       # wall time of the newest stereo frame (front + back end)
+    resets: int = 0                   # smoother resets after a degenerate system
+    landmarks: int = 0                # smart factors (>= 2 views) in the window
+    t_initialised: float | None = None
+
+
+@dataclasses.dataclass
 class PlanRequest:
     """`request` into FovMinSnapPlanner: it plans once each time `seq` changes."""
     seq: int = 0                      # 0: nothing requested yet
-    kind: str = KIND_HOLD             # "search", "landing" or "hold"
+    kind: str = KIND_HOLD             # "search", "landing", "hold", "takeoff" or "goto"
     time: float = 0.0                 # when the request was made
     duration: float | None = None     # landing: overrides the time allocation
     reverse: bool = False             # search: fly the lawnmower backwards (repeat passes)
+    # "takeoff" / "goto": fly to target (x, y, z, yaw) and stop there, at about `speed`.
+    # "landing" with a target lands there instead of on the pad estimate, without FOV rows
+    # (landing in place when the mission aborts).
+    target: tuple | None = None
+    speed: float = 0.5
 
 
 @dataclasses.dataclass

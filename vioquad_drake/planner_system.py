@@ -16,16 +16,19 @@ A failed plan leaves the previous reference in place; `plan_status` says what ha
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from vioquad_drake.interfaces import (GRAVITY, KIND_HOLD, KIND_LANDING, KIND_SEARCH, STATE_SIZE,
-                                      PadEstimate, PlanRequest, PlanStatus)
+from vioquad_drake.interfaces import (GOTO, GRAVITY, KIND_HOLD, KIND_LANDING, KIND_SEARCH,
+                                      KIND_TAKEOFF, STATE_SIZE, PadEstimate, PlanRequest,
+                                      PlanStatus)
 from vioquad_drake.landing_planner import plan_landing, warm_up
-from vioquad_drake.references import HoverReference
+from vioquad_drake.references import (HoverReference, boundary_value_reference,
+                                      segment_duration)
 from vioquad_drake.search_trajectory import plan_search
 from vioquad_drake.state_conversion import quat_to_yaw
 
@@ -101,6 +104,24 @@ class FovMinSnapPlanner(LeafSystem):
             return None, PlanStatus(seq=request.seq, t=float(t), kind=request.kind,
                                     message=f"planner error: {type(e).__name__}: {e}")
 
+    def _goto(self, t, request, r, v, yaw, current, base):
+        """Rest-to-rest septic from the current state (velocity, acceleration) to a target."""
+        if request.target is None or len(request.target) != 4:
+            return None, PlanStatus(message="goto needs a target (x, y, z, yaw)", **base)
+        target = np.asarray(request.target, dtype=float)
+        a0, _ = start_derivatives(current, t)
+        start = np.stack([r, v, a0, np.zeros(3)])
+        end = np.zeros((4, 3))
+        end[0] = target[0:3]
+        distance = float(np.linalg.norm(target[0:3] - r))
+        # Long enough to bleed off the current speed as well as to cover the distance.
+        T = max(segment_duration(distance, max(request.speed, 0.05)),
+                2.0 * float(np.linalg.norm(v)) / self._planner.a_max + 1.0)
+        kind = KIND_TAKEOFF if request.kind == KIND_TAKEOFF else KIND_HOLD
+        reference = boundary_value_reference(t, T, start, end, yaw, float(target[3]), kind)
+        return reference, PlanStatus(success=True, feasible=True, message=request.kind,
+                                     duration=T, **base)
+
     def _plan(self, t, request, x, pad, current):
         x = np.asarray(x, dtype=float)
         base = dict(seq=request.seq, t=float(t), kind=request.kind)
@@ -119,14 +140,24 @@ class FovMinSnapPlanner(LeafSystem):
             return plan.reference, PlanStatus(success=plan.success, feasible=plan.success,
                                               message=plan.message, solve_ms=plan.build_ms,
                                               duration=plan.duration, **base)
+        if request.kind in (KIND_TAKEOFF, GOTO):
+            return self._goto(t, request, r, v, yaw, current, base)
         if request.kind != KIND_LANDING:
             return None, PlanStatus(message=f"unknown request kind {request.kind!r}", **base)
-        if not pad.valid:
-            return None, PlanStatus(message="no pad estimate: kept the reference", **base)
         a0, yaw_rate0 = start_derivatives(current, t)
+        config = self._planner
+        if request.target is not None:
+            # Landing in place: the target is the ground below, there is no pad to keep in view.
+            target = np.asarray(request.target, dtype=float)
+            pad_position, pad_yaw, pad_velocity = target[0:3], float(target[3]), np.zeros(3)
+            config = dataclasses.replace(config, fov=False)
+        elif not pad.valid:
+            return None, PlanStatus(message="no pad estimate: kept the reference", **base)
+        else:
+            pad_position, pad_yaw, pad_velocity = pad.position_at(t), pad.yaw(), pad.v_W
         start = time.perf_counter()
-        plan = plan_landing(t, r, v, a0, yaw, pad.position_at(t), pad.yaw(), pad.v_W,
-                            self._planner, self._camera, self._rest_height,
+        plan = plan_landing(t, r, v, a0, yaw, pad_position, pad_yaw, pad_velocity,
+                            config, self._camera, self._rest_height,
                             duration=request.duration, yaw_rate0=yaw_rate0,
                             gravity=self._gravity)
         self.solve_ms.append((time.perf_counter() - start) * 1e3)

@@ -58,6 +58,21 @@ class WindConfig:
 
 
 @dataclasses.dataclass
+class HardwareCamerasConfig:
+    """Camera drivers of `vioquad fly` on hardware (docs/HARDWARE.md); SITL renders instead."""
+    down_source: str = field("", doc="cv2.VideoCapture source: device index, file or GStreamer "
+                                     "pipeline (contains '!'); empty: no down camera")
+    down_camchain: str = field("", doc="Kalibr camchain YAML of the down camera (cam0)")
+    stereo_left_source: str = ""
+    stereo_right_source: str = ""
+    stereo_camchain: str = field("", doc="Kalibr camchain YAML of the stereo pair (cam0, cam1)")
+    realsense: bool = field(False, doc="RealSense D435i IR pair + IMU (needs pyrealsense2)")
+
+    def enabled(self) -> bool:
+        return bool(self.down_source or self.stereo_left_source or self.realsense)
+
+
+@dataclasses.dataclass
 class MavlinkConfig:
     url: str = "udpin:127.0.0.1:14540"
     source_system: int = field(1, min=1, max=255)
@@ -71,6 +86,22 @@ class MavlinkConfig:
     setpoint_timeout_s: float = field(0.2, min=0.01)
     link_timeout_s: float = field(3.0, min=0.1)
     low_battery_v: float = field(0.0, min=0.0, doc="LAND below this voltage (0: off)")
+    command_timeout_s: float = field(0.5, min=0.01, doc="resend a COMMAND_LONG without ACK after")
+    command_retries: int = field(3, min=0, max=20)
+    command_retry_interval_s: float = field(1.0, min=0.0, doc="after a rejection, ask again after")
+    timesync_rate_hz: float = field(5.0, min=0.1, max=100.0)
+    offboard_min_stream_s: float = field(1.0, min=0.0, doc="stream this long before OFFBOARD")
+    preflight_stream_s: float = field(1.2, min=0.0, doc="vioquad fly streams idle setpoints first")
+    motors_off_land_timeout_s: float = field(3.0, min=0.1, doc="not landed by then: NAV_LAND")
+    motors_off_max_height: float = field(0.15, min=0.0, doc="motors off asked higher: NAV_LAND")
+    heartbeat_wait_s: float = field(10.0, min=0.1, doc="vioquad fly waits this long for PX4")
+    fcu_origin: list[float] = field(default_factory=list,
+                                    doc="PX4's local origin in W; []: the vehicle at rest at "
+                                        "initial_position (3 values when EKF2 uses our VIO)")
+    sitl: bool = field(False, doc="the peer is a simulator: truth from HIL_STATE_QUATERNION, "
+                                  "cameras rendered from it")
+    lockstep: bool = field(False, doc="SITL: the peer's simulated clock drives the diagram")
+    cameras: HardwareCamerasConfig = dataclasses.field(default_factory=HardwareCamerasConfig)
 
 
 @dataclasses.dataclass
@@ -129,6 +160,10 @@ class ImuConfig:
     gyro_random_walk: float = field(1.9e-5, min=0.0, doc="rad/s^2/sqrt(Hz)")
     accel_random_walk: float = field(3.0e-3, min=0.0, doc="m/s^3/sqrt(Hz)")
     bias_walk: bool = True
+    accel_bias_initial: list[float] = field(default_factory=_vec(0.0, 0.0, 0.0), length=3,
+                                            doc="turn-on accelerometer bias, m/s^2")
+    gyro_bias_initial: list[float] = field(default_factory=_vec(0.0, 0.0, 0.0), length=3,
+                                           doc="turn-on gyro bias, rad/s")
 
 
 @dataclasses.dataclass
@@ -146,7 +181,9 @@ class PadMotionConfig:
     kind: str = field("still", choices=("still", "line", "circle"))
     speed: float = field(0.3, min=0.0, max=5.0)
     extent: float = field(1.0, min=0.0, doc="half-length of the line or radius of the circle, m")
-    heading: float = field(0.0, doc="direction of the line in W, rad")
+    heading: float = field(0.0, doc="direction of the line in W (circle: start angle), rad")
+    turn_accel: float = field(0.5, min=0.01, max=20.0,
+                              doc="line: deceleration at the ends; circle: the start, m/s^2")
     platform_height: float = field(0.10, min=0.01, max=1.0, doc="a moving pad rides a platform")
 
 
@@ -255,6 +292,8 @@ class VioConfig:
     pixel_sigma: float = field(1.0, min=0.01)
     ransac_threshold_px: float = field(1.0, min=0.1)
     init_duration_s: float = field(0.5, min=0.05, doc="IMU at rest before the first keyframe")
+    imu_noise_scale: float = field(1.0, min=0.1, max=100.0,
+                                   doc="inflates the IMU noise densities the smoother assumes")
 
 
 @dataclasses.dataclass
@@ -272,6 +311,20 @@ class PadEstimatorConfig:
     max_reprojection_px: float = field(3.0, min=0.1)
     kalman_accel_std: float = field(0.5, min=0.0, doc="m/s^2, constant-velocity process noise")
     threads: int = field(2, min=1, max=16)
+    smoothing_max_gap: float = field(0.5, min=0.0, max=10.0,
+                                     doc="s: the longest gap between detections the rate-aware "
+                                         "smoothing weight counts")
+    kalman_rotation_std: float = field(0.05, min=0.0, doc="rad/sqrt(s), pad orientation random walk")
+    pixel_sigma_floor: float = field(0.3, min=0.01, max=10.0,
+                                     doc="px: least corner noise assumed in the PnP covariance")
+    min_decimated_tag_px: float = field(12.0, min=2.0, max=200.0,
+                                        doc="decimate quad finding while the largest pad tag "
+                                            "stays this wide in the decimated image")
+    search_decimate: float = field(2.0, choices=(1.0, 1.5, 2.0, 3.0, 4.0),
+                                   doc="quad decimation with no distance estimate")
+    update_period: float = field(0.01, min=0.001, max=0.1,
+                                 doc="s: state-history sampling and new-frame polling")
+    history_length: float = field(0.5, min=0.05, max=5.0, doc="s of state estimates kept")
 
 
 # ---- mission, faults, output ------------------------------------------------------------------
@@ -281,11 +334,15 @@ class MissionConfig:
     kind: str = field("scripted", choices=("scripted", "search_and_land"))
     takeoff_height: float = field(1.5, min=0.2, max=20.0)
     takeoff_speed: float = field(0.5, min=0.05, max=3.0)
+    takeoff_delay: float = field(0.0, min=0.0, max=60.0,
+                                 doc="rest on the ground, disarmed, before take-off, s (VIO "
+                                     "initialises at rest)")
     hover_time: float = field(2.0, min=0.0)
     waypoints: list[list[float]] = field(default_factory=list, doc="scripted: x, y, z each")
     cruise_speed: float = field(0.7, min=0.05, max=5.0)
     land_on: str = field("pad", choices=("pad", "here"), doc="scripted: the known pad or in place")
     time_limit: float = field(120.0, min=1.0)
+    start_delay: float = field(1.0, min=0.0, doc="at rest before take-off (VIO initialisation), s")
     pad_lost_timeout: float = field(1.0, min=0.05)
     max_retries: int = field(2, min=0, max=10)
     climb_height: float = field(0.5, min=0.0, max=10.0)
