@@ -8,7 +8,8 @@ from pydrake.systems.analysis import Simulator
 from pampc_harness import (CAMERA, LANDING_START, TAU_MAX, default_landing_reference,
                            fly_rate_model, model_state, pad_estimate, pampc_config,
                            pixel_distances)
-from vioquad_drake.interfaces import GRAVITY, KIND_HOLD, KIND_LANDING, PadEstimate
+from vioquad_drake.interfaces import (GRAVITY, KIND_HOLD, KIND_LANDING, KIND_TAKEOFF,
+                                      PadEstimate)
 from vioquad_drake.pampc import Pampc, perception_active
 from vioquad_drake.references import HoverReference
 
@@ -94,6 +95,21 @@ def test_disturbance_observer_removes_the_steady_height_error_of_a_thrust_loss()
         assert in_bounds(controller, u)
     assert steady[0.0] < -0.005
     assert abs(steady[0.3]) < 0.1 * abs(steady[0.0])
+
+
+def test_disturbance_observer_holds_zero_through_a_take_off():
+    """Resting on the ground, the commands do not move the vehicle: on a take-off reference
+    that must not be learnt as wind; on any other it is (as it should, in the air)."""
+    learnt = {}
+    for kind in (KIND_TAKEOFF, KIND_HOLD):
+        controller = Pampc(pampc_config(), TAU_MAX, CAMERA, perception=False,
+                           disturbance_time_constant=0.3)
+        run = FixedInputs(controller, thirteen([0.0, 0.0, 0.1]),
+                          HoverReference([0.0, 0.0, 1.0], kind=kind))
+        run.advance(1.0)
+        learnt[kind] = np.linalg.norm(controller.disturbance_estimate(run.context))
+    assert learnt[KIND_TAKEOFF] == 0.0
+    assert learnt[KIND_HOLD] > 0.5
 
 
 def test_commands_stay_inside_the_bounds_when_the_reference_is_out_of_reach():

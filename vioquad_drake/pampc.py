@@ -10,6 +10,10 @@ applies its perception term only on a landing reference with the pad seen.
 Safety: a failed or non-finite QP, or a non-finite estimate, keeps the shifted previous
 solution for `hold_steps` steps, then commands hover; the output is always finite and inside
 the bounds (4.21).
+
+Optionally (`disturbance_time_constant` > 0) a first-order observer estimates a constant
+acceleration disturbance (wind, thrust-map error) from the estimate's velocity against the
+model's prediction, and the NLP predicts with it (offset-free MPC).
 """
 
 import time
@@ -18,8 +22,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from vioquad_drake.interfaces import (CONTROL_SIZE, GRAVITY, KIND_LANDING, STATE_SIZE,
-                                      PadEstimate, hover_control)
+from vioquad_drake.interfaces import (CONTROL_SIZE, GRAVITY, KIND_LANDING, KIND_TAKEOFF,
+                                      STATE_SIZE, PadEstimate, hover_control)
 from vioquad_drake.pampc_problem import (NU, NX, PampcProblem, horizon_data, initial_guess,
                                          shift_solution, update_disturbance)
 from vioquad_drake.pampc_qp import RtiSolver
@@ -97,6 +101,22 @@ class Pampc(LeafSystem):
         self.linearisation_times = []
         self.failures = []          # (time, reason) of each step that did not solve
 
+    def disturbance_estimate(self, context) -> np.ndarray:
+        """The observer's acceleration disturbance a_W (3), zero when it is off."""
+        o = self._c0 + 7
+        return context.get_discrete_state(self._state).get_value()[o:o + 3].copy()
+
+    def _observe(self, accel, x_before, t_before, s, estimate, t, reference):
+        """The disturbance observer's step. It holds zero through a take-off: on the ground
+        (or disarmed) the commands do not act, and that is no wind."""
+        if reference.kind == KIND_TAKEOFF:
+            return np.zeros(3)
+        since = t - t_before
+        if not (np.isfinite(t_before) and 0.0 < since <= 5 * self._period):
+            return accel
+        return update_disturbance(accel, x_before, s[self._c0:self._c0 + CONTROL_SIZE],
+                                  estimate, since, self._disturbance_tc, MAX_DISTURBANCE)
+
     def _pad(self, context):
         return self._pad_in.Eval(context) if self._pad_in.HasValue(context) else None
 
@@ -117,12 +137,6 @@ class Pampc(LeafSystem):
             x_guess, u_guess = shift_solution(pb, x_prev, u_prev, elapsed, accel)
         estimate = np.asarray(self._state_in.Eval(context), dtype=float)[:NX].copy()
         norm_q = np.linalg.norm(estimate[6:10]) if np.all(np.isfinite(estimate)) else 0.0
-        if norm_q >= 0.5 and self._disturbance_tc > 0.0:
-            since = t - t_before
-            if np.isfinite(t_before) and 0.0 < since <= 5 * self._period:
-                accel = update_disturbance(accel, x_before, s[self._c0:self._c0 + CONTROL_SIZE],
-                                           estimate, since, self._disturbance_tc,
-                                           MAX_DISTURBANCE)
 
         reason = None
         if norm_q < 0.5:
@@ -130,6 +144,8 @@ class Pampc(LeafSystem):
         else:
             estimate[6:10] /= norm_q
             reference = self._reference_in.Eval(context)
+            if self._disturbance_tc > 0.0:
+                accel = self._observe(accel, x_before, t_before, s, estimate, t, reference)
             pad = self._pad(context)
             data = horizon_data(pb, reference, t, pad,
                                 self.perception and perception_active(
