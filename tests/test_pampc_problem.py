@@ -290,3 +290,8 @@ def test_rti_cost_is_within_one_percent_of_the_converged_nlp(problem):
     gaps = np.array(gaps)
     assert np.all(gaps > -1e-6), "the converged NLP must not be worse than three iterations"
     assert np.all(gaps < 0.01), f"RTI cost gaps {gaps}"
+
+
+def test_thrust_bounds_that_cannot_hold_are_refused_with_the_key():
+    with pytest.raises(ValueError, match="controller.pampc.tau_min"):
+        PampcProblem.from_config(pampc_config(tau_min=20.0), TAU_MAX, CAMERA)

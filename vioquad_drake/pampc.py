@@ -99,6 +99,7 @@ class Pampc(LeafSystem):
         self.step_times = []
         self.iteration_times = []
         self.linearisation_times = []
+        self.jacobian_times = []
         self.failures = []          # (time, reason) of each step that did not solve
 
     def disturbance_estimate(self, context) -> np.ndarray:
@@ -157,6 +158,7 @@ class Pampc(LeafSystem):
             result = self.solver.solve(estimate, x_guess, u_guess, data, self._iterations)
             self.iteration_times.extend(result.iteration_times)
             self.linearisation_times.extend(result.linearisation_times)
+            self.jacobian_times.extend(result.jacobian_times)
             if result.ok:
                 x_new, u_new = result.x, result.u
             else:

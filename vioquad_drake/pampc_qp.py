@@ -46,7 +46,8 @@ class RtiResult:
     iterations: int               # QPs solved
     qp_iterations: int            # ADMM iterations, summed
     iteration_times: list         # wall seconds per RTI iteration
-    linearisation_times: list     # of which Jacobians and residuals
+    linearisation_times: list     # of which building the QP (Jacobians, residuals, assembly)
+    jacobian_times: list          # of which the RK4 and projection Jacobians and residuals
 
 
 def _csc_with_permutation(rows, cols, shape):
@@ -83,7 +84,7 @@ class RtiSolver:
         u = np.tile([problem.gravity, 0.0, 0.0, 0.0], (N, 1))
         data = HorizonData(x_ref=x.copy(), u_ref=u.copy(), pad_W=np.zeros((N + 1, 3)),
                            w_perception=problem.w_perception)
-        Px, Ax, q, l, up = self._qp_values(x[0], x, u, data)
+        Px, Ax, q, l, up, _ = self._qp_values(x[0], x, u, data)
         self._P.data = Px
         self._A.data = Ax
         self.solver = osqp.OSQP()
@@ -126,11 +127,14 @@ class RtiSolver:
     # ---- values ------------------------------------------------------------------------------
 
     def _qp_values(self, x_hat, x, u, data: HorizonData):
-        """Px, Ax (CSC data order), q, l, u of the QP linearised at (x, u)."""
+        """Px, Ax (CSC data order), q, l, u of the QP linearised at (x, u), and the wall time
+        of the Jacobians and residuals in it."""
         pb = self.problem
         N = pb.horizon
         scale = pb.stage_scale
+        start = time.perf_counter()
         x_next, Ad, Bd = rk4_jacobians(x[:-1], u, pb.dt, pb.gravity)
+        jacobian_time = time.perf_counter() - start
         x_next = x_next + disturbance_increment(data.accel_W, pb.dt)
         # Cost: diagonal tracking terms plus the Gauss-Newton perception block.
         x_ref = data.x_ref.copy()
@@ -141,7 +145,9 @@ class RtiSolver:
         g = pb.state_weights * e
         w_s = data.w_perception
         if np.any(w_s > 0.0):
+            start = time.perf_counter()
             s, Js = perception_residual(x, data.pad_W, pb.R_BC, pb.p_BC)
+            jacobian_time += time.perf_counter() - start
             H += w_s[:, None, None] * np.einsum("nki,nkj->nij", Js, Js)
             g += w_s[:, None] * np.einsum("nki,nk->ni", Js, s)
         H *= scale[:, None, None]
@@ -156,7 +162,7 @@ class RtiSolver:
         defect = np.concatenate([x_hat - x[0], (x_next - x[1:]).ravel()])
         lo = np.concatenate([defect, (pb.u_min - u).ravel()])
         hi = np.concatenate([defect, (pb.u_max - u).ravel()])
-        return Px, Ax, q, lo, hi
+        return Px, Ax, q, lo, hi, jacobian_time
 
     # ---- iterations --------------------------------------------------------------------------
 
@@ -166,18 +172,19 @@ class RtiSolver:
         pb = self.problem
         N = pb.horizon
         x, u = np.array(x_guess, dtype=float), np.array(u_guess, dtype=float)
-        times, lin_times = [], []
+        times, lin_times, jac_times = [], [], []
         admm = 0
         for k in range(iterations):
             start = time.perf_counter()
-            Px, Ax, q, lo, hi = self._qp_values(x_hat, x, u, data)
+            Px, Ax, q, lo, hi, jac_time = self._qp_values(x_hat, x, u, data)
             lin_times.append(time.perf_counter() - start)
+            jac_times.append(jac_time)
             if not (np.all(np.isfinite(Px)) and np.all(np.isfinite(Ax)) and np.all(np.isfinite(q))
                     and np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))
                     and np.all(lo <= hi)):
                 times.append(time.perf_counter() - start)
                 return RtiResult(np.array(x_guess), np.array(u_guess), False, "non-finite QP data",
-                                 k, admm, times, lin_times)
+                                 k, admm, times, lin_times, jac_times)
             self.solver.update(Px=Px, Ax=Ax, q=q, l=lo, u=hi)
             self.solver.warm_start(x=self._zero, y=self._y)
             res = self.solver.solve(raise_error=False)
@@ -191,9 +198,10 @@ class RtiSolver:
                 # A workspace left with a bad iterate would poison the next warm start.
                 self._y = np.zeros(self.n_con)
                 return RtiResult(np.array(x_guess), np.array(u_guess), False,
-                                 str(res.info.status), k, admm, times, lin_times)
+                                 str(res.info.status), k, admm, times, lin_times, jac_times)
             self._y = np.array(res.y)
             x = x + dz[:self.n_x].reshape(N + 1, NX)
             u = u + dz[self.n_x:].reshape(N, NU)
             times.append(time.perf_counter() - start)
-        return RtiResult(x, pb.clip_input(u), True, "solved", iterations, admm, times, lin_times)
+        return RtiResult(x, pb.clip_input(u), True, "solved", iterations, admm, times, lin_times,
+                         jac_times)

@@ -2,7 +2,7 @@
 default landing plan (1.5 m above the pad, 0.5 m off it) flown by Pampc around
 QuadrotorRateModel, once with the perception term (PAMPC) and once without (MPC). Reports the
 step (`controller_step_ms`, DESIGN.md's bench.json key, PAMPC), the RTI iteration and the
-share of the Jacobians and residuals in it; then, for states taken along the flown path, the
+shares of the Jacobians and of building the QP in it; then, for states taken along the flown path, the
 same NLP solved to convergence by SNOPT through Drake's MathematicalProgram (IPOPT once, unless
 --quick), its solve time and the ratio to the RTI step, and the RTI's cost gap to it."""
 
@@ -70,7 +70,7 @@ def run(results: dict, args):
     pad = PadEstimate(X_WA=X_WA, t_last=0.0, visible=True, valid=True)
     x0 = np.concatenate([start, np.zeros(3), [1.0, 0.0, 0.0, 0.0]])
     repeats = 1 if args.quick else 3
-    pampc_steps, mpc_steps, iterations, linearisations = [], [], [], []
+    pampc_steps, mpc_steps, iterations, linearisations, jacobians = [], [], [], [], []
     for _ in range(repeats):
         pampc, times, states = _fly(scenario, camera, params.tau_max, reference, pad, x0,
                                      perception=True)
@@ -80,19 +80,23 @@ def run(results: dict, args):
         mpc_steps += mpc.step_times
         iterations += pampc.iteration_times
         linearisations += pampc.linearisation_times
+        jacobians += pampc.jacobian_times
     cfg = scenario.controller.pampc
     results["controller_step_ms"] = timing_stats(pampc_steps)
     results["controller_mpc_step_ms"] = timing_stats(mpc_steps)
     results["controller_iteration_ms"] = timing_stats(iterations)
-    results["controller_jacobian_share"] = float(np.sum(linearisations) / np.sum(iterations))
+    results["controller_jacobian_share"] = float(np.sum(jacobians) / np.sum(iterations))
+    results["controller_qp_build_share"] = float(np.sum(linearisations) / np.sum(iterations))
     results["controller_horizon"] = int(cfg.horizon)
     results["controller_iterations_per_step"] = int(cfg.iterations)
     _print("controller_step_ms", results["controller_step_ms"])
     _print("controller_mpc_step_ms", results["controller_mpc_step_ms"])
     _print("controller_iteration_ms", results["controller_iteration_ms"])
     print(f"{'controller_jacobian_share':28s} {results['controller_jacobian_share']:8.2f}   "
-          f"(Jacobians and residuals within an iteration; N = {cfg.horizon}, "
-          f"K = {cfg.iterations})")
+          f"(RK4 and projection Jacobians and residuals, of an RTI iteration; "
+          f"N = {cfg.horizon}, K = {cfg.iterations})")
+    print(f"{'controller_qp_build_share':28s} {results['controller_qp_build_share']:8.2f}   "
+          f"(the same plus the QP's assembly; the rest is OSQP's update and solve)")
 
     # The converged NLP at states along the flown path, against a K-iteration RTI there.
     problem = pampc.problem
