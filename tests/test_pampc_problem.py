@@ -295,3 +295,17 @@ def test_rti_cost_is_within_one_percent_of_the_converged_nlp(problem):
 def test_thrust_bounds_that_cannot_hold_are_refused_with_the_key():
     with pytest.raises(ValueError, match="controller.pampc.tau_min"):
         PampcProblem.from_config(pampc_config(tau_min=20.0), TAU_MAX, CAMERA)
+
+
+def test_a_moving_pad_is_predicted_along_the_horizon(problem):
+    """PadEstimate's constant-velocity model: the pad at node i is where it will be then."""
+    from pydrake.math import RigidTransform
+    from vioquad_drake.interfaces import PadEstimate
+    pad = PadEstimate(X_WA=RigidTransform([4.0, 4.0, 0.1]), v_W=np.array([0.3, -0.1, 0.0]),
+                      t_last=0.9, visible=True, valid=True)
+    data = horizon_data(problem, default_landing_reference(), 1.0, pad, True)
+    times = 1.0 + problem.dt * np.arange(problem.horizon + 1)
+    np.testing.assert_allclose(data.pad_W, [pad.position_at(t) for t in times])
+    assert np.all(data.w_perception[:5] == problem.w_perception)
+    off = horizon_data(problem, default_landing_reference(), 1.0, pad, False)
+    assert np.all(off.w_perception == 0.0)
