@@ -188,3 +188,28 @@ def test_covariance_matches_corner_noise():
     predicted = np.diag(np.mean(covs, axis=0))
     ratio = empirical / predicted
     assert np.all((ratio > 0.7) & (ratio < 1.4)), ratio
+
+
+def test_world_covariance_adds_the_camera_pose_error():
+    """An isotropic camera attitude/position error, propagated through X_WA = X_WC X_CA by
+    Monte Carlo, has the covariance `covariance_in_world` predicts (lever arm of the range)."""
+    from pydrake.common.eigen_geometry import AngleAxis
+    from vioquad_drake.pad_pose import covariance_in_world
+    X_WC = RigidTransform(RollPitchYaw(math.pi + 0.2, 0.1, 0.7), [1.0, 2.0, 2.5])
+    X_CA = RigidTransform(RollPitchYaw(0.1, -0.2, 0.4), [0.3, -0.2, 2.4])
+    X_WA = X_WC @ X_CA
+    rng = np.random.default_rng(5)
+    sp, sa = 0.02, 0.01
+    errors = []
+    for _ in range(4000):
+        w = rng.normal(0.0, sa, 3)
+        R = RotationMatrix(AngleAxis(np.linalg.norm(w), w / np.linalg.norm(w))) @ X_WC.rotation()
+        X = RigidTransform(R, X_WC.translation() + rng.normal(0.0, sp, 3)) @ X_CA
+        dR = (X.rotation() @ X_WA.rotation().inverse()).ToAngleAxis()
+        errors.append(np.concatenate([dR.axis() * dR.angle(),
+                                      X.translation() - X_WA.translation()]))
+    predicted = covariance_in_world(np.zeros((6, 6)), X_WC.rotation().matrix(),
+                                    X_CA.translation(), sp, sa)
+    empirical = np.cov(np.array(errors).T)
+    scale = np.sqrt(np.outer(np.diag(predicted), np.diag(predicted)))
+    assert np.all(np.abs(empirical - predicted) < 0.1 * scale)

@@ -104,12 +104,23 @@ def fit_covariance(obj, img, K, rvec, tvec, pixel_sigma_floor: float) -> np.ndar
     return 0.5 * (cov + cov.T)
 
 
-def covariance_in_world(cov_C: np.ndarray, R_WC: np.ndarray) -> np.ndarray:
-    """X_WA = X_WC X_CA with X_WC exact: both perturbations rotate by R_WC."""
+def covariance_in_world(cov_C: np.ndarray, R_WC: np.ndarray, p_CA=None,
+                        camera_position_std: float = 0.0,
+                        camera_attitude_std: float = 0.0) -> np.ndarray:
+    """Covariance of X_WA = X_WC X_CA: the fit's, rotated by R_WC, plus an isotropic error of the
+    camera pose X_WC (from the state estimate, which carries no covariance of its own): a
+    position error moves the pad alike, an attitude error dtheta turns it and moves it by
+    dtheta x (R_WC p_CA), the lever arm of the range."""
     T = np.zeros((6, 6))
     T[:3, :3] = R_WC
     T[3:, 3:] = R_WC
-    return T @ cov_C @ T.T
+    cov = T @ cov_C @ T.T
+    if p_CA is not None and (camera_position_std > 0.0 or camera_attitude_std > 0.0):
+        S = -skew(R_WC @ np.asarray(p_CA, dtype=float))      # dp = dtheta x r = -[r]x dtheta
+        G = np.vstack([np.eye(3), S])                        # [dtheta_WA; dp_WA] per dtheta_WC
+        cov = cov + camera_attitude_std**2 * G @ G.T
+        cov[3:, 3:] += camera_position_std**2 * np.eye(3)
+    return cov
 
 
 def solve_pad_pose(detections, layout, K, max_reprojection_px: float = 3.0,

@@ -243,7 +243,9 @@ class PadTracker:
         if chosen is None:
             result.status = "normal"
             return
-        cov_W = covariance_in_world(fit.covariance, X_WC.rotation().matrix())
+        cov_W = covariance_in_world(fit.covariance, X_WC.rotation().matrix(),
+                                    fit.X_CA.translation(), c.state_position_std,
+                                    c.state_attitude_std)
         result.X_WA = chosen
         if not state.filter.update(t, chosen, cov_W):
             result.status = "stale"

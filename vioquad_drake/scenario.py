@@ -325,6 +325,11 @@ class PadEstimatorConfig:
     update_period: float = field(0.01, min=0.001, max=0.1,
                                  doc="s: state-history sampling and new-frame polling")
     history_length: float = field(0.5, min=0.05, max=5.0, doc="s of state estimates kept")
+    state_position_std: float = field(0.01, min=0.0, max=10.0,
+                                      doc="m: error assumed in the state estimate's position "
+                                          "(added to the pad covariance in W)")
+    state_attitude_std: float = field(0.005, min=0.0, max=1.0,
+                                      doc="rad: error assumed in its attitude (times the range)")
 
 
 # ---- mission, faults, output ------------------------------------------------------------------
