@@ -1,0 +1,76 @@
+"""Shared set-up of the MAVLink tests: the interface's link and tools/fake_px4.py's peer, both
+on 127.0.0.1 with ports the kernel picks (udpin on port 0), the peer in a thread."""
+
+import contextlib
+import sys
+import time
+from pathlib import Path
+
+from vioquad_drake.mavlink_link import MavlinkLink, local_port, mavlink
+from vioquad_drake.paths import DIAGRAMS_DIR, REPO_ROOT
+from vioquad_drake.scenario import load_scenario
+
+sys.path.insert(0, str(REPO_ROOT / "tools"))
+from fake_px4 import FakePx4  # noqa: E402
+from px4_commander import Px4Params  # noqa: E402
+
+LOOPBACK_ANY_PORT = "udpin:127.0.0.1:0"
+
+
+def hover_scenario(*overrides):
+    return load_scenario(DIAGRAMS_DIR / "hardware_hover.yaml",
+                         [f"vehicle.mavlink.url={LOOPBACK_ANY_PORT}", *overrides])
+
+
+@contextlib.contextmanager
+def link_and_peer(scenario=None, peer_kwargs=None, lockstep=False, wait=True):
+    """(link, peer), both running; both stopped on exit whatever happened."""
+    scenario = scenario or hover_scenario()
+    link = MavlinkLink(scenario.vehicle.mavlink, lockstep=lockstep).start()
+    peer = None
+    try:
+        port = local_port(link.conn)
+        peer = FakePx4(scenario, url=f"udpout:127.0.0.1:{port}", lockstep=lockstep,
+                       **(peer_kwargs or {})).start()
+        if wait:
+            assert link.wait_link(5.0), "no heartbeat from the peer"
+        yield link, peer
+    finally:
+        if peer is not None:
+            peer.stop()
+        link.close()
+
+
+def stream_setpoints(link, seconds, thrust=0.0, rates=(0.0, 0.0, 0.0), rate_hz=50.0):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        link.send_setpoint(link.now(), thrust, rates)
+        time.sleep(1.0 / rate_hz)
+
+
+def wait_for(predicate, timeout, period=0.01):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(period)
+    return predicate()
+
+
+def wait_command(handle, timeout=3.0):
+    assert wait_for(lambda: handle.done, timeout), f"{handle.name} never resolved: {handle}"
+    return handle
+
+
+def set_mode(link, main, sub=0, name="mode"):
+    return link.command(mavlink.MAV_CMD_DO_SET_MODE,
+                        (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub), name=name)
+
+
+def arm(link, value=1.0, force=False):
+    return link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
+                        (value, 21196.0 if force else 0.0), name="arm" if value else "disarm")
+
+
+__all__ = ["FakePx4", "Px4Params", "hover_scenario", "link_and_peer", "stream_setpoints",
+           "wait_for", "wait_command", "set_mode", "arm", "Path"]

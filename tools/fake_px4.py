@@ -1,0 +1,377 @@
+#!/usr/bin/env python3
+"""A PX4-semantics MAVLink peer on 127.0.0.1 that flies the Drake SimVehicle behind UDP: what
+`vioquad fly` and the tests fly against where no PX4 SITL can run.
+
+    python tools/fake_px4.py SCENARIO [--url udpout:127.0.0.1:14540] [--lockstep] [--duration S]
+
+Like PX4 SITL it sends from its own port to the offboard API port (udpout to the interface's
+udpin). It heartbeats with PX4's custom_mode, answers COMMAND_LONGs with COMMAND_ACKs, applies
+SET_ATTITUDE_TARGET body rates + thrust (through the inverse thrust map) only when armed in
+OFFBOARD, and streams HIGHRES_IMU, ATTITUDE_QUATERNION, LOCAL_POSITION_NED, ODOMETRY,
+EXTENDED_SYS_STATE, SYS_STATUS, ACTUATOR_OUTPUT_STATUS, ATTITUDE_TARGET, TIMESYNC and, as PX4
+SITL does, the ground truth as HIL_STATE_QUATERNION (lat/lon about a home at W's origin). The
+rules are tools/px4_commander.py's. Rates follow MAV_CMD_SET_MESSAGE_INTERVAL.
+
+Lockstep (--lockstep): the peer's simulated clock drives the diagram, as PX4 SITL's lockstep
+does. Every `--sync` seconds of simulated time it sends SYSTEM_TIME and waits until the
+interface answers with a SYSTEM_TIME at least as late (the interface has run its diagram up to
+there); after `--lockstep-timeout` s of wall time without an answer it runs free in real time
+(so the failsafes still act when the interface is gone) until answers come back.
+"""
+
+import argparse
+import copy
+import math
+import select
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from vioquad_drake import frames_ned  # noqa: E402
+from vioquad_drake.geometric_controller import GeometricGains  # noqa: E402
+from vioquad_drake.interfaces import GRAVITY_W  # noqa: E402
+from vioquad_drake.mavlink_link import mavlink, open_connection  # noqa: E402
+from vioquad_drake.rate_model import quat_to_rotation  # noqa: E402
+from vioquad_drake.thrust_map import ThrustMap  # noqa: E402
+from px4_commander import Commander, Px4Params  # noqa: E402
+
+R = mavlink
+STREAMS = {   # message id -> default rate (Hz), about PX4's onboard profile
+    R.MAVLINK_MSG_ID_HEARTBEAT: 1.0, R.MAVLINK_MSG_ID_SYS_STATUS: 2.0,
+    R.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0, R.MAVLINK_MSG_ID_HIGHRES_IMU: 50.0,
+    R.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 50.0, R.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 30.0,
+    R.MAVLINK_MSG_ID_ODOMETRY: 30.0, R.MAVLINK_MSG_ID_HIL_STATE_QUATERNION: 50.0,
+    R.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 10.0, R.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0,
+    R.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0, R.MAVLINK_MSG_ID_TIMESYNC: 1.0,
+}
+NAN21 = [float("nan")] + [0.0] * 20
+
+
+class FakePx4:
+    """The peer. `run()` in the caller's thread, or `start()` / `stop()` in a thread of its own.
+    Attributes the tests read: `commander` (mode, armed, log), `commands` (t, command,
+    confirmation, result), `truth` (t, 13-state), `odometry_in`, `setpoints_in`."""
+
+    def __init__(self, scenario, url="udpout:127.0.0.1:14540", lockstep=False, tick=0.005,
+                 sync=0.01, lockstep_timeout=3.0, params=None, drop_commands=0, battery_v=16.2,
+                 battery_drain_v_per_s=0.0, system_id=1, verbose=False):
+        from pydrake.systems.analysis import Simulator
+        from vioquad_drake.sim_vehicle import SimVehicle
+        from pydrake.common import RandomGenerator
+        sim_scenario = copy.deepcopy(scenario)
+        sim_scenario.vehicle.kind = "sim"
+        self.vehicle = SimVehicle(sim_scenario, add_sensors=_noisy_imu)
+        self.simulator = Simulator(self.vehicle)
+        self.context = self.simulator.get_mutable_context()
+        self.vehicle.SetRandomContext(self.context, RandomGenerator(scenario.seed + 7))
+        self.has_imu = self.vehicle.HasOutputPort("imu")
+        self.plant_context = self.vehicle.plant.GetMyContextFromRoot(self.context)
+        self.control_port = self.vehicle.GetInputPort("control")
+        self.command_port = self.vehicle.GetInputPort("vehicle_command")
+        self.control_port.FixValue(self.context, np.zeros(4))
+        self.command_port.FixValue(self.context, np.zeros(3))
+        self.simulator.Initialize()
+        self.params = self.vehicle.params
+        vc = scenario.vehicle
+        self.spawn = np.array([vc.initial_position[0], vc.initial_position[1],
+                               vc.initial_position[2] if len(vc.initial_position) == 3
+                               else self.params.rest_height])
+        gains = GeometricGains.from_config(scenario.controller.geometric, self.params.tau_max)
+        self.commander = Commander(params or Px4Params(), ThrustMap(vc.mavlink.thrust_map), gains,
+                                   self.params.rest_height)
+        self.lockstep, self.tick, self.lockstep_timeout = lockstep, tick, lockstep_timeout
+        self.sync_every = max(1, int(round(sync / tick)))
+        self.system_id = system_id
+        self.conn = open_connection(url, system_id, 1)
+        self.drop_commands = drop_commands
+        self.battery = (battery_v, battery_drain_v_per_s)
+        self.verbose = verbose
+        self.rates = dict(STREAMS)
+        self.next_send = {k: 0.0 for k in STREAMS}
+        self.t = 0.0
+        self.ticks = 0
+        self.commands, self.truth, self.odometry_in = [], [], []
+        self.setpoints_in = 0
+        self.onboard_time = None          # the interface's SYSTEM_TIME (lockstep)
+        self.onboard_time_wall = -math.inf
+        self.free_running = False
+        self._running = False
+        self._thread = None
+        self._anchor = None               # wall time at peer time 0 (real time)
+        self.last_accel = np.array([0.0, 0.0, 0.0])
+
+    # ---- lifecycle ------------------------------------------------------------------------
+    def start(self):
+        self._running = True
+        self._thread = threading.Thread(target=self.run, name="fake-px4", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self):
+        self._running = False
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+        self.conn.close()
+
+    def clock(self) -> float:
+        """PX4's clock: simulated time in lockstep, else continuous wall time since start."""
+        if self.lockstep and not self.free_running or self._anchor is None:
+            return self.t
+        return time.monotonic() - self._anchor
+
+    def say(self, text):
+        if self.verbose:
+            print(f"[fake_px4 {self.t:8.3f}] {text}", file=sys.stderr, flush=True)
+
+    def run(self, duration=math.inf):
+        self._running = True
+        if self.lockstep:
+            self._await_first_contact()
+        self._anchor = time.monotonic() - self.t
+        logged = 0
+        while self._running and self.t < duration:
+            self._receive(0.0)
+            state = self.true_state()
+            control, command = self.commander.step(self.t, state, 0.0, self.tick)
+            self.control_port.FixValue(self.context, control)
+            self.command_port.FixValue(self.context, command)
+            self.simulator.AdvanceTo(self.t + self.tick)
+            self.t = self.context.get_time()
+            self.ticks += 1
+            self._telemetry()
+            for entry in self.commander.log[logged:]:
+                self.say(entry[1])
+            logged = len(self.commander.log)
+            if self.lockstep and self.ticks % self.sync_every == 0:
+                self._send_msg(self.conn.mav.system_time_send, int(time.time() * 1e6),
+                               int(round(self.t * 1e3)))
+                self._await_sync()
+            else:
+                self._pace()
+
+    def _pace(self):
+        if self.lockstep and not self.free_running:
+            return
+        ahead = self._anchor + self.t - time.monotonic()
+        if ahead > 0:
+            self._receive(ahead)
+        elif ahead < -0.5:                 # far behind (a slow machine): do not sprint
+            self._anchor = time.monotonic() - self.t
+
+    def _await_first_contact(self):
+        next_beat = 0.0
+        while self._running and self.onboard_time is None:
+            if time.monotonic() >= next_beat:
+                self._send_heartbeat()
+                self._send_msg(self.conn.mav.system_time_send, int(time.time() * 1e6), 0)
+                next_beat = time.monotonic() + 0.5
+            self._receive(0.05)
+
+    def _await_sync(self):
+        target_ms = int(round(self.t * 1e3))
+        deadline = time.monotonic() + self.lockstep_timeout
+        while self._running:
+            if self.onboard_time is not None and self.onboard_time >= target_ms:
+                if self.free_running:
+                    self.say("lockstep resumed")
+                self.free_running = False
+                return
+            if self.free_running:
+                self._pace()
+                return
+            if time.monotonic() > deadline:
+                self.say(f"lockstep: no answer for {self.lockstep_timeout:g} s, running free")
+                self.free_running = True
+                self._anchor = time.monotonic() - self.t
+                return
+            self._receive(0.01)
+
+    # ---- receiving -----------------------------------------------------------------------------
+    def _receive(self, timeout: float):
+        try:
+            readable, _, _ = select.select([self.conn.fd], [], [], max(timeout, 0.0))
+        except (OSError, ValueError):
+            return
+        if not readable:
+            return
+        for _ in range(2000):
+            try:
+                msg = self.conn.recv_msg()
+            except Exception:
+                continue                       # garbage: drop it
+            if msg is None:
+                return
+            try:
+                self._handle(msg)
+            except Exception as e:
+                self.say(f"ignored {msg.get_type()}: {e}")
+
+    def _handle(self, msg):
+        kind = msg.get_type()
+        if kind == "BAD_DATA":
+            return
+        t = self.t
+        if kind == "SET_ATTITUDE_TARGET" and msg.target_system == self.system_id:
+            self.setpoints_in += 1
+            self.commander.on_setpoint(t, msg.type_mask, msg.thrust, [
+                msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate])
+        elif kind == "COMMAND_LONG" and msg.target_system in (0, self.system_id):
+            if self.drop_commands > 0:
+                self.drop_commands -= 1
+                self.commands.append((t, msg.command, msg.confirmation, None))
+                return
+            if msg.command == R.MAV_CMD_SET_MESSAGE_INTERVAL:
+                result = self._set_interval(int(msg.param1), msg.param2)
+            else:
+                result = self.commander.handle_command(t, msg)
+            self.commands.append((t, msg.command, msg.confirmation, result))
+            self._send_msg(self.conn.mav.command_ack_send, msg.command, result, 0, 0,
+                           msg.get_srcSystem(), msg.get_srcComponent())
+        elif kind == "TIMESYNC" and msg.tc1 == 0:
+            self._send_msg(self.conn.mav.timesync_send, int(self.clock() * 1e9), msg.ts1)
+        elif kind == "SYSTEM_TIME" and msg.get_srcComponent() != 1:
+            self.onboard_time = msg.time_boot_ms
+            self.onboard_time_wall = time.monotonic()
+        elif kind == "ODOMETRY":
+            self.odometry_in.append((t, msg))
+            del self.odometry_in[:-200]
+
+    def _set_interval(self, msg_id: int, interval_us: float) -> int:
+        if msg_id not in STREAMS:
+            return R.MAV_RESULT_UNSUPPORTED
+        self.rates[msg_id] = (STREAMS[msg_id] if interval_us == 0 else
+                              0.0 if interval_us < 0 else 1e6 / interval_us)
+        return R.MAV_RESULT_ACCEPTED
+
+    # ---- sending ---------------------------------------------------------------------------------
+    def _send_msg(self, fn, *args):
+        try:
+            fn(*args)
+        except OSError:
+            pass
+
+    def true_state(self) -> np.ndarray:
+        return self.vehicle.GetOutputPort("true_state").Eval(self.context)
+
+    def _telemetry(self):
+        t, state = self.t, self.true_state()
+        self.truth.append((t, state.copy()))
+        del self.truth[:-20000]
+        due = [k for k, hz in self.rates.items() if hz > 0 and t >= self.next_send[k] - 1e-9]
+        if not due:
+            return
+        ned = frames_ned.state_to_ned(state)
+        local = frames_ned.state_to_ned(np.concatenate([state[0:3] - self.spawn, state[3:13]]))
+        mav, c = self.conn.mav, self.commander
+        t_us, t_ms = int(t * 1e6), int(t * 1e3)
+        for k in due:
+            self.next_send[k] = max(self.next_send[k] + 1.0 / self.rates[k], t)
+            if k == R.MAVLINK_MSG_ID_HEARTBEAT:
+                self._send_heartbeat()
+            elif k == R.MAVLINK_MSG_ID_HIGHRES_IMU:
+                accel, gyro = self._imu(state)
+                self._send_msg(mav.highres_imu_send, t_us, *accel, *gyro, 0.0, 0.0, 0.0,
+                               1013.25, 0.0, 0.0, 20.0, 0x3F, 0)
+            elif k == R.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
+                self._send_msg(mav.attitude_quaternion_send, t_ms, *ned.quaternion, *ned.rates,
+                               [0.0, 0.0, 0.0, 0.0])
+            elif k == R.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+                self._send_msg(mav.local_position_ned_send, t_ms, *local.position, *local.velocity)
+            elif k == R.MAVLINK_MSG_ID_ODOMETRY:
+                self._send_msg(mav.odometry_send, t_us, R.MAV_FRAME_LOCAL_NED, R.MAV_FRAME_BODY_FRD,
+                               *local.position, list(local.quaternion), *local.velocity_body(),
+                               *local.rates, NAN21, NAN21, 0, R.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100)
+            elif k == R.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
+                self._send_msg(mav.extended_sys_state_send, 0, c.landed_state())
+            elif k == R.MAVLINK_MSG_ID_SYS_STATUS:
+                v0, drain = self.battery
+                volts = v0 - drain * t
+                self._send_msg(mav.sys_status_send, 0, 0, 0, 200, int(volts * 1e3), -1,
+                               int(np.clip((volts - 14.0) / 2.8 * 100, 0, 100)),
+                               0, 0, 0, 0, 0, 0, 0, 0, 0)
+            elif k == R.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:
+                lat, lon, alt = frames_ned.ned_to_geodetic(ned.position)
+                v_cm = np.clip(np.round(ned.velocity * 100), -32768, 32767).astype(int)
+                acc_mg = np.clip(np.round(self.last_accel / 9.80665 * 1000), -32768, 32767)
+                self._send_msg(mav.hil_state_quaternion_send, t_us, list(ned.quaternion),
+                               *ned.rates, int(round(lat * 1e7)), int(round(lon * 1e7)),
+                               int(round(alt * 1e3)), *[int(v) for v in v_cm], 0,
+                               int(np.linalg.norm(ned.velocity) * 100),
+                               *[int(a) for a in acc_mg])
+            elif k == R.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS:
+                thrusts = self.vehicle.GetOutputPort("rotor_thrusts").Eval(self.context)
+                outputs = list(thrusts / self.params.max_rotor_thrust) + [0.0] * 28
+                self._send_msg(mav.actuator_output_status_send, t_us, 4, outputs)
+            elif k == R.MAVLINK_MSG_ID_ATTITUDE_TARGET and c.setpoint is not None:
+                _, thrust, rates = c.setpoint
+                self._send_msg(mav.attitude_target_send, t_ms, 128, [1.0, 0, 0, 0], *rates, thrust)
+            elif k == R.MAVLINK_MSG_ID_SYSTEM_TIME and not self.lockstep:
+                self._send_msg(mav.system_time_send, int(time.time() * 1e6), t_ms)
+            elif k == R.MAVLINK_MSG_ID_TIMESYNC:
+                self._send_msg(mav.timesync_send, 0, int(self.clock() * 1e9))
+
+    def _imu(self, state):
+        """Specific force and rates in FRD: the sensors' noisy IMU where the scenario enables
+        it (sensors.imu), else exact from the plant's accelerations."""
+        vdot = self.vehicle.plant.get_generalized_acceleration_output_port().Eval(
+            self.plant_context)
+        self.last_accel = frames_ned.enu_to_ned(vdot[3:6])
+        if self.has_imu:
+            imu = self.vehicle.GetOutputPort("imu").Eval(self.context)
+            return frames_ned.flu_to_frd(imu[0:3]), frames_ned.flu_to_frd(imu[3:6])
+        R_WB = quat_to_rotation(state[6:10] / np.linalg.norm(state[6:10]))
+        specific_force_B = R_WB.T @ (vdot[3:6] - GRAVITY_W)
+        return frames_ned.flu_to_frd(specific_force_B), frames_ned.flu_to_frd(state[10:13])
+
+    def _send_heartbeat(self):
+        c = self.commander
+        base = R.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if c.armed:
+            base |= R.MAV_MODE_FLAG_SAFETY_ARMED
+        status = R.MAV_STATE_ACTIVE if c.armed else R.MAV_STATE_STANDBY
+        self._send_msg(self.conn.mav.heartbeat_send, R.MAV_TYPE_QUADROTOR, R.MAV_AUTOPILOT_PX4,
+                       base, c.custom_mode, status)
+
+
+def _noisy_imu(builder, vehicle, scenario):
+    """SimVehicle's sensor hook for the peer: the IMU of the sensors component, no cameras (the
+    fly diagram renders those from HIL_STATE_QUATERNION)."""
+    if scenario.sensors.imu.enabled:
+        from vioquad_drake.sensors import add_imu
+        add_imu(builder, vehicle, scenario)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("scenario", help="scenario YAML (vehicle, world and thrust map)")
+    parser.add_argument("--url", default="udpout:127.0.0.1:14540")
+    parser.add_argument("--lockstep", action="store_true")
+    parser.add_argument("--sync", type=float, default=0.01, help="lockstep period, s")
+    parser.add_argument("--lockstep-timeout", type=float, default=3.0)
+    parser.add_argument("--duration", type=float, default=math.inf, help="simulated seconds")
+    parser.add_argument("--set", dest="overrides", action="append", default=[])
+    parser.add_argument("--fail-act-t", type=float, default=5.0, help="COM_FAIL_ACT_T, s")
+    parser.add_argument("--verbose", action="store_true")
+    args = parser.parse_args(argv)
+    from vioquad_drake.scenario import load_scenario
+    scenario = load_scenario(args.scenario, args.overrides)
+    peer = FakePx4(scenario, url=args.url, lockstep=args.lockstep, sync=args.sync,
+                   lockstep_timeout=args.lockstep_timeout,
+                   params=Px4Params(COM_FAIL_ACT_T=args.fail_act_t), verbose=args.verbose)
+    peer.say(f"PX4 peer on {args.url}{' (lockstep)' if args.lockstep else ''}")
+    try:
+        peer.run(args.duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        peer.conn.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,143 @@
+"""Every ENU/FLU <-> NED/FRD conversion of the project, in one place (DESIGN.md, "Frames").
+
+The project's world W is ENU (x east, y north, z up) and its body B is FLU; MAVLink and PX4 use
+a local NED frame N and a body FRD frame F. With
+
+    R_NW = [[0, 1, 0], [1, 0, 0], [0, 0, -1]]   (ENU coordinates -> NED coordinates)
+    R_BF = diag(1, -1, -1)                      (FRD coordinates -> FLU coordinates)
+
+both self-inverse, a world vector is v_N = R_NW v_W, a body vector v_F = R_BF v_B, and an attitude
+R_NF = R_NW R_WB R_BF. Quaternions are Hamilton [w, x, y, z] on both sides (MAVLink's q1..q4 are
+w, x, y, z). A W frame whose heading is not east is, on the PX4 side, a local frame with the same
+arbitrary heading (EKF2 fusing external-vision yaw takes its heading from it), so the same map
+serves LOCAL_NED telemetry and the LOCAL_FRD external-vision ODOMETRY.
+
+Global positions (HIL_STATE_QUATERNION's lat/lon/alt) use PX4's azimuthal equidistant projection
+around a home point (PX4 `MapProjection`), so that the peer and the interface agree exactly.
+"""
+
+import dataclasses
+
+import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RotationMatrix
+
+R_NW = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+R_BF = np.diag([1.0, -1.0, -1.0])
+EARTH_RADIUS_M = 6371000.0      # PX4's CONSTANTS_RADIUS_OF_EARTH
+
+
+def enu_to_ned(v) -> np.ndarray:
+    """World vector(s) ENU -> NED; works on (3,) or (n, 3)."""
+    return np.asarray(v, dtype=float) @ R_NW.T
+
+
+def ned_to_enu(v) -> np.ndarray:
+    return np.asarray(v, dtype=float) @ R_NW.T
+
+
+def flu_to_frd(v) -> np.ndarray:
+    """Body vector(s) (rates, specific force, body velocity) FLU -> FRD."""
+    return np.asarray(v, dtype=float) @ R_BF.T
+
+
+def frd_to_flu(v) -> np.ndarray:
+    return np.asarray(v, dtype=float) @ R_BF.T
+
+
+def _quat_to_matrix(q) -> np.ndarray:
+    q = np.asarray(q, dtype=float)
+    norm = np.linalg.norm(q)
+    if not np.isfinite(norm) or norm < 1e-9:
+        raise ValueError(f"quaternion {q} has no attitude (norm {norm})")
+    return RotationMatrix(Quaternion(q / norm)).matrix()
+
+
+def _matrix_to_quat(R) -> np.ndarray:
+    q = RotationMatrix(R).ToQuaternion()
+    out = np.array([q.w(), q.x(), q.y(), q.z()])
+    return out if out[0] >= 0 else -out     # one sign, w >= 0
+
+
+def quat_enu_flu_to_ned_frd(q_WB) -> np.ndarray:
+    """q_WB (ENU <- FLU) -> q_NF (NED <- FRD), [w, x, y, z]."""
+    return _matrix_to_quat(R_NW @ _quat_to_matrix(q_WB) @ R_BF)
+
+
+def quat_ned_frd_to_enu_flu(q_NF) -> np.ndarray:
+    return _matrix_to_quat(R_NW @ _quat_to_matrix(q_NF) @ R_BF)
+
+
+@dataclasses.dataclass
+class NedState:
+    """A 13-state on the MAVLink side: NED position and velocity, q_NF, body rates in FRD."""
+    position: np.ndarray
+    velocity: np.ndarray
+    quaternion: np.ndarray
+    rates: np.ndarray
+
+    def velocity_body(self) -> np.ndarray:
+        """The velocity in FRD body axes (ODOMETRY with child_frame_id BODY_FRD)."""
+        return _quat_to_matrix(self.quaternion).T @ self.velocity
+
+
+def state_to_ned(state) -> NedState:
+    """The project's 13-state [r_W, v_W, q_WB, omega_B] -> NED/FRD."""
+    state = np.asarray(state, dtype=float)
+    return NedState(position=enu_to_ned(state[0:3]), velocity=enu_to_ned(state[3:6]),
+                    quaternion=quat_enu_flu_to_ned_frd(state[6:10]),
+                    rates=flu_to_frd(state[10:13]))
+
+
+def ned_to_state(position, velocity, q_NF, rates_frd) -> np.ndarray:
+    """NED position and velocity, q_NF and FRD rates -> the project's 13-state."""
+    out = np.empty(13)
+    out[0:3] = ned_to_enu(position)
+    out[3:6] = ned_to_enu(velocity)
+    out[6:10] = quat_ned_frd_to_enu_flu(q_NF)
+    out[10:13] = frd_to_flu(rates_frd)
+    return out
+
+
+def body_velocity_frd_to_ned(q_NF, v_F) -> np.ndarray:
+    """A velocity in FRD body axes -> NED (PX4's ODOMETRY reports velocity in BODY_FRD)."""
+    return _quat_to_matrix(q_NF) @ np.asarray(v_F, dtype=float)
+
+
+# ---- global positions (HIL_STATE_QUATERNION) -------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class GeoHome:
+    """The origin of the local frame; PX4 SITL's default home (Zurich) unless told otherwise."""
+    lat_deg: float = 47.397742
+    lon_deg: float = 8.545594
+    alt_m: float = 488.0
+
+
+def ned_to_geodetic(position_ned, home: GeoHome = GeoHome()):
+    """Local NED (m) -> (lat deg, lon deg, alt m), PX4's MapProjection::reproject."""
+    x, y, z = (float(c) for c in position_ned)
+    lat0, lon0 = np.radians(home.lat_deg), np.radians(home.lon_deg)
+    x_rad, y_rad = x / EARTH_RADIUS_M, y / EARTH_RADIUS_M
+    c = np.hypot(x_rad, y_rad)
+    if c > 0.0:
+        sin_c, cos_c = np.sin(c), np.cos(c)
+        lat = np.arcsin(cos_c * np.sin(lat0) + x_rad * sin_c * np.cos(lat0) / c)
+        lon = lon0 + np.arctan2(y_rad * sin_c,
+                                c * np.cos(lat0) * cos_c - x_rad * np.sin(lat0) * sin_c)
+    else:
+        lat, lon = lat0, lon0
+    return float(np.degrees(lat)), float(np.degrees(lon)), home.alt_m - z
+
+
+def geodetic_to_ned(lat_deg, lon_deg, alt_m, home: GeoHome = GeoHome()) -> np.ndarray:
+    """(lat deg, lon deg, alt m) -> local NED (m), PX4's MapProjection::project."""
+    lat, lon = np.radians(lat_deg), np.radians(lon_deg)
+    lat0, lon0 = np.radians(home.lat_deg), np.radians(home.lon_deg)
+    cos_d_lon = np.cos(lon - lon0)
+    arg = np.clip(np.sin(lat0) * np.sin(lat) + np.cos(lat0) * np.cos(lat) * cos_d_lon, -1.0, 1.0)
+    c = np.arccos(arg)
+    k = c / np.sin(c) if abs(c) > 0.0 else 1.0
+    x = k * (np.cos(lat0) * np.sin(lat) - np.sin(lat0) * np.cos(lat) * cos_d_lon) * EARTH_RADIUS_M
+    y = k * np.cos(lat) * np.sin(lon - lon0) * EARTH_RADIUS_M
+    return np.array([x, y, home.alt_m - alt_m])
