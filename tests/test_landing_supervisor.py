@@ -103,7 +103,7 @@ def test_nominal_flow_to_landed():
     assert f.mem.mode == "search"
     f.pad = pad(t_last=f.t)
     f.step()
-    assert f.mem.mode == "plan_landing" and f.request.kind == "landing"
+    assert f.mem.mode == "search" and f.request.kind == "landing"   # the FOV check + plan
     f.answer(duration=4.0)
     f.step()
     assert f.mem.mode == "landing"
@@ -128,16 +128,17 @@ def test_nominal_flow_to_landed():
     f.x, f.tau = state([4, 4, 0.1]), 0.7 * GRAVITY
     f.step(6)
     assert f.mem.mode == "landed" and not f.mem.armed
-    assert [m for _, m, _ in f.mem.log] == ["takeoff", "search", "plan_landing", "landing",
-                                            "landed"]
+    assert [m for _, m, _ in f.mem.log] == ["takeoff", "search", "landing", "landed"]
 
 
-def test_infeasible_check_recentres_then_lands():
+def test_infeasible_check_keeps_searching_then_recentres():
     f = airborne_search()
-    f.pad = pad(t_last=f.t)
-    f.step()
-    f.answer(success=False, feasible=False, message="infeasible start")
-    f.step()
+    for _ in range(int(1.0 / DT) + 5):      # the pad stays in view, every check infeasible
+        f.pad = pad(t_last=f.t)
+        f.step()
+        if f.mem.request.kind == "landing" and f.mem.awaiting:
+            assert f.mem.mode == "search"     # the search goes on meanwhile
+            f.answer(success=False, feasible=False, message="infeasible start")
     assert f.mem.mode == "recenter" and f.request.kind == "goto"
     assert f.request.target[:2] == pytest.approx((4.0, 4.0))
     f.answer(duration=2.0)
@@ -146,6 +147,20 @@ def test_infeasible_check_recentres_then_lands():
     f.pad = pad(t_last=f.t)
     f.step()
     assert f.mem.mode == "plan_landing"
+
+
+def test_feasible_on_a_later_check_lands_from_the_search():
+    f = airborne_search()
+    f.pad = pad(t_last=f.t)
+    f.step()
+    f.answer(success=False, feasible=False, message="infeasible start")
+    f.run_until(f.t + 0.12)
+    f.pad = pad(t_last=f.t)
+    f.step()
+    assert f.mem.awaiting and f.request.kind == "landing"     # checked again
+    f.answer(duration=4.0)
+    f.step()
+    assert f.mem.mode == "landing"
 
 
 def test_pad_lost_climbs_then_aborts_after_the_retries():

@@ -87,13 +87,22 @@ def test_touchdown_needs_the_hold_time():
     params = TouchdownParams(rest_height=0.1)
     timer, touched = 0.0, False
     for _ in range(4):
-        timer, touched = touchdown_step(timer, 0.02, 0.0, 0.5 * GRAVITY, 1.0, params)
+        timer, touched = touchdown_step(timer, 0.02, 0.0, 0.5 * GRAVITY, 0.12, params)
     assert not touched
-    timer, touched = touchdown_step(timer, 0.02, 0.0, 0.5 * GRAVITY, 1.0, params)
+    timer, touched = touchdown_step(timer, 0.02, 0.0, 0.5 * GRAVITY, 0.12, params)
     assert touched
     # A bounce resets the timer.
-    timer, touched = touchdown_step(timer, 0.02, 0.2, 0.5 * GRAVITY, 1.0, params)
+    timer, touched = touchdown_step(timer, 0.02, 0.2, 0.5 * GRAVITY, 0.12, params)
     assert timer == 0.0 and not touched
+
+
+def test_hovering_with_low_thrust_is_not_a_touchdown():
+    """At altitude, still and with thrust briefly below hover, the motors stay on."""
+    params = TouchdownParams(rest_height=0.1)
+    timer = 0.0
+    for _ in range(50):
+        timer, touched = touchdown_step(timer, 0.02, 0.0, 0.8 * GRAVITY, 1.45, params)
+        assert not touched
 
 
 def test_touchdown_height_backup():

@@ -12,7 +12,7 @@ from typing import Callable, Optional
 from pydrake.systems.framework import DiagramBuilder
 
 from vioquad_drake.camera_model import CameraModel
-from vioquad_drake.flight_log import FlightLog, ReferenceSampler
+from vioquad_drake.flight_log import FlightLog, PadEstimateSampler, ReferenceSampler
 from vioquad_drake.scenario_loader import ScenarioError
 
 
@@ -169,6 +169,10 @@ def build_diagram(scenario, meshcat=None, extras=()) -> BuiltDiagram:
                      true_pad_state=w.vehicle.GetOutputPort("true_pad_state"),
                      gear_contact=w.vehicle.GetOutputPort("gear_contact"),
                      rotor_thrusts=w.vehicle.GetOutputPort("rotor_thrusts"))
+    if w.pad_estimate is not None:
+        pad_sampler = builder.AddNamedSystem("pad_estimate_sampler", PadEstimateSampler())
+        builder.Connect(w.pad_estimate, pad_sampler.get_input_port())
+        ports["pad_estimate"] = pad_sampler.get_output_port()
     vis = scenario.visualization
     log = FlightLog.add_to(builder, ports, 1.0 / vis.log_hz,
                            1.0 / scenario.sensors.down_camera.fps, w.true_state)
@@ -182,8 +186,19 @@ def build_diagram(scenario, meshcat=None, extras=()) -> BuiltDiagram:
         visualizer = MeshcatVisualizer.AddToBuilder(
             builder, w.vehicle.GetOutputPort("query_object"), meshcat, params)
         with_estimate = scenario.estimator.kind != "ground_truth"
+        controller = w.systems.get("controller")
+        horizon = (controller.GetOutputPort("horizon")
+                   if controller is not None and controller.HasOutputPort("horizon") else None)
         overlay = builder.AddNamedSystem("overlay", MeshcatOverlay(
-            meshcat, 1.0 / vis.trail_hz, with_estimate=with_estimate))
+            meshcat, 1.0 / vis.trail_hz, with_estimate=with_estimate, with_mode=True,
+            with_pad_estimate=w.pad_estimate is not None,
+            horizon_size=horizon.size() // 3 if horizon is not None else 0,
+            pad_size=scenario.pad.size))
+        builder.Connect(w.mode, overlay.GetInputPort("mode"))
+        if w.pad_estimate is not None:
+            builder.Connect(w.pad_estimate, overlay.GetInputPort("pad_estimate"))
+        if horizon is not None:
+            builder.Connect(horizon, overlay.GetInputPort("horizon"))
         builder.Connect(w.true_state if w.true_state is not None else w.state_estimate,
                         overlay.GetInputPort("true_state"))
         builder.Connect(w.reference, overlay.GetInputPort("reference"))

@@ -31,6 +31,27 @@ class ReferenceSampler(LeafSystem):
         output.SetFromVector(np.concatenate([[kind_code(reference.kind)], x, u]))
 
 
+PAD_ESTIMATE_COLUMNS = ["x", "y", "z", "yaw", "vx", "vy", "vz", "visible", "valid", "t_last"]
+
+
+class PadEstimateSampler(LeafSystem):
+    """The abstract `pad_estimate` as a vector for logging (NaN until valid)."""
+
+    def __init__(self):
+        super().__init__()
+        from vioquad_drake.interfaces import PadEstimate
+        self.DeclareAbstractInputPort("pad_estimate", AbstractValue.Make(PadEstimate()))
+        self.DeclareVectorOutputPort("pad_estimate_sample", len(PAD_ESTIMATE_COLUMNS), self._calc)
+
+    def _calc(self, context, output):
+        pad = self.get_input_port(0).Eval(context)
+        if not pad.valid:
+            output.SetFromVector(np.concatenate([np.full(7, np.nan), [0.0, 0.0, np.nan]]))
+            return
+        output.SetFromVector(np.concatenate([pad.X_WA.translation(), [pad.yaw()], pad.v_W,
+                                             [float(pad.visible), 1.0, pad.t_last]]))
+
+
 @dataclasses.dataclass
 class FlightLog:
     sinks: dict            # name -> VectorLogSink
@@ -52,6 +73,7 @@ class FlightLog:
             "reference": ["kind"] + STATE_NAMES[:10] + ["tau", "wx", "wy", "wz"],
             "mode": ["mode"], "gear_contact": ["contact"],
             "rotor_thrusts": ["f1", "f2", "f3", "f4"],
+            "pad_estimate": PAD_ESTIMATE_COLUMNS,
         }
         return cls(sinks=sinks, channel_names={k: names.get(k, []) for k in sinks})
 

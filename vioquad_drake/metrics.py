@@ -48,18 +48,40 @@ def touchdown(arrays, takeoff_time):
     return first_time(t, (t > t_air) & (contact[:, 0] > 0.5))
 
 
-def image_metrics(arrays, camera_model, t_start, t_end):
-    """Pad centre in the down image over the camera frames of [t_start, t_end]."""
+def pad_image_track(arrays, camera_model, t_start, t_end):
+    """The true pad centre in the down image over the camera frames of [t_start, t_end]:
+    (times (n,), pixels (n, 2), depth (n,)), or None."""
     if t_start is None or "true_state_at_frames" not in arrays:
-        return None, None, None
+        return None
     t, X = arrays["true_state_at_frames"]
     sel = (t >= t_start) & (t <= t_end)
     if not np.any(sel):
-        return None, None, None
+        return None
     pad_t, pad = arrays["true_pad_state"]
     pad_p = _interp_rows(t[sel], pad_t, pad[:, 0:3])
     R = quat_to_rotation(X[sel, 6:10] / np.linalg.norm(X[sel, 6:10], axis=1, keepdims=True))
     uv, depth = camera_model.project_many(pad_p, X[sel, 0:3], R)
+    return t[sel], uv, depth
+
+
+def landing_window(arrays, sim_time: float):
+    """(first landing plan, cut-off or end): the landing phase of DESIGN.md."""
+    t_ref, ref = arrays["reference"]
+    start, _ = (first_time(t_ref, ref[:, 0].astype(int) == kind_code(KIND_LANDING))
+                if len(t_ref) else (None, None))
+    t_mode, modes = arrays["mode"]
+    cutoff, _ = (first_time(t_mode, np.isin(modes[:, 0].astype(int),
+                                            [mode_code("landed"), mode_code("aborted")]))
+                 if len(t_mode) else (None, None))
+    return start, (cutoff if cutoff is not None else sim_time)
+
+
+def image_metrics(arrays, camera_model, t_start, t_end):
+    """(in-view fraction, mean and max pixel distance to the principal point)."""
+    track = pad_image_track(arrays, camera_model, t_start, t_end)
+    if track is None:
+        return None, None, None
+    _, uv, depth = track
     in_view = camera_model.in_image(uv, depth)
     front = depth > 0
     dist = camera_model.pixel_distance_to_principal_point(uv[front])
@@ -84,7 +106,7 @@ def compute_summary(arrays, scenario, camera_model, wall_time_s: float, extra: d
                    modes=mode_changes(t_mode, modes) if len(t_mode) else [])
     mode_idx = modes[:, 0].astype(int) if len(t_mode) else np.zeros(0, dtype=int)
     takeoff_time, _ = first_time(t_mode, mode_idx == mode_code("takeoff"))
-    cutoff_time, _ = first_time(t_mode, mode_idx == mode_code("landed"))
+    landed_mode, _ = first_time(t_mode, mode_idx == mode_code("landed"))
     t_touch, i_touch = touchdown(arrays, takeoff_time)
     if t_touch is not None:
         pad_t, pad = arrays["true_pad_state"]
@@ -100,12 +122,9 @@ def compute_summary(arrays, scenario, camera_model, wall_time_s: float, extra: d
         summary["touchdown_speed_mps"] = float(np.linalg.norm(v_body - v_pad))
         summary["time_to_land_s"] = float(t_touch - takeoff_time)
     t_contact, contact = arrays["gear_contact"]
-    summary["landed"] = bool(cutoff_time is not None and t_touch is not None
+    summary["landed"] = bool(landed_mode is not None and t_touch is not None
                              and len(contact) and contact[-1, 0] > 0.5)
-    t_ref, ref = arrays["reference"]
-    landing_start, _ = first_time(t_ref, ref[:, 0].astype(int) == kind_code(KIND_LANDING)) \
-        if len(t_ref) else (None, None)
-    landing_end = cutoff_time if cutoff_time is not None else sim_time
+    landing_start, landing_end = landing_window(arrays, sim_time)
     if lands_on_pad(scenario):
         (summary["pad_in_view_fraction"], summary["pad_pixel_dist_mean_px"],
          summary["pad_pixel_dist_max_px"]) = image_metrics(arrays, camera_model, landing_start,
@@ -120,7 +139,15 @@ def compute_summary(arrays, scenario, camera_model, wall_time_s: float, extra: d
     if len(step_ms):
         summary["controller_solve_ms_median"] = float(np.median(step_ms))
         summary["controller_solve_ms_p99"] = float(np.percentile(step_ms, 99))
-    for key in ("planner_solves", "planner_solve_ms_median", "pad_estimate_error_m"):
+    t_plan = extra.get("last_landing_plan_t")
+    if t_plan is not None and "pad_estimate" in arrays and len(arrays["pad_estimate"][0]):
+        t_p, P = arrays["pad_estimate"]
+        estimate = _interp_rows(t_plan, t_p, P[:, 0:3])[0]
+        pad_t, pad = arrays["true_pad_state"]
+        truth = _interp_rows(t_plan, pad_t, pad[:, 0:3])[0]
+        if np.all(np.isfinite(estimate)):
+            summary["pad_estimate_error_m"] = float(np.linalg.norm(estimate - truth))
+    for key in ("planner_solves", "planner_solve_ms_median"):
         if extra.get(key) is not None:
             summary[key] = extra[key]
     return summary

@@ -78,7 +78,9 @@ class FovMinSnapPlanner(LeafSystem):
 
     def summary_fields(self) -> dict:
         """Collected by run_outputs into summary.json."""
-        return {"planner_solves": len(self.solve_ms),
+        landed_plans = [p.t0 for p in self.landing_plans if p.success]
+        return {"last_landing_plan_t": landed_plans[-1] if landed_plans else None,
+                "planner_solves": len(self.solve_ms),
                 "planner_solve_ms_median": (float(np.median(self.solve_ms))
                                             if self.solve_ms else None)}
 
@@ -161,7 +163,8 @@ class FovMinSnapPlanner(LeafSystem):
                             duration=request.duration, yaw_rate0=yaw_rate0,
                             gravity=self._gravity)
         self.solve_ms.append((time.perf_counter() - start) * 1e3)
-        self.landing_plans.append(plan)
+        if request.target is None:   # plans onto the pad (not aborts in place)
+            self.landing_plans.append(plan)
         return plan.reference, PlanStatus(
             success=plan.success, feasible=plan.feasible, message=plan.message,
             solve_ms=plan.build_ms + plan.solve_ms, max_fov_violation_px=plan.max_fov_violation_px,

@@ -31,6 +31,8 @@ SOURCE_PRIMARY, SOURCE_PAD_RELATIVE, SOURCE_INERTIAL, SOURCE_NOT_READY = 0, 1, 2
 FRESH_DETECTION_S = 0.2        # a pad detection newer than this counts as "in view"
 ARRIVAL_SLACK_S = 0.5          # after a goto's planned end, before acting on it
 PAD_LOST_MIN_HEIGHT = 0.2      # below this camera height the pad may fill the image: no retry
+RECHECK_S = 0.1                # while searching, re-check feasibility this often
+RECENTER_AFTER_S = 1.0         # infeasible this long (or out of view again): recentre
 
 
 @dataclasses.dataclass
@@ -78,6 +80,8 @@ class SupervisorMemory:
     plan_ok: bool = False            # a reference from a successful plan is being flown
     awaiting: bool = False           # the newest request has not been answered yet
     landing_started: float | None = None
+    infeasible_since: float | None = None   # first failed FOV check of this sighting
+    last_check: float = -np.inf
     last_pad_time: float = -np.inf   # newest fresh detection seen
     log: tuple = ()                  # (t, mode, why) of every change
 
@@ -150,6 +154,7 @@ def _plan_landing(mem, inp, why):
 
 
 def _recenter(mem, inp, cfg, why):
+    mem.infeasible_since = None
     pad = inp.pad.position_at(inp.t)
     altitude = max(float(inp.x[2]), pad[2] + cfg.search_altitude)
     _goto(mem, inp, GOTO, [pad[0], pad[1], altitude])
@@ -222,10 +227,23 @@ def supervisor_step(mem: SupervisorMemory, inp: SupervisorInputs, cfg: Superviso
             _request(mem, t, KIND_SEARCH, reverse=False)
             _set_mode(mem, t, "search", "at altitude")
     elif mode == "search":
-        if pad_in_view(inp):
+        checking = mem.request.kind == KIND_LANDING
+        if checking and arrived is True:
             mem.retries = 0
-            _plan_landing(mem, inp, "pad detected")
-        elif mem.plan_ok and t >= mem.plan_t + mem.plan_duration:
+            mem.landing_started = t
+            _set_mode(mem, t, "landing", "pad detected, landing plan feasible")
+        elif checking and arrived is False and mem.infeasible_since is None:
+            mem.infeasible_since = t      # keep searching: the pad may come into the FOV box
+        elif pad_in_view(inp) and not mem.awaiting:
+            if mem.infeasible_since is not None and t - mem.infeasible_since > RECENTER_AFTER_S:
+                _recenter(mem, inp, cfg, "FOV check infeasible while searching")
+            elif t - mem.last_check >= RECHECK_S:
+                mem.last_check = t
+                _request(mem, t, KIND_LANDING, keep_flying=True)
+        elif (mem.infeasible_since is not None and not mem.awaiting
+              and t - mem.last_pad_time > RECENTER_AFTER_S):
+            _recenter(mem, inp, cfg, "pad seen but infeasible, now out of view")
+        elif mem.plan_ok and not mem.awaiting and t >= mem.plan_t + mem.plan_duration:
             mem.search_passes += 1
             if mem.search_passes > cfg.search_repeats:
                 _abort(mem, inp, cfg, "search finished without a pad")

@@ -2,7 +2,7 @@
 
 Gear contact shows as the vertical speed near zero while the commanded thrust is below
 hover (the controller is still pulling the vehicle down to a reference below the ground),
-held for `hold_time`; the estimated height above the pad below h_r + 5 mm is the backup.
+within `contact_window` of the rest height, held for `hold_time`; the estimated height above the pad below h_r + 5 mm is the backup.
 On hardware `vehicle_status.landed` (PX4's land detector) counts as well.
 """
 
@@ -18,12 +18,17 @@ class TouchdownParams:
     vz_tolerance: float = 0.05    # m/s
     thrust_fraction: float = 0.95  # "below hover": tau < this * g
     height_margin: float = 0.005  # m, the backup
+    contact_window: float = 0.1   # m: gear contact is only believed this close to rest height
 
 
 def touchdown_step(timer: float, dt: float, v_z: float, tau_command: float,
                    height_above_pad: float, params: TouchdownParams, landed_flag=False):
     """Advance the touchdown timer by dt; returns (timer, touched_down)."""
-    contact_like = abs(v_z) < params.vz_tolerance and tau_command < params.thrust_fraction * GRAVITY
+    # Hovering still with the thrust briefly below hover looks like contact too: only near
+    # the ground (by the estimate) is it taken as one.
+    near = height_above_pad < params.rest_height + params.contact_window
+    contact_like = (near and abs(v_z) < params.vz_tolerance
+                    and tau_command < params.thrust_fraction * GRAVITY)
     low = height_above_pad < params.rest_height + params.height_margin
     if contact_like or low or landed_flag:
         timer += dt
