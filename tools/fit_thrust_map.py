@@ -43,7 +43,7 @@ def read_ulog(path):
         from pyulog import ULog
     except ImportError:
         raise SystemExit("reading a ULog needs pyulog: pip install pyulog "
-                         "(or pip install -e '.[ulog]')")
+                         "(or pip install -e '.[hardware]')")
     topics = ["vehicle_thrust_setpoint", "vehicle_acceleration", "vehicle_local_position",
               "vehicle_attitude"]
     log = ULog(str(path), topics)

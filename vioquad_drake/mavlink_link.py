@@ -49,6 +49,12 @@ def open_connection(url: str, source_system: int, source_component: int):
                   autoreconnect=False)
     if "," in url and not url.startswith(("udp", "tcp")):
         device, baud = url.rsplit(",", 1)
+        try:
+            import serial  # noqa: F401
+        except ImportError:
+            from vioquad_drake.scenario_loader import ScenarioError
+            raise ScenarioError(f"key 'vehicle.mavlink.url': the serial link {url} needs "
+                                "pyserial (pip install -e '.[hardware]')")
         conn = mavutil.mavlink_connection(device, baud=int(baud), **kwargs)
     else:
         conn = mavutil.mavlink_connection(url, **kwargs)
