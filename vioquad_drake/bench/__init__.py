@@ -6,6 +6,7 @@ PARTS = [
     "vioquad_drake.bench.planner",
     "vioquad_drake.bench.controller",
     "vioquad_drake.bench.realtime",
+    "vioquad_drake.bench.cameras",
     "vioquad_drake.bench.apriltag",
 ]
 

@@ -31,6 +31,9 @@ def add_arguments(parser: argparse.ArgumentParser):
                         help="target real-time rate (default: 1 with --meshcat, else as fast "
                         "as possible)")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    parser.add_argument("--record-euroc", metavar="DIR",
+                        help="also write the stereo images, IMU and ground truth as a EuRoC "
+                             "ASL dataset in DIR/mav0 (vioquad_drake/euroc_export.py)")
 
 
 def load(args):
@@ -71,7 +74,8 @@ class Progress:
 
 
 def simulate(scenario, out: Path, meshcat=None, html: Path | None = None,
-             realtime_rate: float = 0.0, progress: bool = True) -> dict:
+             realtime_rate: float = 0.0, progress: bool = True,
+             record_euroc: Path | None = None) -> dict:
     """Build, simulate and write the outputs of one run; returns the summary."""
     from pydrake.common import RandomGenerator
     from pydrake.systems.analysis import Simulator
@@ -80,7 +84,12 @@ def simulate(scenario, out: Path, meshcat=None, html: Path | None = None,
     from vioquad_drake.interfaces import MODES
     from vioquad_drake.run_outputs import write_outputs
 
-    built = build_diagram(scenario, meshcat=meshcat)
+    extras = []
+    if record_euroc is not None:
+        from vioquad_drake.euroc_export import add_euroc_recorder
+        extras.append(lambda w: w.systems.__setitem__("euroc", add_euroc_recorder(
+            w.builder, w.vehicle, scenario, record_euroc)))
+    built = build_diagram(scenario, meshcat=meshcat, extras=extras)
     simulator = Simulator(built.diagram)
     simulator.set_target_realtime_rate(realtime_rate)
     context = simulator.get_mutable_context()
@@ -108,6 +117,8 @@ def simulate(scenario, out: Path, meshcat=None, html: Path | None = None,
             if ended_at is not None and t >= ended_at + SETTLE_AFTER_END_S:
                 break
     wall = time.perf_counter() - wall_start
+    if "euroc" in built.wiring.systems:
+        built.wiring.systems["euroc"].finish()
     bar.update(t, force=True)
     bar.done()
     if built.overlay is not None:
@@ -131,7 +142,8 @@ def run(args) -> int:
     rate = args.realtime_rate if args.realtime_rate is not None else (1.0 if args.meshcat else 0.0)
     summary = simulate(scenario, out, meshcat=meshcat,
                        html=Path(args.html) if args.html else None,
-                       realtime_rate=rate, progress=not args.quiet)
+                       realtime_rate=rate, progress=not args.quiet,
+                       record_euroc=Path(args.record_euroc) if args.record_euroc else None)
     print(json.dumps({k: summary[k] for k in ("scenario", "sim_time_s", "realtime_factor",
                                               "landed", "landing_error_m",
                                               "touchdown_speed_mps")}, indent=None))
