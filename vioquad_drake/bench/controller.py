@@ -121,7 +121,7 @@ def run(results: dict, args):
     print(f"{'controller_nlp_to_step_ratio':28s} {results['controller_nlp_to_step_ratio']:8.0f}x  "
           f"(converged NLP / one RTI step)")
     if gaps:
-        print(f"{'controller_rti_cost_gap_max':28s} {100 * np.max(gaps):8.4f} %  "
+        print(f"{'controller_rti_cost_gap_max':28s} {100 * np.max(gaps):8.1e} %  "
               f"(cold-started K = {cfg.iterations} RTI vs converged NLP, {len(gaps)} states)")
     if not args.quick:
         data = horizon_data(problem, reference, times[picks[1]], pad, True)
