@@ -14,6 +14,7 @@ COMMANDS = {
     "sim": ("vioquad_drake.commands.sim", "build and simulate a scenario's diagram"),
     "bench": ("vioquad_drake.commands.bench", "measure planner, controller, VIO, AprilTag and real-time factors"),
     "plan": ("vioquad_drake.commands.plan", "one FOV-constrained landing plan to plan.csv"),
+    "vio": ("vioquad_drake.commands.vio", "run the VIO offline over a EuRoC folder; TUM trajectory, ATE/RPE"),
     "fly": ("vioquad_drake.commands.fly", "fly a scenario's diagram against a flight controller over MAVLink"),
 }
 

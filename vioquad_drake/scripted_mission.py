@@ -77,7 +77,9 @@ class ScriptedMission(LeafSystem):
         x = self._state_in.Eval(context)
         new_reference = None
         m = self._mission
-        if mode == _IDLE:
+        if mode == _IDLE and t < m.takeoff_delay - 1e-9:
+            pass                                     # resting, disarmed
+        elif mode == _IDLE:
             start = x[0:3].copy()
             yaw = quat_to_yaw(x[6:10])
             goal = start + [0.0, 0.0, m.takeoff_height - start[2]]

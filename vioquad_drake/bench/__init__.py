@@ -7,6 +7,7 @@ PARTS = [
     "vioquad_drake.bench.controller",
     "vioquad_drake.bench.realtime",
     "vioquad_drake.bench.cameras",
+    "vioquad_drake.bench.vio",
     "vioquad_drake.bench.apriltag",
 ]
 

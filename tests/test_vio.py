@@ -1,0 +1,185 @@
+"""GtsamVio as a system: the LeafSystem, the offline runner `vioquad vio`, and the EuRoC
+reader. The accuracy tests run on the session's one rendered flight (conftest `vio_flight`:
+30 s of diagrams/vio_flight.yaml flown on the VIO itself, recorded as EuRoC) against the
+simulator's ground truth; the reader is also tested on a synthetic dataset with radtan
+distortion, the IMU on its own axes and IMU data before and after the images."""
+
+import json
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from vio_synthetic import TexturedRoom, lawnmower_flight, write_euroc
+from vioquad_drake.cli import main
+from vioquad_drake.euroc import EurocDataset, EurocError
+from vioquad_drake.interfaces import GRAVITY, VioStatus
+from vioquad_drake.rate_model import quat_to_rotation
+from vioquad_drake.scenario import scenario_from_text
+from vioquad_drake.vio import GtsamVio
+from vioquad_drake.vio_metrics import interpolate_poses, read_tum
+
+slow = pytest.mark.slow
+
+
+def run_cli(tmp_path, capsys, euroc, name, *extra):
+    out = tmp_path / f"{name}.txt"
+    report = tmp_path / f"{name}.json"
+    code = main(["vio", str(euroc), "--out", str(out), "--json", str(report), "--quiet", *extra])
+    printed = capsys.readouterr().out
+    assert code == 0, printed
+    return read_tum(out), json.loads(report.read_text()), printed
+
+
+def start_arg(flight) -> str:
+    position, yaw = flight.start_pose
+    return ",".join(f"{v:.12g}" for v in (*position, yaw))
+
+
+@pytest.fixture(scope="module")
+def offline(vio_flight, tmp_path_factory):
+    """`vioquad vio` over the recorded flight, started where the online VIO started."""
+    tmp = tmp_path_factory.mktemp("vio_offline")
+    out, report = tmp / "traj.txt", tmp / "report.json"
+    assert main(["vio", str(vio_flight.euroc), "--out", str(out), "--json", str(report),
+                 "--quiet", "--start", start_arg(vio_flight)]) == 0
+    return read_tum(out), json.loads(report.read_text())
+
+
+# ---- the LeafSystem without rendering ------------------------------------------------------
+
+def test_leaf_system_ports_and_output_before_initialisation():
+    scenario = scenario_from_text("vehicle: {initial_position: [1.0, -2.0], initial_yaw: 0.5}")
+    vio = GtsamVio.from_scenario(scenario, rest_height=0.1)
+    for name in ("imu", "imu_time", "stereo_left_image", "stereo_right_image",
+                 "stereo_left_image_time", "stereo_right_image_time"):
+        vio.GetInputPort(name)
+    simulator = Simulator(vio)
+    context = simulator.get_mutable_context()
+    vio.GetInputPort("imu").FixValue(context, [0.0, 0.0, GRAVITY, 0.0, 0.0, 0.0])
+    vio.GetInputPort("stereo_left_image_time").FixValue(context, [-1.0])
+    vio.GetInputPort("stereo_right_image_time").FixValue(context, [-1.0])
+    simulator.Initialize()
+    simulator.AdvanceTo(0.3)
+    x = vio.GetOutputPort("state_estimate").Eval(context)
+    status = vio.GetOutputPort("vio_status").Eval(context)
+    assert isinstance(status, VioStatus) and not status.initialised and not status.healthy
+    np.testing.assert_allclose(x[0:3], [1.0, -2.0, 0.1])
+    np.testing.assert_allclose(x[3:6], 0.0)
+    np.testing.assert_allclose(x[6:10], [np.cos(0.25), 0, 0, np.sin(0.25)], atol=1e-12)
+    # with the IMU sampled at every tick (no imu_time) and no camera, it stays uninitialised
+    assert vio.estimator(context).frames == 0
+
+
+# ---- the rendered flight ---------------------------------------------------------------------
+
+@slow
+def test_accuracy_on_the_rendered_search_flight(offline):
+    (t, p, q), report = offline
+    m = report["metrics"]
+    assert m["distance_m"] > 12.0 and m["duration_s"] > 28.0
+    assert m["ate_rmse_m"] < 0.05
+    assert m["ate_rmse_unaligned_m"] < 0.05           # in W as initialised, no alignment
+    assert m["final_drift_fraction"] < 0.01
+    assert abs(m["yaw_drift_deg"]) < 1.0
+    assert report["resets"] == 0 and report["healthy_fraction"] > 0.95
+
+
+@slow
+def test_online_estimate_flew_the_mission(vio_flight):
+    """The closed loop on VIO: the online estimate at 100 Hz (IMU-propagated between frames)
+    against the truth, without alignment, over the whole flight."""
+    s = vio_flight.summary
+    assert s["vio_ate_rmse_m"] is not None and s["vio_ate_rmse_m"] < 0.05
+    modes = [m for _, m in s["modes"]]
+    assert modes[:4] == ["idle", "takeoff", "hover", "waypoints"]
+
+
+@slow
+def test_initialisation_from_imu_alone_at_rest_then_take_off(vio_flight):
+    """The vehicle rests 1 s on the ground, then takes off: the VIO initialises from the IMU
+    at rest (its first frame after 0.5 s of stillness), before the take-off, and is accurate
+    through it."""
+    t_frames, _, _ = read_tum(vio_flight.run / "vio_frames.tum")
+    takeoff = next(t for t, m in vio_flight.summary["modes"] if m == "takeoff")
+    assert 0.5 <= t_frames[0] < takeoff
+    t, x = vio_flight.log["state_estimate_t"], vio_flight.log["state_estimate"]
+    tt, xt = vio_flight.log["true_state_t"], vio_flight.log["true_state"]
+    window = (t >= t_frames[0]) & (t <= takeoff + 3.0)      # rest, lift-off and the climb
+    truth = np.column_stack([np.interp(t[window], tt, xt[:, i]) for i in range(10)])
+    assert np.max(np.linalg.norm(x[window, 0:3] - truth[:, 0:3], axis=1)) < 0.02
+    R, R_true = quat_to_rotation(x[window, 6:10]), quat_to_rotation(
+        truth[:, 6:10] / np.linalg.norm(truth[:, 6:10], axis=1, keepdims=True))
+    cos = (np.einsum("nij,nij->n", R, R_true) - 1) / 2
+    assert np.degrees(np.max(np.arccos(np.clip(cos, -1, 1)))) < 0.5
+
+
+@slow
+def test_offline_replay_reproduces_the_online_estimate(vio_flight, offline):
+    (t, p, q), _ = offline
+    t_on, p_on, q_on = read_tum(vio_flight.run / "vio_frames.tum")
+    assert len(t_on) == len(t)
+    np.testing.assert_allclose(t, t_on, atol=1e-9)
+    np.testing.assert_allclose(p, p_on, atol=1e-6)
+    np.testing.assert_allclose(q, q_on, atol=1e-6)
+
+
+@slow
+def test_vision_is_used_imu_only_is_10x_worse(vio_flight, offline, tmp_path, capsys):
+    _, report = offline
+    _, imu_report, _ = run_cli(tmp_path, capsys, vio_flight.euroc, "imu", "--imu-only",
+                               "--start", start_arg(vio_flight))
+    assert imu_report["metrics"]["ate_rmse_m"] > 10 * report["metrics"]["ate_rmse_m"]
+
+
+@slow
+def test_ten_percent_of_frames_dropped(vio_flight, offline, tmp_path, capsys):
+    _, report = offline
+    (t, _, _), dropped, printed = run_cli(tmp_path, capsys, vio_flight.euroc, "dropped",
+                                          "--drop-fraction", "0.1", "--seed", "3",
+                                          "--start", start_arg(vio_flight))
+    assert len(t) < 0.93 * report["poses"]
+    assert dropped["metrics"]["ate_rmse_m"] < 2 * report["metrics"]["ate_rmse_m"]
+    assert "ATE RMSE" in printed and "RPE" in printed
+
+
+# ---- the EuRoC reader on a synthetic, distorted dataset ----------------------------------------
+
+def test_euroc_reader_distortion_imu_axes_and_margins(tmp_path, capsys):
+    """A half-size radtan-distorted pair, the IMU mounted rotated (T_BS of imu0 not identity)
+    and recording 0.4 s before and after the cameras: the reader rectifies, rotates the IMU
+    into the body, and the run tracks the ground truth (given in the body frame)."""
+    D = [-0.28, 0.074, 2e-4, 1.8e-5]
+    K = np.array([[224.0, 0, 187.5], [0, 224.0, 119.5], [0, 0, 1]])
+    R_BC = np.array([[0, 0, 1.0], [-1, 0, 0], [0, -1, 0]])
+    cams = []
+    for y in (0.055, -0.055):
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R_BC, [0.1, y, 0.0]
+        cams.append(dict(K=K, D=np.array(D), T_BC=T, width=376, height=240))
+    T_BI = np.eye(4)
+    T_BI[:3, :3] = np.array([[0, -1.0, 0], [1, 0, 0], [0, 0, 1]])     # IMU yawed 90 deg
+    flight = lawnmower_flight(7.0, rest=1.4, seed=2)
+    write_euroc(tmp_path / "ds", flight, cams, fps=20.0, world=TexturedRoom(seed=5), T_BI=T_BI,
+                imu_margin_s=(0.4, 0.4))
+    ds = EurocDataset(tmp_path / "ds")
+    assert ds.stereo_rig().maps is not None
+    np.testing.assert_allclose(ds.imu.T_BS, T_BI)
+    assert ds.seconds(ds.cameras[0].stamps_ns[0]) == pytest.approx(0.4, abs=2e-3)
+    (t, p, q), report, printed = run_cli(tmp_path, capsys, tmp_path / "ds", "syn")
+    assert "ATE RMSE" in printed
+    assert report["metrics"]["ate_rmse_unaligned_m"] < 0.05
+    assert abs(report["metrics"]["yaw_drift_deg"]) < 1.0
+    t_gt, p_gt, q_gt = ds.body_poses()
+    p_true, _, inside = interpolate_poses(t - ds.t0_ns * 1e-9, t_gt, p_gt, q_gt)
+    assert inside.all() and np.max(np.linalg.norm(p - p_true, axis=1)) < 0.08
+
+
+def test_euroc_reader_names_what_is_wrong(tmp_path):
+    with pytest.raises(EurocError, match="cam0"):
+        EurocDataset(tmp_path)
+    for sub in ("cam0", "cam1", "imu0"):
+        (tmp_path / "mav0" / sub).mkdir(parents=True)
+    (tmp_path / "mav0" / "cam0" / "sensor.yaml").write_text("%YAML:1.0\ncamera_model: pinhole\n")
+    with pytest.raises(EurocError, match="intrinsics"):
+        EurocDataset(tmp_path)
