@@ -1,24 +1,12 @@
-# The default scenario of `vioquad sim` and `make demo`.
-# Until the mission issue lands this is the foundation's version: take off, fly a waypoint
-# path over the search area, and land on the pad at its known (scenario) pose, on
-# ground-truth state with the geometric controller.
+# The default scenario of `vioquad sim` and `make demo`: the whole stack of the thesis.
+# SimVehicle with the down camera, the forward stereo pair and the IMU; GtsamVio estimates the
+# state from stereo + IMU (no ground truth is fed back); the vehicle takes off after the VIO
+# has initialised at rest, flies the lawnmower search, detects the AprilTag pad, plans the
+# FOV-constrained min-snap landing (guaranteed method), regenerates it on the way down, tracks
+# it with PAMPC and disarms at touchdown. Every value not given here is DESIGN.md's default.
 name: sim_landing
-description: take off, waypoint path, land on the known pad (ground-truth state)
-duration: 60.0
-controller:
-  kind: geometric
-estimator:
-  kind: ground_truth
-mission:
-  kind: scripted
-  takeoff_height: 1.5
-  hover_time: 1.0
-  cruise_speed: 1.0
-  waypoints:
-    - [0.0, 0.0, 1.5]
-    - [4.0, 0.0, 1.5]
-    - [4.0, 2.0, 1.5]
-    - [0.0, 2.0, 1.5]
-    - [0.0, 4.0, 1.5]
-    - [3.0, 4.0, 1.5]
-  land_on: pad
+description: search and land on VIO with the FOV-constrained planner and PAMPC (the thesis's stack)
+duration: 90.0
+controller: {kind: pampc}
+estimator: {kind: vio}
+mission: {kind: search_and_land}

@@ -1,27 +1,25 @@
 # SITL over real MAVLink bytes in lockstep: tools/fake_px4.py flies the Drake SimVehicle and
-# sends the ground truth as HIL_STATE_QUATERNION; the fly diagram follows its clock.
+# sends the ground truth as HIL_STATE_QUATERNION; the fly diagram follows its clock and renders
+# the down camera from that truth in a render-only copy of the world.
 #   vioquad fly diagrams/sitl_landing.yaml --spawn-peer
 # (or run `python tools/fake_px4.py diagrams/sitl_landing.yaml --lockstep` yourself first).
-# Until the mission (issue 8), VIO and PAMPC issues land this flies the scripted mission on
-# PX4's estimate with the geometric controller to the pad's known pose; then switch to
-# estimator vio, controller pampc and mission search_and_land as in hardware_landing.yaml.
+# The thesis's mission (search, AprilTag pad estimate, FOV-constrained plans, PAMPC) on PX4's
+# own estimate (estimator fcu). On VIO, as hardware_landing.yaml flies it:
+#   --set estimator.kind=vio --set sensors.stereo.enabled=true
 name: sitl_landing
-description: lockstep SITL over MAVLink - take off, fly to the pad, land on it (fcu estimate)
-duration: 40.0
+description: lockstep SITL over MAVLink - search and land on the AprilTag pad (PX4's estimate)
+duration: 90.0
 vehicle:
   kind: mavlink
-  initial_position: [2.0, 2.0]
   mavlink:
     url: udpin:127.0.0.1:14540
     sitl: true
     lockstep: true
 controller:
-  kind: geometric
+  kind: pampc
 estimator:
   kind: fcu
 mission:
-  kind: scripted
-  takeoff_height: 1.5
-  hover_time: 1.0
-  cruise_speed: 1.0
-  land_on: pad
+  kind: search_and_land
+sensors:
+  stereo: {enabled: false}

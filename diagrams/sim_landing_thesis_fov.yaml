@@ -1,0 +1,9 @@
+# The thesis's own FOV constraints (4.15)-(4.16) at the knots with its linear theta schedule,
+# for the comparison with the guaranteed inner approximation of the default.
+name: sim_landing_thesis_fov
+description: search and land on VIO with the thesis's FOV constraints (4.15)-(4.16)
+duration: 90.0
+controller: {kind: pampc}
+estimator: {kind: vio}
+planner: {fov_method: thesis}
+mission: {kind: search_and_land}
