@@ -14,7 +14,11 @@ from vioquad_drake.paths import DIAGRAMS_DIR
 from vioquad_drake.scenario import load_scenario
 from vioquad_drake.state_conversion import yaw_to_quat
 
+# The scripted mission to the pad's known pose with the geometric controller, on PX4's
+# estimate, no cameras: the full search-and-land of sitl_landing.yaml takes ~30 s simulated
+# with rendering and PAMPC, minutes of wall time on this machine (see docs/HARDWARE.md).
 SHORT_SITL = ["vehicle.mavlink.url=udpin:127.0.0.1:0", "vehicle.initial_position=[3.3, 3.6]",
+              "mission.kind=scripted", "mission.land_on=pad", "controller.kind=geometric",
               "mission.takeoff_height=1.0", "mission.hover_time=0.5", "duration=20.0",
               "sensors.down_camera_enabled=false", "sensors.stereo.enabled=false"]
 
@@ -22,8 +26,8 @@ SHORT_SITL = ["vehicle.mavlink.url=udpin:127.0.0.1:0", "vehicle.initial_position
 @pytest.mark.slow
 @pytest.mark.timeout(150)
 def test_lockstep_sitl_landing_ends_on_the_pad(tmp_path):
-    """The scripted mission on PX4's estimate lands on the pad's known pose (the search-and-land
-    mission and VIO are other issues'); the error is from the peer's HIL_STATE_QUATERNION."""
+    """The scripted mission on PX4's estimate lands on the pad's known pose; the error is from
+    the peer's HIL_STATE_QUATERNION (1e-7 deg: about 1 cm resolution)."""
     from vioquad_drake.commands.fly import fly
     scenario = load_scenario(DIAGRAMS_DIR / "sitl_landing.yaml", SHORT_SITL)
     summary, report = fly(scenario, tmp_path, spawn_peer=True, progress=False)

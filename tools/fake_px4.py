@@ -15,8 +15,9 @@ rules are tools/px4_commander.py's. Rates follow MAV_CMD_SET_MESSAGE_INTERVAL.
 Lockstep (--lockstep): the peer's simulated clock drives the diagram, as PX4 SITL's lockstep
 does. Every `--sync` seconds of simulated time it sends SYSTEM_TIME and waits until the
 interface answers with a SYSTEM_TIME at least as late (the interface has run its diagram up to
-there); after `--lockstep-timeout` s of wall time without an answer it runs free in real time
-(so the failsafes still act when the interface is gone) until answers come back.
+there). It waits as long as the interface is alive (any message from it); after
+`--lockstep-timeout` s of wall time with nothing it runs free in real time (so the failsafes
+still act when the interface is gone) until answers come back.
 """
 
 import argparse
@@ -98,6 +99,7 @@ class FakePx4:
         self.setpoints_in = 0
         self.onboard_time = None          # the interface's SYSTEM_TIME (lockstep)
         self.onboard_time_wall = -math.inf
+        self.onboard_rx_wall = time.monotonic()     # any message from the interface
         self.free_running = False
         self._running = False
         self._thread = None
@@ -172,8 +174,11 @@ class FakePx4:
             self._receive(0.05)
 
     def _await_sync(self):
+        """Wait for the interface to catch up. A slow interface (rendering, VIO) is waited for
+        as long as it is alive (its heartbeats, sent by its receive thread, keep coming); after
+        `lockstep_timeout` s without any message from it the peer runs free."""
         target_ms = int(round(self.t * 1e3))
-        deadline = time.monotonic() + self.lockstep_timeout
+        next_beat = time.monotonic() + 1.0
         while self._running:
             if self.onboard_time is not None and self.onboard_time >= target_ms:
                 if self.free_running:
@@ -183,11 +188,15 @@ class FakePx4:
             if self.free_running:
                 self._pace()
                 return
-            if time.monotonic() > deadline:
-                self.say(f"lockstep: no answer for {self.lockstep_timeout:g} s, running free")
+            if time.monotonic() - self.onboard_rx_wall > self.lockstep_timeout:
+                self.say(f"lockstep: nothing from the interface for {self.lockstep_timeout:g} s,"
+                         " running free")
                 self.free_running = True
                 self._anchor = time.monotonic() - self.t
                 return
+            if time.monotonic() >= next_beat:      # we are alive too, while we wait
+                self._send_heartbeat()
+                next_beat = time.monotonic() + 1.0
             self._receive(0.01)
 
     # ---- receiving -----------------------------------------------------------------------------
@@ -215,6 +224,8 @@ class FakePx4:
         if kind == "BAD_DATA":
             return
         t = self.t
+        if msg.get_srcComponent() != 1:
+            self.onboard_rx_wall = time.monotonic()
         if kind == "SET_ATTITUDE_TARGET" and msg.target_system == self.system_id:
             self.setpoints_in += 1
             self.commander.on_setpoint(t, msg.type_mask, msg.thrust, [

@@ -130,6 +130,7 @@ class MavlinkLink:
         self._clock_changed = threading.Condition(self.lock)
         self.peer_time = 0.0                         # lockstep: the autopilot's clock
         self.peer_time_seen = False
+        self.last_rx_wall = -np.inf                  # monotonic time of the last message
         self.link_ok = False
         self.link_up_time = None
         self.link_lost_time = None
@@ -202,6 +203,17 @@ class MavlinkLink:
                          or not self._running),
                 timeout=timeout)
             return self.peer_time if ok and self._running else None
+
+    def wait_lockstep(self, after: float, timeout: float) -> float | None:
+        """Lockstep: the peer's next time after `after`; a slow peer is waited for while its
+        messages keep coming, None once nothing has come for `timeout` s."""
+        while self._running:
+            t = self.wait_peer_time(after, 0.25)
+            if t is not None:
+                return t
+            if time.monotonic() - self.last_rx_wall > timeout:
+                return None
+        return None
 
     def mark_lost(self, reason: str):
         if self.link_ok:
@@ -373,6 +385,7 @@ class MavlinkLink:
         if kind == "BAD_DATA" or msg.get_srcSystem() != self.target_system:
             return
         arrival = self.now()
+        self.last_rx_wall = time.monotonic()
         tel = self.telemetry
         if kind == "SYSTEM_TIME" and self.lockstep:
             with self._clock_changed:

@@ -125,7 +125,7 @@ def preflight(link, config, lockstep: bool):
         if lockstep:
             t = link.now()
             link.send_system_time(t)
-            t_new = link.wait_peer_time(t, config.link_timeout_s)
+            t_new = link.wait_lockstep(t, config.link_timeout_s)
             if t_new is None:
                 link.mark_lost("lockstep: the peer's clock stopped")
             elif t_new - t > 0.25:
@@ -177,7 +177,7 @@ def advance(simulator, built, link, scenario, progress: bool):
     while t < scenario.duration - 1e-9:
         if mc.lockstep:
             link.send_system_time(core.epoch + t)      # we are at t: the peer may step
-            peer_t = link.wait_peer_time(core.epoch + t, mc.link_timeout_s)
+            peer_t = link.wait_lockstep(core.epoch + t, mc.link_timeout_s)
             if peer_t is None:
                 link.mark_lost("lockstep: the peer's clock stopped")
                 break
