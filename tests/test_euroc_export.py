@@ -164,6 +164,7 @@ def test_imu_and_ground_truth_agree_with_the_physics(dataset):
 def test_command_line_records_a_run(tmp_path):
     code = cli.main(["sim", "diagrams/sim_landing.yaml", "--duration", "0.1", "--quiet",
                      "--out", str(tmp_path / "out"), "--set", "sensors.down_camera_enabled=false",
+                     "--set", "mission.kind=scripted",
                      "--record-euroc", str(tmp_path / "euroc")])
     assert code == 0
     root = tmp_path / "euroc" / "mav0"
@@ -172,5 +173,6 @@ def test_command_line_records_a_run(tmp_path):
     assert len(read_csv(root / "cam1" / "data.csv")) >= 3
     code = cli.main(["sim", "diagrams/sim_landing.yaml", "--duration", "0.1", "--quiet",
                      "--out", str(tmp_path / "out2"), "--set", "sensors.stereo.enabled=false",
+                     "--set", "estimator.kind=ground_truth",
                      "--record-euroc", str(tmp_path / "euroc2")])
     assert code == 2

@@ -10,7 +10,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from vioquad_drake.interfaces import (CONTROL_SIZE, KIND_HOLD, KIND_LANDING, KIND_SEARCH,
+from vioquad_drake.interfaces import (CONTROL_SIZE, KIND_LANDING, KIND_SEARCH,
                                       KIND_TAKEOFF, STATE_SIZE, VEHICLE_COMMAND_SIZE, mode_code)
 from vioquad_drake.references import (HoverReference, boundary_value_reference,
                                       line_reference, rest_to_rest_reference, segment_duration)

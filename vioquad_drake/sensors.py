@@ -35,6 +35,7 @@ from pydrake.systems.sensors import (Accelerometer, Gyroscope, ImageRgba8U, Rgbd
                                      RgbdSensorAsync)
 
 from vioquad_drake.camera_model import CameraModel
+from vioquad_drake.image_faults import FaultyFrameSampler, faults_active
 from vioquad_drake.imu_noise import NOISE_SIZE, ImuNoise
 from vioquad_drake.scenario_loader import ScenarioError
 
@@ -115,7 +116,11 @@ def _check_camera(key: str, config):
                             f"(0, 1/fps), got {config.output_delay}")
 
 
-def _add_camera(builder, vehicle, prefix: str, config, async_renderer: str | None):
+CAMERA_INDEX = {"down": 0, "stereo_left": 1, "stereo_right": 2}
+
+
+def _add_camera(builder, vehicle, prefix: str, config, async_renderer: str | None,
+                faults=None, seed: int = 0):
     scene_graph = vehicle.scene_graph
     frame_id = vehicle.plant.GetBodyFrameIdOrThrow(vehicle.body.index())
     X_PB = config.X_PB.GetDeterministicValue()
@@ -137,6 +142,13 @@ def _add_camera(builder, vehicle, prefix: str, config, async_renderer: str | Non
     sensor = builder.AddNamedSystem(f"{prefix}_camera", RgbdSensor(frame_id, X_PB, color, depth))
     builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
     period = 1.0 / config.fps
+    if faults is not None and faults_active(faults):
+        sampler = builder.AddNamedSystem(f"{prefix}_frames", FaultyFrameSampler(
+            period, config.capture_offset, faults, seed, CAMERA_INDEX[prefix]))
+        builder.Connect(sensor.color_image_output_port(), sampler.get_input_port())
+        builder.ExportOutput(sampler.GetOutputPort("image"), f"{prefix}_image")
+        builder.ExportOutput(sampler.GetOutputPort("image_time"), f"{prefix}_image_time")
+        return
     # Before the first capture the port holds an empty (0 x 0) image, as RgbdSensorAsync's.
     hold = builder.AddNamedSystem(f"{prefix}_frames", ZeroOrderHold(
         period, AbstractValue.Make(ImageRgba8U()), offset_sec=config.capture_offset))
@@ -165,7 +177,10 @@ def add_cameras(builder, vehicle, scenario) -> dict:
         for name in [config.renderer_name] if renderer is None else [renderer]:
             if not scene_graph.HasRenderer(name):
                 scene_graph.AddRenderer(name, MakeRenderEngineVtk(render_engine_params()))
-        _add_camera(builder, vehicle, prefix, config, renderer)
+        if renderer is not None and faults_active(scenario.faults):
+            raise ScenarioError(f"key '{keys[prefix]}.output_delay': camera faults need "
+                                "synchronous cameras (output_delay 0)")
+        _add_camera(builder, vehicle, prefix, config, renderer, scenario.faults, scenario.seed)
     return {prefix: CameraModel.from_camera_config(config) for prefix, config in cameras.items()}
 
 
