@@ -16,6 +16,9 @@ COMMANDS = {
     "plan": ("vioquad_drake.commands.plan", "one FOV-constrained landing plan to plan.csv"),
     "vio": ("vioquad_drake.commands.vio", "run the VIO offline over a EuRoC folder; TUM trajectory, ATE/RPE"),
     "fly": ("vioquad_drake.commands.fly", "fly a scenario's diagram against a flight controller over MAVLink"),
+    "mc": ("vioquad_drake.commands.mc", "Monte Carlo of randomised landings (local pool or Ray); mc.json and a table"),
+    "sweep": ("vioquad_drake.commands.sweep", "parameter sweep: a grid of overrides x randomised runs; sweep.json, table, plots"),
+    "compare": ("vioquad_drake.commands.compare", "several runs in the thesis's figures 5.4/5.5 and one table"),
 }
 
 

@@ -9,6 +9,7 @@ PARTS = [
     "vioquad_drake.bench.cameras",
     "vioquad_drake.bench.vio",
     "vioquad_drake.bench.apriltag",
+    "vioquad_drake.bench.campaign",
 ]
 
 

@@ -1,0 +1,64 @@
+"""Cheap stand-ins for a simulation run (campaign_exec's injectable `run_fn`), importable by
+spawned pool workers and Ray workers. Each is a pure function of the run's overrides, so a
+test can predict its result from the spec alone, independently of the campaign code.
+
+The model: the vehicle lands `0.5 s/N x |wind force|` from the pad centre (x 2 with
+planner.fov false), at 0.3 m/s, after flying from the start to the pad at 1 m/s plus 5 s.
+"""
+
+import math
+import os
+import time
+from pathlib import Path
+
+import yaml
+
+
+def overrides_dict(overrides) -> dict:
+    return {o.split("=", 1)[0]: yaml.safe_load(o.split("=", 1)[1]) for o in overrides}
+
+
+def expected_landing_error(overrides) -> float:
+    o = overrides_dict(overrides)
+    wx, wy, _ = o["vehicle.wind.constant"]
+    scale = 2.0 if o.get("planner.fov") is False else 1.0
+    return 0.5 * math.hypot(wx, wy) * scale
+
+
+def fake_run(spec) -> dict:
+    o = overrides_dict(spec.overrides)
+    start, pad = o["vehicle.initial_position"], o["pad.position"]
+    time_to_land = math.hypot(pad[0] - start[0], pad[1] - start[1]) + 5.0
+    return {"landed": True, "landing_error_m": expected_landing_error(spec.overrides),
+            "touchdown_speed_mps": 0.3, "time_to_land_s": time_to_land,
+            "touchdown_time_s": time_to_land + 1.0, "time_limit_s": 120.0,
+            "pad_in_view_fraction": 1.0, "pad_pixel_dist_max_px": 100.0 + o["seed"] % 50,
+            "max_tilt_deg": 5.0, "lands_on_pad": True, "seed": o["seed"],
+            "wall_time_s": 0.01 + 0.001 * os.getpid() % 7}   # a wall time: differs per worker
+
+
+def raising_run(spec) -> dict:
+    """Run index 1 raises; the others are fake_run."""
+    if spec.index == 1:
+        raise RuntimeError(f"simulated failure in run {spec.key}")
+    return fake_run(spec)
+
+
+def sleeping_run(spec) -> dict:
+    """Run index 0 takes far longer than any test's timeout."""
+    if spec.index == 0:
+        time.sleep(60.0)
+    return fake_run(spec)
+
+
+def crashing_run(spec) -> dict:
+    """Run index 2 kills its worker process (as a segfault would)."""
+    if spec.index == 2:
+        os._exit(3)
+    return fake_run(spec)
+
+
+def counting_run(spec) -> dict:
+    """fake_run that leaves a file per executed run in $CAMPAIGN_COUNT_DIR."""
+    Path(os.environ["CAMPAIGN_COUNT_DIR"], spec.key).touch()
+    return fake_run(spec)
