@@ -8,7 +8,6 @@ from vioquad_drake.metrics import compute_summary
 from vioquad_drake.plots import plot_flight
 from vioquad_drake.scenario import dump_scenario
 from vioquad_drake.thesis_figures import write_figures as write_thesis_figures
-from vioquad_drake.thesis_figures import write_figures as write_thesis_figures
 
 
 def run_extras(built) -> dict:
@@ -34,8 +33,6 @@ def write_outputs(built, context, scenario, out: Path, wall_time_s: float, html=
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     (out / "scenario.yaml").write_text(dump_scenario(scenario))
     plot_flight(arrays, out / "flight.png", title=scenario.name)
-    # Figures 5.4 and 5.5 of the thesis, for runs with a landing phase on the pad.
-    write_thesis_figures(arrays, built.wiring.down_camera, scenario, out)
     # Figures 5.4 and 5.5 of the thesis, for runs with a landing phase on the pad.
     write_thesis_figures(arrays, built.wiring.down_camera, scenario, out)
     for system in built.wiring.systems.values():
