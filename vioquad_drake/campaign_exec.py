@@ -382,11 +382,13 @@ class RayBackend:
             raise
 
 
-def make_backend(name: str, jobs: int, address: str | None = None, preload: bool = True):
+def make_backend(name: str, jobs: int | None, address: str | None = None,
+                 preload: bool = True):
+    """`jobs` None: every CPU (local: this machine's; Ray: the instance's or cluster's)."""
     if name == "local":
         if address:
             raise ValueError("--address: only with --backend ray")
-        return LocalBackend(jobs, preload=preload)
+        return LocalBackend(jobs or os.cpu_count() or 1, preload=preload)
     if name == "ray":
         import_ray()
         return RayBackend(address=address, jobs=jobs)

@@ -24,9 +24,10 @@ from vioquad_drake.paths import DEFAULT_SCENARIO
 
 def add_campaign_arguments(parser: argparse.ArgumentParser, default_out: str):
     parser.add_argument("--runs", type=int, default=10, help="randomised runs (per sweep cell)")
-    parser.add_argument("--jobs", type=int, default=2,
+    parser.add_argument("--jobs", type=int, default=None,
                         help="parallel runs (local: worker processes; ray: tasks in flight and "
-                             "the local instance's CPUs) (default 2)")
+                             "the local instance's CPUs) (default: every CPU of this machine, "
+                             "or of the Ray cluster)")
     parser.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
     parser.add_argument("--out", default=default_out,
                         help=f"output directory (default {default_out})")
@@ -74,7 +75,7 @@ def check_args(args):
     from vioquad_drake.scenario_loader import ScenarioError
     if args.runs < 1:
         raise ScenarioError(f"--runs: expected >= 1, got {args.runs}")
-    if args.jobs < 1:
+    if args.jobs is not None and args.jobs < 1:
         raise ScenarioError(f"--jobs: expected >= 1, got {args.jobs}")
     if args.address and args.backend != "ray":
         raise ScenarioError("--address: only with --backend ray")
