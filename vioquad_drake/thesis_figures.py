@@ -68,6 +68,10 @@ def _colours(n):
     return [plt.get_cmap("tab10")(i % 10) for i in range(n)]
 
 
+# Runs whose tracks coincide (e.g. FOV constraints that never bind) stay visible apart.
+_STYLES = ("-", "--", ":", "-.")
+
+
 def plot_image_plane(tracks, intrinsics, path, fov_box=None, title: str = ""):
     """Figure 5.4: each (label, ImageTrack) as a path on the image plane, image up on top."""
     w, h = intrinsics.width, intrinsics.height
@@ -81,9 +85,9 @@ def plot_image_plane(tracks, intrinsics, path, fov_box=None, title: str = ""):
     ax.plot(intrinsics.cx, intrinsics.cy, "k+", ms=14, mew=1.5, label="principal point")
     lo = np.array([-0.5, -0.5])
     hi = np.array([w - 0.5, h - 0.5])
-    for (label, tr), colour in zip(tracks, _colours(len(tracks))):
+    for i, ((label, tr), colour) in enumerate(zip(tracks, _colours(len(tracks)))):
         uv = tr.uv
-        ax.plot(uv[:, 0], uv[:, 1], "-", color=colour, lw=1.5,
+        ax.plot(uv[:, 0], uv[:, 1], _STYLES[i % 4], color=colour, lw=2.2 - 0.4 * (i % 4),
                 label=f"{label} ({100 * np.mean(tr.in_view):.0f} % in view)")
         finite = np.flatnonzero(np.all(np.isfinite(uv), axis=1))
         if len(finite):
@@ -117,8 +121,8 @@ def plot_pixel_distance(tracks, intrinsics, path, title: str = ""):
                label=f"nearest image edge ({half:.0f} px)")
     ax.axhline(np.hypot(intrinsics.width, intrinsics.height) / 2.0, color="0.5", ls="--",
                lw=1.0, label="image corner")
-    for (label, tr), colour in zip(tracks, _colours(len(tracks))):
-        ax.plot(tr.t_rel, tr.dist, "-", color=colour, lw=1.5,
+    for i, ((label, tr), colour) in enumerate(zip(tracks, _colours(len(tracks)))):
+        ax.plot(tr.t_rel, tr.dist, _STYLES[i % 4], color=colour, lw=2.2 - 0.4 * (i % 4),
                 label=f"{label} (max {np.nanmax(tr.dist):.0f} px)"
                 if np.any(np.isfinite(tr.dist)) else label)
         out = ~tr.in_view & np.isfinite(tr.dist)
