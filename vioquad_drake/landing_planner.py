@@ -267,7 +267,16 @@ def _plan(t0, r0, v0, a0, yaw0, pad_position, pad_yaw, pad_velocity, config, cam
     if solve.unconverged:
         message += f" ({solve.unconverged} OSQP solve(s) stopped at the iteration limit)"
 
-    checked, _, _ = prob.check(C, check_times)
+    checked, pos, _ = prob.check(C, check_times)
+    if method == "guaranteed" and np.max(_excess(prob, C, check_times, yaw_end)) > 0:
+        # The exact check is the guarantee: a plan that loses the pad is not a plan.
+        return _fail(method, f"no plan keeps the pad in view ({message})", t0, **fail,
+                     **timing())
+    climb = float(np.max(pos[:, 2]) - max(r0[2], end_pad[2] + end_height))
+    if climb > config.max_climb:
+        return _fail(method, f"the plan climbs {climb:.2f} m (> planner.max_climb "
+                     f"{config.max_climb} m): recentre instead ({message})", t0, **fail,
+                     **timing())
     reference = PolynomialReference(layout.to_piecewise_polynomial(C),
                                     layout.to_piecewise_polynomial(yaw_c), KIND_LANDING,
                                     v_land=config.v_land, pad_velocity=v_pad, gravity=gravity)

@@ -232,6 +232,8 @@ class PlannerConfig:
     a_max: float = field(3.0, min=0.1)
     v_land: float = field(0.3, min=0.05, max=2.0)
     end_height_margin: float = field(0.05, min=0.0, max=1.0, doc="plan ends h_r + this above pad")
+    max_climb: float = field(2.5, min=0.0, doc="a landing plan climbing more than this above "
+                             "its start is refused (the mission recentres instead), m")
     regen_fraction: float = field(0.6, min=0.1, max=1.0)
     regen_min_tdur: float = field(0.6, min=0.0)
 
