@@ -116,6 +116,10 @@ def test_an_interrupted_campaign_resumes_without_rerunning(tmp_path, monkeypatch
 @pytest.fixture(scope="module")
 def ray_instance():
     ray = pytest.importorskip("ray", reason="Ray is the optional extra `pip install .[ray]`")
+    if os.environ.get("VIOQUAD_TEST_RAY") != "1":
+        # Ray 2.61's GCS, raylet and workers listen on every interface (not configurable), and
+        # tests bind only to 127.0.0.1: the Ray tests run on request.
+        pytest.skip("Ray's servers listen on all interfaces; set VIOQUAD_TEST_RAY=1 to run")
     # Workers must import campaign_fakes: they inherit the environment of ray.init.
     old = os.environ.get("PYTHONPATH")
     os.environ["PYTHONPATH"] = os.pathsep.join(filter(None, [str(Path(__file__).parent), old]))
