@@ -36,13 +36,19 @@ def start_arg(flight) -> str:
     return ",".join(f"{v:.12g}" for v in (*position, yaw))
 
 
+def replay_args(flight):
+    """The online run's start pose and its scenario's sensors: an exact replay."""
+    return ["--start", start_arg(flight), "--scenario", str(flight.run / "scenario.yaml"),
+            "--scenario-sensors"]
+
+
 @pytest.fixture(scope="module")
 def offline(vio_flight, tmp_path_factory):
-    """`vioquad vio` over the recorded flight, started where the online VIO started."""
+    """`vioquad vio` over the recorded flight, replaying the online run's set-up."""
     tmp = tmp_path_factory.mktemp("vio_offline")
     out, report = tmp / "traj.txt", tmp / "report.json"
     assert main(["vio", str(vio_flight.euroc), "--out", str(out), "--json", str(report),
-                 "--quiet", "--start", start_arg(vio_flight)]) == 0
+                 "--quiet", *replay_args(vio_flight)]) == 0
     return read_tum(out), json.loads(report.read_text())
 
 
@@ -128,7 +134,7 @@ def test_offline_replay_reproduces_the_online_estimate(vio_flight, offline):
 def test_vision_is_used_imu_only_is_10x_worse(vio_flight, offline, tmp_path, capsys):
     _, report = offline
     _, imu_report, _ = run_cli(tmp_path, capsys, vio_flight.euroc, "imu", "--imu-only",
-                               "--start", start_arg(vio_flight))
+                               *replay_args(vio_flight))
     assert imu_report["metrics"]["ate_rmse_m"] > 10 * report["metrics"]["ate_rmse_m"]
 
 
@@ -137,7 +143,7 @@ def test_ten_percent_of_frames_dropped(vio_flight, offline, tmp_path, capsys):
     _, report = offline
     (t, _, _), dropped, printed = run_cli(tmp_path, capsys, vio_flight.euroc, "dropped",
                                           "--drop-fraction", "0.1", "--seed", "3",
-                                          "--start", start_arg(vio_flight))
+                                          *replay_args(vio_flight))
     assert len(t) < 0.93 * report["poses"]
     assert dropped["metrics"]["ate_rmse_m"] < 2 * report["metrics"]["ate_rmse_m"]
     assert "ATE RMSE" in printed and "RPE" in printed
@@ -165,6 +171,9 @@ def test_euroc_reader_distortion_imu_axes_and_margins(tmp_path, capsys):
     ds = EurocDataset(tmp_path / "ds")
     assert ds.stereo_rig().maps is not None
     np.testing.assert_allclose(ds.imu.T_BS, T_BI)
+    np.testing.assert_allclose(ds.ground_truth.velocity, flight.truth[:, 3:6], atol=1e-6)
+    t_imu, t_cam = ds.seconds(ds.imu.stamps_ns), ds.seconds(ds.cameras[0].stamps_ns)
+    assert t_imu[0] < t_cam[0] - 0.3 and t_imu[-1] > t_cam[-1] + 0.3
     assert ds.seconds(ds.cameras[0].stamps_ns[0]) == pytest.approx(0.4, abs=2e-3)
     (t, p, q), report, printed = run_cli(tmp_path, capsys, tmp_path / "ds", "syn")
     assert "ATE RMSE" in printed

@@ -43,7 +43,8 @@ def _matrix(entry, path, key) -> np.ndarray:
                          "({rows: 4, cols: 4, data: [16 values]})") from None
 
 
-def _read_csv(path: Path, columns: int) -> np.ndarray:
+def _read_csv(path: Path, columns: int, keep_all: bool = False) -> np.ndarray:
+    """Rows of at least `columns` comma-separated values (the first `columns`, or all)."""
     if not path.exists():
         raise EurocError(f"{path}: missing")
     rows = []
@@ -56,7 +57,7 @@ def _read_csv(path: Path, columns: int) -> np.ndarray:
             if len(parts) < columns:
                 raise EurocError(f"{path}:{n}: expected {columns} comma-separated values, "
                                  f"got {len(parts)}")
-            rows.append(parts[:columns])
+            rows.append(parts if keep_all else parts[:columns])
     if not rows:
         raise EurocError(f"{path}: no data rows")
     return np.array(rows, dtype=object)
@@ -157,7 +158,10 @@ class EurocDataset:
         d = self.root / "state_groundtruth_estimate0"
         if not (d / "data.csv").exists():
             return None
-        rows = _read_csv(d / "data.csv", 8)
+        rows = _read_csv(d / "data.csv", 8, keep_all=True)
+        if len({len(r) for r in rows}) != 1:
+            raise EurocError(f"{d / 'data.csv'}: rows of different lengths")
+        rows = np.array([list(r) for r in rows], dtype=object)
         stamps = rows[:, 0].astype(np.int64)
         values = rows[:, 1:].astype(float)
         T_BS = np.eye(4)

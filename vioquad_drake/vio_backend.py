@@ -36,7 +36,7 @@ class BackendParams:
     imu_noise_scale: float = 1.0            # inflates the densities (unmodelled effects)
     integration_sigma: float = 1e-4
     landmark_distance_threshold_m: float = 40.0
-    outlier_rejection_px: float = 6.0
+    outlier_rejection_px: float = 3.0       # a smart factor's triangulation error beyond: none
     relinearize_threshold: float = 0.01
     extra_iterations: int = 1
     # priors at the start (at rest: attitude from gravity, yaw and position known)
@@ -141,14 +141,16 @@ class VioBackend:
         self.smoother.update(graph, values, {X(0): t, V(0): t, B(0): t})
         self.landmarks_in_graph = 0
 
-    def _reset(self, t, nav, reason: str):
+    def _reset(self, t, nav, reason: str, frame=None):
         """Restart at the IMU-predicted state (attitude and velocity less certain), or at the
-        last good state if the prediction itself is not finite."""
+        last good state if the prediction itself is not finite; `frame` is the new first."""
         self.resets += 1
         self.last_error = reason
         if not _finite_nav(nav):
             nav = self.nav
         self.start(t, nav, self.bias, widen=10.0)
+        if frame is not None:
+            self.observe_first(frame)
 
     # -- keyframes -------------------------------------------------------------------------
 
@@ -157,7 +159,7 @@ class VioBackend:
         (ids, uv, u_right with NaN for mono). Returns False when the smoother was reset."""
         prediction = pim.predict(self.nav, self.bias)
         if not _finite_nav(prediction) or not pim.deltaTij() > 0:
-            self._reset(t, prediction, "no usable IMU between keyframes")
+            self._reset(t, prediction, "no usable IMU between keyframes", frame)
             return False
         k0, k1 = self.k, self.k + 1
         graph = gtsam.NonlinearFactorGraph()
@@ -177,11 +179,11 @@ class VioBackend:
             bias = self.smoother.calculateEstimateConstantBias(B(k1))
         except RuntimeError as e:     # IndeterminantLinearSystemException and kin
             lines = [ln for ln in str(e).splitlines() if ln.strip()] or [type(e).__name__]
-            self._reset(t, prediction, f"smoother: {lines[0][:120]}")
+            self._reset(t, prediction, f"smoother: {lines[0][:120]}", frame)
             return False
         problem = self._implausible(pose, velocity, bias, prediction)
         if problem:
-            self._reset(t, prediction, problem)
+            self._reset(t, prediction, problem, frame)
             return False
         # slot 0 of the new factors is the IMU factor; then the smart factors in order
         for lid, slot in zip(pending, new_slots[1:]):
@@ -190,6 +192,14 @@ class VioBackend:
         self.k, self.t = k1, float(t)
         self.nav, self.bias = gtsam.NavState(pose, velocity), bias
         return True
+
+    def observe_first(self, frame):
+        """The first keyframe's views (keyframe 0 has priors, no IMU factor): recorded so that
+        the next keyframe already makes two-view factors of them."""
+        for lid, (uL, v), uR in zip(frame.ids.tolist(), frame.uv.tolist(),
+                                    frame.u_right.tolist()):
+            self._landmarks[lid] = _Landmark(obs=[(self.k, gtsam.StereoPoint2(uL, uR, v))],
+                                             last_k=self.k)
 
     def _landmark_factors(self, graph, k1, frame):
         to_remove, pending = [], []

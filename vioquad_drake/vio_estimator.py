@@ -174,6 +174,8 @@ class VioEstimator:
         t_front = time.perf_counter()
         if first:
             self._R_kf_prev_frame = np.eye(3)
+            if frame is not None:
+                self.backend.observe_first(frame)
         elif frame is not None and frame.keyframe:
             self.backend.add_keyframe(t, self._kf_pim, frame)
             self.keyframes += 1

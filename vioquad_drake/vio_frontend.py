@@ -22,12 +22,12 @@ class FrontEndParams:
     grid: tuple = (8, 6)                     # cells across, down
     min_distance_px: float = 12.0
     quality_level: float = 0.01
-    klt_window: int = 21
+    klt_window: int = 15                     # 21 drifted more under perspective change
     klt_levels: int = 3
     ransac_threshold_px: float = 1.0
     ransac_hypotheses: int = 64
     klt_backward_check_px: float = 0.0       # > 0: forward-backward KLT check
-    pnp_threshold_px: float = 2.0            # keyframe-to-keyframe check with stereo depth
+    pnp_threshold_px: float = 1.0            # keyframe-to-keyframe check with stereo depth
     keyframe_parallax_px: float = 12.0
     keyframe_max_interval_s: float = 0.3
     keyframe_min_tracked_fraction: float = 0.6
@@ -166,11 +166,11 @@ def two_point_ransac(f_prev, f_cur, R_cur_prev, threshold_rad, hypotheses, rng):
     T = T[norms > 1e-12] / norms[norms > 1e-12, None]
     if len(T) == 0:
         return np.ones(n, dtype=bool)
-    f_unit = f_cur / np.linalg.norm(f_cur, axis=1, keepdims=True)
-    # distance of the current ray from the plane spanned by t and the rotated previous ray
-    plane_normals = np.cross(T[:, None, :], g[None, :, :])   # (m, n, 3)
-    pn_norm = np.maximum(np.linalg.norm(plane_normals, axis=2), 1e-3)
-    residual = np.abs(np.einsum("mnk,nk->mn", plane_normals, f_unit)) / pn_norm
+    # distance of the current ray from the plane spanned by t and the rotated previous ray:
+    # |(t x g) . f| / |t x g|, with (t x g) . f = t . (g x f) = t . normal
+    numerator = np.abs(T @ (normals / np.linalg.norm(f_cur, axis=1, keepdims=True)).T)
+    tg_sq = (np.sum(g * g, axis=1)[None, :] - (T @ g.T) ** 2)    # |t x g|^2, |t| = 1
+    residual = numerator / np.sqrt(np.maximum(tg_sq, 1e-6))
     inliers = residual < threshold_rad
     best = int(np.argmax(inliers.sum(axis=1)))
     return inliers[best]

@@ -68,19 +68,23 @@ def initial_pose_from_ground_truth(dataset: EurocDataset):
 
 def run_dataset(root, params: VioParams = VioParams(), drop_fraction: float = 0.0,
                 drop_seed: int = 0, use_ground_truth_start: bool = True,
-                initial_pose=None, progress=None,
-                dataset: EurocDataset | None = None) -> OfflineResult:
+                initial_pose=None, progress=None, dataset: EurocDataset | None = None,
+                rig=None) -> OfflineResult:
     """Run the estimator over a dataset. `drop_fraction` of the stereo frames are skipped at
     random (seeded). The body's start pose is `initial_pose` = (position, yaw) when given,
-    else the ground truth's when present and asked for, else the origin with zero yaw."""
+    else the ground truth's when present and asked for, else the origin with zero yaw.
+    `rig` (a StereoRig) replaces the dataset's camera calibration, and then `params` keep
+    their IMU noise too (a replay of a simulated flight with the scenario's own sensors)."""
     ds = dataset or EurocDataset(root)
-    params = params_for(ds, params)
+    if rig is None:
+        params = params_for(ds, params)
+        rig = ds.stereo_rig()
     if initial_pose is not None:
         position, yaw = np.asarray(initial_pose[0], float), float(initial_pose[1])
         pose_at = lambda t: (position, yaw)          # noqa: E731
     else:
         pose_at = initial_pose_from_ground_truth(ds) if use_ground_truth_start else None
-    est = VioEstimator(ds.stereo_rig(), params, T_BI=ds.imu.T_BS, initial_pose_at=pose_at)
+    est = VioEstimator(rig, params, T_BI=ds.imu.T_BS, initial_pose_at=pose_at)
     frames = ds.stereo_pairs()
     if drop_fraction > 0:
         keep = np.random.default_rng(drop_seed).random(len(frames)) >= drop_fraction

@@ -8,8 +8,10 @@ The estimator is the one the LeafSystem runs, with the scenario's `estimator.vio
 (`--scenario`, `--set estimator.vio.KEY=VALUE`) and the dataset's IMU noise (imu0/sensor.yaml).
 It initialises at rest: the sequence must start with the platform still for
 `estimator.vio.init_duration_s`. W is the ground truth's frame when there is one (start pose
-from it), or the pose given by --start (x, y, z, yaw of the body, e.g. the scenario's start, to
-replay a simulated flight exactly as GtsamVio flew it), otherwise the origin with zero yaw.
+from it), or the pose given by --start (x, y, z, yaw of the body), otherwise the origin with
+zero yaw. `--scenario RUN/scenario.yaml --scenario-sensors --start ...` (the scenario's start)
+replays a flight recorded with `vioquad sim --record-euroc` exactly as GtsamVio flew it; the
+dataset's own calibration is stored with 9 significant digits, enough to differ in the end.
 """
 
 import argparse
@@ -37,6 +39,9 @@ def add_arguments(parser: argparse.ArgumentParser):
                         help="start at the origin with zero yaw even if there is ground truth")
     parser.add_argument("--start", metavar="X,Y,Z,YAW",
                         help="the body's pose at initialisation in W (as a scenario gives it)")
+    parser.add_argument("--scenario-sensors", action="store_true",
+                        help="with --scenario: its stereo pair and IMU noise instead of the "
+                        "dataset's calibration (replays a recorded simulation exactly)")
     parser.add_argument("--json", metavar="FILE", help="also write the metrics and timings as JSON")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
@@ -61,7 +66,15 @@ def run(args) -> int:
         dataset = EurocDataset(args.dataset)
     except EurocError as e:
         raise ScenarioError(f"dataset {e}") from None
-    params = VioParams.from_scenario(scenario.estimator.vio, None, vision=not args.imu_only)
+    rig = None
+    if args.scenario_sensors:
+        if not args.scenario:
+            raise ScenarioError("--scenario-sensors: needs --scenario (the run's scenario.yaml)")
+        from vioquad_drake.vio import stereo_rig_from_scenario
+        rig = stereo_rig_from_scenario(scenario.sensors.stereo)
+    params = VioParams.from_scenario(scenario.estimator.vio,
+                                     scenario.sensors.imu if args.scenario_sensors else None,
+                                     vision=not args.imu_only)
     start = None
     if args.start:
         try:
@@ -81,7 +94,7 @@ def run(args) -> int:
     result = run_dataset(args.dataset, params, drop_fraction=args.drop_fraction,
                          drop_seed=args.seed,
                          use_ground_truth_start=not args.no_ground_truth_start,
-                         initial_pose=start,
+                         initial_pose=start, rig=rig,
                          progress=progress, dataset=dataset)
     if not args.quiet:
         print(file=sys.stderr)
