@@ -212,9 +212,13 @@ class LocalBackend:
     def _pool(self):
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
+        env = dict(WORKER_ENV)
+        if self.jobs > 1:
+            # Parallel runs already fill the cores: one software-rasteriser thread each.
+            env["LP_NUM_THREADS"] = "1"
         return ProcessPoolExecutor(max_workers=self.jobs,
                                    mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=_worker_init, initargs=(WORKER_ENV, self.preload))
+                                   initializer=_worker_init, initargs=(env, self.preload))
 
     @staticmethod
     def _kill(pool):
