@@ -16,3 +16,18 @@ def vio_flight(tmp_path_factory):
     VIOQUAD_VIO_FLIGHT=DIR to keep (and reuse) the rendering in DIR between sessions."""
     from vio_flight_fixture import vio_flight_recording
     return vio_flight_recording(tmp_path_factory)
+
+
+@pytest.fixture(scope="session")
+def offline(vio_flight, tmp_path_factory):
+    """`vioquad vio` over the recorded flight, replaying the online run's set-up."""
+    import json
+
+    from vio_flight_fixture import replay_args
+    from vioquad_drake.cli import main
+    from vioquad_drake.vio_metrics import read_tum
+    tmp = tmp_path_factory.mktemp("vio_offline")
+    out, report = tmp / "traj.txt", tmp / "report.json"
+    assert main(["vio", str(vio_flight.euroc), "--out", str(out), "--json", str(report),
+                 "--quiet", *replay_args(vio_flight)]) == 0
+    return read_tum(out), json.loads(report.read_text())

@@ -1,5 +1,6 @@
-"""GtsamVio as a system: the LeafSystem, the offline runner `vioquad vio`, and the EuRoC
-reader. The accuracy tests run on the session's one rendered flight (conftest `vio_flight`:
+"""GtsamVio as a system: the LeafSystem, `vioquad vio` on the rendered flight, and the EuRoC
+reader (the initialisation is in test_vio_estimator.py, the offline replay in
+test_vio_offline.py). The accuracy tests run on the session's one rendered flight (conftest `vio_flight`:
 30 s of diagrams/vio_flight.yaml flown on the VIO itself, recorded as EuRoC) against the
 simulator's ground truth; the reader is also tested on a synthetic dataset with radtan
 distortion, the IMU on its own axes and IMU data before and after the images."""
@@ -10,11 +11,11 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
+from vio_flight_fixture import replay_args
 from vio_synthetic import TexturedRoom, lawnmower_flight, write_euroc
 from vioquad_drake.cli import main
 from vioquad_drake.euroc import EurocDataset, EurocError
 from vioquad_drake.interfaces import GRAVITY, VioStatus
-from vioquad_drake.rate_model import quat_to_rotation
 from vioquad_drake.scenario import scenario_from_text
 from vioquad_drake.vio import GtsamVio
 from vioquad_drake.vio_metrics import interpolate_poses, read_tum
@@ -29,27 +30,6 @@ def run_cli(tmp_path, capsys, euroc, name, *extra):
     printed = capsys.readouterr().out
     assert code == 0, printed
     return read_tum(out), json.loads(report.read_text()), printed
-
-
-def start_arg(flight) -> str:
-    position, yaw = flight.start_pose
-    return ",".join(f"{v:.12g}" for v in (*position, yaw))
-
-
-def replay_args(flight):
-    """The online run's start pose and its scenario's sensors: an exact replay."""
-    return ["--start", start_arg(flight), "--scenario", str(flight.run / "scenario.yaml"),
-            "--scenario-sensors"]
-
-
-@pytest.fixture(scope="module")
-def offline(vio_flight, tmp_path_factory):
-    """`vioquad vio` over the recorded flight, replaying the online run's set-up."""
-    tmp = tmp_path_factory.mktemp("vio_offline")
-    out, report = tmp / "traj.txt", tmp / "report.json"
-    assert main(["vio", str(vio_flight.euroc), "--out", str(out), "--json", str(report),
-                 "--quiet", *replay_args(vio_flight)]) == 0
-    return read_tum(out), json.loads(report.read_text())
 
 
 # ---- the LeafSystem without rendering ------------------------------------------------------
@@ -99,35 +79,6 @@ def test_online_estimate_flew_the_mission(vio_flight):
     assert s["vio_ate_rmse_m"] is not None and s["vio_ate_rmse_m"] < 0.05
     modes = [m for _, m in s["modes"]]
     assert modes[:4] == ["idle", "takeoff", "hover", "waypoints"]
-
-
-@slow
-def test_initialisation_from_imu_alone_at_rest_then_take_off(vio_flight):
-    """The vehicle rests 1 s on the ground, then takes off: the VIO initialises from the IMU
-    at rest (its first frame after 0.5 s of stillness), before the take-off, and is accurate
-    through it."""
-    t_frames, _, _ = read_tum(vio_flight.run / "vio_frames.tum")
-    takeoff = next(t for t, m in vio_flight.summary["modes"] if m == "takeoff")
-    assert 0.5 <= t_frames[0] < takeoff
-    t, x = vio_flight.log["state_estimate_t"], vio_flight.log["state_estimate"]
-    tt, xt = vio_flight.log["true_state_t"], vio_flight.log["true_state"]
-    window = (t >= t_frames[0]) & (t <= takeoff + 3.0)      # rest, lift-off and the climb
-    truth = np.column_stack([np.interp(t[window], tt, xt[:, i]) for i in range(10)])
-    assert np.max(np.linalg.norm(x[window, 0:3] - truth[:, 0:3], axis=1)) < 0.02
-    R, R_true = quat_to_rotation(x[window, 6:10]), quat_to_rotation(
-        truth[:, 6:10] / np.linalg.norm(truth[:, 6:10], axis=1, keepdims=True))
-    cos = (np.einsum("nij,nij->n", R, R_true) - 1) / 2
-    assert np.degrees(np.max(np.arccos(np.clip(cos, -1, 1)))) < 0.5
-
-
-@slow
-def test_offline_replay_reproduces_the_online_estimate(vio_flight, offline):
-    (t, p, q), _ = offline
-    t_on, p_on, q_on = read_tum(vio_flight.run / "vio_frames.tum")
-    assert len(t_on) == len(t)
-    np.testing.assert_allclose(t, t_on, atol=1e-9)
-    np.testing.assert_allclose(p, p_on, atol=1e-6)
-    np.testing.assert_allclose(q, q_on, atol=1e-6)
 
 
 @slow

@@ -49,3 +49,14 @@ def vio_flight_recording(tmp_path_factory) -> VioFlight:
     log = dict(np.load(out / "run" / "log.npz", allow_pickle=False))
     summary = json.loads((out / "run" / "summary.json").read_text())
     return VioFlight(euroc=out / "euroc", run=out / "run", summary=summary, log=log)
+
+
+def start_arg(flight) -> str:
+    position, yaw = flight.start_pose
+    return ",".join(f"{v:.12g}" for v in (*position, yaw))
+
+
+def replay_args(flight):
+    """The online run's start pose and its scenario's sensors: an exact replay."""
+    return ["--start", start_arg(flight), "--scenario", str(flight.run / "scenario.yaml"),
+            "--scenario-sensors"]

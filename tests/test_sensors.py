@@ -212,25 +212,3 @@ def test_right_camera_is_the_left_moved_along_its_x():
     np.testing.assert_allclose((X_BC_l.inverse() @ X_BC_r).translation(), [0.2, 0, 0], atol=1e-12)
     np.testing.assert_allclose((X_BC_l.inverse() @ X_BC_r).rotation().matrix(), np.eye(3),
                                atol=1e-12)
-
-
-def test_frustum_rays_end_at_the_image_corners_and_ride_on_the_body():
-    from pydrake.geometry import Meshcat
-
-    from vioquad_drake.camera_frustum import frustum_segments
-    from vioquad_drake.diagram_builder import build_diagram
-    camera = CameraModel.from_camera_config(Scenario().sensors.down_camera)
-    start, end = frustum_segments(camera, depth=1.0)
-    uv, depth = camera.project_many(end[:, 0:4].T, np.zeros(3), np.eye(3))
-    np.testing.assert_allclose(uv, [[-0.5, -0.5], [639.5, -0.5], [639.5, 479.5], [-0.5, 479.5]],
-                               atol=1e-9)
-    np.testing.assert_allclose(depth, 1.0)
-    np.testing.assert_allclose(start[:, 0], camera.p_BC)
-    meshcat = Meshcat()
-    scenario = scenario_from_text("duration: 0.05\nsensors: {down_camera_enabled: false, "
-                                  "stereo: {enabled: false}, imu: {enabled: false}}\n"
-                                  "controller: {kind: geometric}\nestimator: {kind: ground_truth}\n"
-                                  "mission: {kind: scripted}\n")
-    simulator = Simulator(build_diagram(scenario, meshcat=meshcat).diagram)
-    simulator.AdvanceTo(0.05)   # the visualizer clears its tree at initialisation, then draws
-    assert meshcat.HasPath("/drake/visual/quadrotor/base_link/down_camera_frustum")

@@ -1,0 +1,247 @@
+"""Every transition of the landing supervisor's state machine, with synthetic inputs (failure
+paths included). The LeafSystem wrapper is tested in test_landing_supervisor.py."""
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw
+
+from vioquad_drake.interfaces import GRAVITY, PadEstimate, PlanStatus, VehicleStatus
+from vioquad_drake.scenario import Scenario
+from vioquad_drake.supervisor_logic import (SOURCE_INERTIAL, SOURCE_NOT_READY, SOURCE_PAD_RELATIVE,
+                                            SOURCE_PRIMARY, SupervisorConfig, SupervisorInputs,
+                                            SupervisorMemory, supervisor_step)
+
+DT = 0.02
+
+
+def config(**overrides):
+    scenario = Scenario()
+    for k, v in overrides.items():
+        setattr(scenario.mission, k, v)
+    return SupervisorConfig.from_scenario(scenario, rest_height=0.1, camera_p_BC=[0, 0, -0.05])
+
+
+def state(p, v=(0, 0, 0)):
+    return np.concatenate([p, v, [1, 0, 0, 0], [0, 0, 0]]).astype(float)
+
+
+def pad(t_last, visible=True, valid=True, position=(4.0, 4.0, 0.0)):
+    return PadEstimate(X_WA=RigidTransform(RollPitchYaw(0, 0, 1.2), list(position)),
+                       t_last=t_last, visible=visible, valid=valid)
+
+
+class Flight:
+    """Drives supervisor_step like the LeafSystem does, answering plan requests itself."""
+
+    def __init__(self, cfg=None):
+        self.cfg = cfg or config()
+        self.mem = SupervisorMemory()
+        self.t = 0.0
+        self.x = state([0, 0, 0.1])
+        self.pad = PadEstimate()
+        self.plan = PlanStatus()
+        self.source = SOURCE_PRIMARY
+        self.tau = GRAVITY
+        self.vehicle = VehicleStatus(armed=False, landed=True)
+
+    def answer(self, success=True, duration=2.0, feasible=True, message="ok"):
+        """The planner answers the newest request."""
+        r = self.mem.request
+        self.plan = PlanStatus(seq=r.seq, success=success, feasible=feasible, t=self.t,
+                               kind=r.kind, duration=duration, message=message)
+
+    def step(self, n=1):
+        for _ in range(n):
+            inp = SupervisorInputs(t=self.t, x=self.x, pad=self.pad, plan=self.plan,
+                                   vehicle=self.vehicle, tau_command=self.tau, source=self.source)
+            self.mem = supervisor_step(self.mem, inp, self.cfg, DT)
+            self.t += DT
+        return self.mem.mode
+
+    def run_until(self, t):
+        while self.t < t - 1e-9:
+            self.step()
+        return self.mem.mode
+
+    @property
+    def request(self):
+        return self.mem.request
+
+
+def airborne_search():
+    f = Flight()
+    f.step()
+    assert f.mem.mode == "idle"                               # waits for the start delay
+    f.run_until(1.0 + DT)
+    assert f.mem.mode == "takeoff" and f.mem.armed
+    assert f.request.kind == "takeoff" and f.request.target[2] == pytest.approx(1.5)
+    f.answer(duration=3.0)
+    f.x = state([0, 0, 1.5])
+    f.step()
+    f.run_until(f.t + 3.6)
+    assert f.mem.mode == "search" and f.request.kind == "search"
+    f.answer(duration=30.0)
+    f.step()
+    return f
+
+
+def test_idle_waits_for_the_estimator():
+    f = Flight()
+    f.source = SOURCE_NOT_READY
+    f.run_until(3.0)
+    assert f.mem.mode == "idle" and not f.mem.armed
+    f.source = SOURCE_PRIMARY
+    f.step(2)
+    assert f.mem.mode == "takeoff"
+
+
+def test_nominal_flow_to_landed():
+    f = airborne_search()
+    f.pad = pad(t_last=f.t - 0.5)                  # an old detection does not count
+    f.step()
+    assert f.mem.mode == "search"
+    f.pad = pad(t_last=f.t)
+    f.step()
+    assert f.mem.mode == "search" and f.request.kind == "landing"   # the FOV check + plan
+    f.answer(duration=4.0)
+    f.step()
+    assert f.mem.mode == "landing"
+    seq = f.request.seq
+    # Regeneration at 0.6 of the plan while t_dur > 0.6 s (camera 1 m above the pad).
+    f.x = state([4, 4, 1.05], [0, 0, -0.3])
+    for _ in range(int(0.6 * 4.0 / DT) + 2):
+        f.pad = pad(t_last=f.t)
+        f.step()
+    assert f.request.seq == seq + 1 and f.request.kind == "landing"
+    assert f.mem.mode == "landing"
+    f.answer(duration=3.0)
+    f.step()
+    # Low down (t_dur < 0.6 s): no more regeneration.
+    f.x = state([4, 4, 0.2], [0, 0, -0.3])
+    seq = f.request.seq
+    for _ in range(200):
+        f.pad = pad(t_last=f.t)
+        f.step()
+    assert f.request.seq == seq
+    # Touchdown: stopped, thrust below hover for 0.1 s -> motors off.
+    f.x, f.tau = state([4, 4, 0.1]), 0.7 * GRAVITY
+    f.step(6)
+    assert f.mem.mode == "landed" and not f.mem.armed
+    assert [m for _, m, _ in f.mem.log] == ["takeoff", "search", "landing", "landed"]
+
+
+def test_infeasible_check_keeps_searching_then_recentres():
+    f = airborne_search()
+    for _ in range(int(1.0 / DT) + 5):      # the pad stays in view, every check infeasible
+        f.pad = pad(t_last=f.t)
+        f.step()
+        if f.mem.request.kind == "landing" and f.mem.awaiting:
+            assert f.mem.mode == "search"     # the search goes on meanwhile
+            f.answer(success=False, feasible=False, message="infeasible start")
+    assert f.mem.mode == "recenter" and f.request.kind == "goto"
+    assert f.request.target[:2] == pytest.approx((4.0, 4.0))
+    f.answer(duration=2.0)
+    f.step()
+    f.run_until(f.t + 2.6)
+    f.pad = pad(t_last=f.t)
+    f.step()
+    assert f.mem.mode == "plan_landing"
+
+
+def test_feasible_on_a_later_check_lands_from_the_search():
+    f = airborne_search()
+    f.pad = pad(t_last=f.t)
+    f.step()
+    f.answer(success=False, feasible=False, message="infeasible start")
+    f.run_until(f.t + 0.12)
+    f.pad = pad(t_last=f.t)
+    f.step()
+    assert f.mem.awaiting and f.request.kind == "landing"     # checked again
+    f.answer(duration=4.0)
+    f.step()
+    assert f.mem.mode == "landing"
+
+
+def test_pad_lost_climbs_then_aborts_after_the_retries():
+    f = airborne_search()
+    f.pad = pad(t_last=f.t)
+    f.step()
+    f.answer(duration=4.0)
+    f.step()
+    assert f.mem.mode == "landing"
+    for attempt in range(f.cfg.max_retries):
+        f.x = state([4, 4, 1.0])
+        f.run_until(f.t + f.cfg.pad_lost_timeout + 0.1)
+        assert f.mem.mode == "regain_view", attempt
+        assert f.request.kind == "goto" and f.request.target[2] == pytest.approx(1.5)
+        f.answer(duration=2.0)
+        f.pad = pad(t_last=f.t)
+        f.step()
+        assert f.mem.mode == "plan_landing"
+        f.answer(duration=4.0)
+        f.step()
+        assert f.mem.mode == "landing"
+    f.run_until(f.t + f.cfg.pad_lost_timeout + 0.1)
+    assert f.mem.mode == "abort_land"
+    assert f.request.kind == "landing" and f.request.target[:3] == pytest.approx((4, 4, 0))
+    f.answer(duration=3.0)
+    f.x, f.tau = state([4, 4, 0.1]), 0.7 * GRAVITY
+    f.step(6)
+    assert f.mem.mode == "aborted" and not f.mem.armed
+
+
+def test_search_without_a_pad_repeats_then_aborts():
+    f = airborne_search()
+    f.cfg.search_repeats = 1
+    f.run_until(f.t + 30.1)
+    assert f.mem.mode == "search" and f.request.reverse      # the second pass, backwards
+    f.answer(duration=30.0)
+    f.step()
+    f.run_until(f.t + 30.1)
+    assert f.mem.mode == "abort_land"
+
+
+def test_vio_failure_with_the_pad_in_view_flies_on_the_pad_relative_pose():
+    f = airborne_search()
+    f.pad = pad(t_last=f.t)
+    f.step()
+    f.answer(duration=4.0)
+    f.step()
+    seq = f.request.seq
+    f.source = SOURCE_PAD_RELATIVE
+    f.step()
+    assert f.mem.mode == "fallback_pad_relative"
+    assert f.request.seq == seq + 1 and f.request.kind == "landing"   # replanned on the new source
+    f.answer(duration=3.0)
+    f.step(3)
+    assert f.mem.mode == "fallback_pad_relative"
+    f.x, f.tau = state([4, 4, 0.1]), 0.7 * GRAVITY
+    f.step(6)
+    assert f.mem.mode == "landed"
+
+
+def test_dead_estimate_levels_and_descends():
+    f = airborne_search()
+    f.source = SOURCE_INERTIAL
+    f.step()
+    assert f.mem.mode == "fallback_descend"
+    f.step(50)
+    assert f.mem.mode == "fallback_descend" and f.mem.armed      # never holds, keeps sinking
+    f.x, f.tau = state([1, 1, 0.1]), 0.7 * GRAVITY
+    f.step(6)
+    assert f.mem.mode == "aborted" and not f.mem.armed
+
+
+def test_a_failed_takeoff_plan_aborts():
+    f = Flight()
+    f.run_until(1.0 + DT)
+    f.answer(success=False, message="no plan")
+    f.step()
+    assert f.mem.mode == "abort_land"
+
+
+def test_time_limit_aborts():
+    f = airborne_search()
+    f.cfg.time_limit = f.t + 1.0
+    f.run_until(f.t + 1.1)
+    assert f.mem.mode == "abort_land"

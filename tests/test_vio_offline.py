@@ -1,0 +1,18 @@
+"""The offline runner (vio_offline.py, `vioquad vio`) replays the online estimate exactly."""
+
+import numpy as np
+import pytest
+
+from vioquad_drake.vio_metrics import read_tum
+
+slow = pytest.mark.slow
+
+
+@slow
+def test_offline_replay_reproduces_the_online_estimate(vio_flight, offline):
+    (t, p, q), _ = offline
+    t_on, p_on, q_on = read_tum(vio_flight.run / "vio_frames.tum")
+    assert len(t_on) == len(t)
+    np.testing.assert_allclose(t, t_on, atol=1e-9)
+    np.testing.assert_allclose(p, p_on, atol=1e-6)
+    np.testing.assert_allclose(q, q_on, atol=1e-6)
