@@ -9,28 +9,15 @@ Ports: in `state` (13); out `query_object`, `true_pad_state` (13).
 """
 
 import numpy as np
-from pydrake.geometry import Role, SceneGraph
-from pydrake.multibody.parsing import Parser
+from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
 from vioquad_drake import world as world_module
-from vioquad_drake.paths import add_project_packages
 from vioquad_drake.scenario_loader import ScenarioError
-from vioquad_drake.sim_vehicle import VehicleParams, lowest_collision_point
-
-
-def read_vehicle_params(plant, scene_graph, body, model, vehicle_config) -> VehicleParams:
-    """The same figures SimVehicle reads back from the model and the scenario."""
-    rotor_frames = [plant.GetFrameByName(f"rotor_{i}", model) for i in range(1, 5)]
-    rotor_xy = np.array([f.GetFixedPoseInBodyFrame().translation()[:2] for f in rotor_frames])
-    return VehicleParams(
-        mass=body.default_mass(),
-        inertia=body.default_rotational_inertia().CopyToFullMatrix3(),
-        rotor_xy=rotor_xy, max_rotor_thrust=vehicle_config.rotors.max_thrust,
-        rest_height=-lowest_collision_point(plant, scene_graph, body),
-        motor_time_constant=vehicle_config.rotors.time_constant)
+from vioquad_drake.sim_vehicle import (add_vehicle_and_world, hide_from_own_cameras,
+                                       initial_body_pose, read_vehicle_params)
 
 
 class StateToPositions(LeafSystem):
@@ -67,12 +54,7 @@ class RenderWorld(Diagram):
         plant = MultibodyPlant(time_step=0.0)
         plant.set_name("render_plant")
         plant.RegisterAsSourceForSceneGraph(scene_graph)
-        parser = Parser(plant)
-        add_project_packages(parser)
-        (model,) = parser.AddModels(url=vc.model)
-        body = plant.GetBodyByName("base_link", model)
-        world = world_module.add_world(plant, scenario)
-        plant.Finalize()
+        model, body, world = add_vehicle_and_world(plant, scenario)
         if plant.num_positions() != 7:
             raise ValueError(f"render world: expected one free body (7 positions), the plant has "
                              f"{plant.num_positions()}")
@@ -80,16 +62,9 @@ class RenderWorld(Diagram):
         self._pad_size = float(scenario.pad.size)
         self.params = read_vehicle_params(plant, scene_graph, body, model, vc)
 
-        # The vehicle's own geometry is never seen by its cameras.
-        inspector = scene_graph.model_inspector()
-        frame_id = plant.GetBodyFrameIdOrThrow(body.index())
-        for gid in inspector.GetGeometries(frame_id, Role.kPerception):
-            scene_graph.RemoveRole(plant.get_source_id(), gid, Role.kPerception)
-
-        xy = list(vc.initial_position[:2])
-        z = vc.initial_position[2] if len(vc.initial_position) == 3 else self.params.rest_height
-        yaw = vc.initial_yaw
-        fallback = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2), xy[0], xy[1], z]
+        hide_from_own_cameras(plant, scene_graph, body)
+        X_WB0 = initial_body_pose(vc, self.params.rest_height)
+        fallback = np.concatenate([X_WB0.rotation().ToQuaternion().wxyz(), X_WB0.translation()])
         to_positions = builder.AddNamedSystem("state_to_positions", StateToPositions(fallback))
         to_pose = builder.AddNamedSystem("to_geometry_pose", MultibodyPositionToGeometryPose(plant))
         builder.Connect(to_positions.get_output_port(), to_pose.get_input_port())

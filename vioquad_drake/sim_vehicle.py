@@ -72,6 +72,49 @@ def lowest_collision_point(plant, scene_graph, body) -> float:
     return float(lowest)
 
 
+def add_vehicle_and_world(plant, scenario):
+    """Parse the vehicle model, add the ground and the pad, finalise: (model, body, world)."""
+    parser = Parser(plant)
+    add_project_packages(parser)
+    (model,) = parser.AddModels(url=scenario.vehicle.model)
+    body = plant.GetBodyByName("base_link", model)
+    world = world_module.add_world(plant, scenario)
+    plant.Finalize()
+    return model, body, world
+
+
+def rotor_poses(plant, model) -> list:
+    """X_BP of the model's rotor frames `rotor_1` .. `rotor_4` (PX4 quad-X order)."""
+    return [plant.GetFrameByName(f"rotor_{i}", model).GetFixedPoseInBodyFrame()
+            for i in range(1, 5)]
+
+
+def read_vehicle_params(plant, scene_graph, body, model, vehicle_config) -> VehicleParams:
+    """Mass, inertia, rotor layout and h_r from the model; rotor limits from the scenario."""
+    rotor_xy = np.array([X.translation()[:2] for X in rotor_poses(plant, model)])
+    return VehicleParams(
+        mass=body.default_mass(),
+        inertia=body.default_rotational_inertia().CopyToFullMatrix3(),
+        rotor_xy=rotor_xy, max_rotor_thrust=vehicle_config.rotors.max_thrust,
+        rest_height=-lowest_collision_point(plant, scene_graph, body),
+        motor_time_constant=vehicle_config.rotors.time_constant)
+
+
+def hide_from_own_cameras(plant, scene_graph, body) -> None:
+    """The vehicle's own geometry is never seen by its cameras: no perception role."""
+    inspector = scene_graph.model_inspector()
+    frame_id = plant.GetBodyFrameIdOrThrow(body.index())
+    for gid in inspector.GetGeometries(frame_id, Role.kPerception):
+        scene_graph.RemoveRole(plant.get_source_id(), gid, Role.kPerception)
+
+
+def initial_body_pose(vehicle_config, rest_height: float) -> RigidTransform:
+    """The scenario's start: x, y (and z, else resting on the gear) and yaw."""
+    p = list(vehicle_config.initial_position)
+    z = p[2] if len(p) == 3 else rest_height
+    return RigidTransform(RollPitchYaw(0, 0, vehicle_config.initial_yaw), [p[0], p[1], z])
+
+
 class TrueState(LeafSystem):
     """Drake's floating-body state (13) -> `true_state` [r, v, q_WB, omega_B]."""
 
@@ -125,35 +168,13 @@ class SimVehicle(Diagram):
         builder = DiagramBuilder()
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=vc.time_step)
         plant.set_discrete_contact_approximation(DiscreteContactApproximation.kLagged)
-        parser = Parser(plant)
-        add_project_packages(parser)
-        (model,) = parser.AddModels(url=vc.model)
-        body = plant.GetBodyByName("base_link", model)
-        world = world_module.add_world(plant, scenario)
-        plant.Finalize()
+        model, body, world = add_vehicle_and_world(plant, scenario)
         self.plant, self.scene_graph, self.body, self.world = plant, scene_graph, body, world
+        self.params = read_vehicle_params(plant, scene_graph, body, model, vc)
+        hide_from_own_cameras(plant, scene_graph, body)
+        plant.SetDefaultFloatingBaseBodyPose(body, initial_body_pose(vc, self.params.rest_height))
 
-        rotor_frames = [plant.GetFrameByName(f"rotor_{i}", model) for i in range(1, 5)]
-        X_BP = [f.GetFixedPoseInBodyFrame() for f in rotor_frames]
-        rotor_xy = np.array([X.translation()[:2] for X in X_BP])
-        self.params = VehicleParams(
-            mass=body.default_mass(),
-            inertia=body.default_rotational_inertia().CopyToFullMatrix3(),
-            rotor_xy=rotor_xy, max_rotor_thrust=vc.rotors.max_thrust,
-            rest_height=-lowest_collision_point(plant, scene_graph, body),
-            motor_time_constant=vc.rotors.time_constant)
-
-        # The vehicle's own geometry is never seen by its cameras.
-        inspector = scene_graph.model_inspector()
-        frame_id = plant.GetBodyFrameIdOrThrow(body.index())
-        for gid in inspector.GetGeometries(frame_id, Role.kPerception):
-            scene_graph.RemoveRole(plant.get_source_id(), gid, Role.kPerception)
-
-        xy = list(vc.initial_position[:2])
-        z = vc.initial_position[2] if len(vc.initial_position) == 3 else self.params.rest_height
-        plant.SetDefaultFloatingBaseBodyPose(body, RigidTransform(RollPitchYaw(0, 0, vc.initial_yaw),
-                                                          [xy[0], xy[1], z]))
-
+        X_BP = rotor_poses(plant, model)
         # Rotors: thrust (N) along each rotor frame's +z, reaction torque spin * k_m * thrust.
         infos = [PropellerInfo(body.index(), X, 1.0, s * vc.rotors.moment_ratio)
                  for X, s in zip(X_BP, vc.rotors.spin)]
@@ -172,7 +193,8 @@ class SimVehicle(Diagram):
         builder.Connect(motors.get_output_port(), propellers.get_command_input_port())
 
         rate_controller = builder.AddNamedSystem("rate_controller", BodyRateController(
-            vc.rate_controller, self.params.inertia, self.params.mass, rotor_xy, vc.rotors))
+            vc.rate_controller, self.params.inertia, self.params.mass, self.params.rotor_xy,
+            vc.rotors))
         self.rate_controller = rate_controller
         body_state = plant.get_state_output_port(model)
         builder.Connect(body_state, rate_controller.GetInputPort("plant_state"))
