@@ -195,10 +195,22 @@ def test_search_lawnmower(scenario):
     corners = lawnmower_waypoints(search)
     assert len(corners) == 2 * len(search.y_lines)
     ref = p.reference
-    # Through every corner (2.7), at rest at both ends, at the search altitude, yaw held.
-    knots = ref.position.get_segment_times()
-    np.testing.assert_allclose(ref.position_many(knots), corners, atol=1e-9)
+    # Through every corner (2.7) and at rest there, at the search altitude, yaw held.
+    knots = np.array(ref.position.get_segment_times())
+    at_knots, v_knots = ref.flat_outputs(knots)[0:2]
+    for corner in corners:
+        k = np.argmin(np.linalg.norm(at_knots - corner, axis=1))
+        np.testing.assert_allclose(at_knots[k], corner, atol=1e-9)
+        np.testing.assert_allclose(v_knots[k], 0.0, atol=1e-9)
     pos, vel, acc, _, yaw, _ = ref.flat_outputs(np.linspace(ref.t0, ref.t_end, 3000))
+    # Straight lines inside the area: no overshoot past the search rectangle.
+    x0, x1 = search.x_range
+    assert pos[:, 0].min() > x0 - 1e-6 and pos[:, 0].max() < x1 + 1e-6
+    assert pos[:, 1].min() > min(search.y_lines) - 1e-6
+    assert pos[:, 1].max() < max(search.y_lines) + 1e-6
+    on_a_line = np.min(np.abs(pos[:, 1:2] - np.asarray(search.y_lines)[None, :]), axis=1) < 1e-6
+    along_x = np.abs(vel[:, 0]) > 1e-3
+    assert np.all(on_a_line[along_x])            # moving along x only on the y-lines
     np.testing.assert_allclose(vel[[0, -1]], 0.0, atol=1e-9)
     np.testing.assert_allclose(pos[:, 2], search.altitude, atol=1e-9)
     np.testing.assert_allclose(yaw, 0.3, atol=1e-12)

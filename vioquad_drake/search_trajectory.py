@@ -1,11 +1,14 @@
-"""The search trajectory (DESIGN.md "search"): a lawnmower over the search area as a min-snap
-piecewise polynomial through its corners (2.7), by the same machinery as the landing plan.
+"""The search trajectory (DESIGN.md "search"): a lawnmower over the search area as min-snap
+piecewise polynomials through waypoints (2.7), by the same machinery as the landing plan.
 
 Lines along x at each of `search.y_lines`, alternating direction, at `search.altitude`, from the
-current position (the take-off point's hover). Velocities at the corners are free (the plan
-rounds them); it starts and ends at rest. Segment times are distance / speed, with the turns
-and the first and last segments (from and to rest) given more so the peak speed stays near
-`search.speed` and the corners overshoot less. Yaw is held.
+current position (the take-off point's hover). Each leg between corners is one min-snap from
+rest to rest through waypoints every `WAYPOINT_SPACING` along it: with every waypoint on the
+line, the optimum of the other axes is constant, so the legs are exactly straight and the
+area is covered without overshoot (free corner velocities rounded the corners by 0.3-0.6 m
+outside the area and bent the lines). Sub-segment times are distance / speed, the first and
+last of a leg (from and to rest) REST_FACTOR longer, so the cruise speed is about
+`search.speed`. The legs join at rest, so the whole is continuous to the snap. Yaw is held.
 """
 
 from __future__ import annotations
@@ -22,9 +25,9 @@ from vioquad_drake.min_snap import Boundary, min_snap_through
 from vioquad_drake.references import PolynomialReference
 
 K_R = 4
-REST_FACTOR = 1.6      # first and last segments start or end at rest
-TURN_FACTOR = 2.0      # the short cross-line segments: less overshoot of the area
-MIN_SEGMENT_S = 1.0
+REST_FACTOR = 2.2      # the first and last sub-segment of a leg start or end at rest
+WAYPOINT_SPACING = 0.5  # m between waypoints along a leg
+MIN_SEGMENT_S = 0.3
 
 
 @dataclasses.dataclass
@@ -48,14 +51,16 @@ def lawnmower_waypoints(search, reverse: bool = False) -> np.ndarray:
     return points[::-1].copy() if reverse else points
 
 
+def leg_waypoints(a, b) -> np.ndarray:
+    """a, b and the evenly spaced waypoints between them (K, 3)."""
+    n = max(2, int(np.ceil(np.linalg.norm(b - a) / WAYPOINT_SPACING - 1e-9)))
+    return a + (b - a) * np.linspace(0.0, 1.0, n + 1)[:, None]
+
+
 def segment_durations(points, speed: float) -> np.ndarray:
-    """Distance / speed; the cross-line turns get TURN_FACTOR more (measured on the default
-    area: peak speed 1.23 m/s at 1 m/s, overshoot 0.3 m along x and 0.56 m along y; equal
-    times overshoot 1.5 m), the segments from and to rest REST_FACTOR more."""
-    steps = np.diff(points, axis=0)
-    d = np.linalg.norm(steps, axis=1)
+    """Sub-segment times of one leg: distance / speed, REST_FACTOR more at both ends."""
+    d = np.linalg.norm(np.diff(points, axis=0), axis=1)
     T = np.maximum(d / speed, MIN_SEGMENT_S)
-    T[np.abs(steps[:, 0]) < 1e-9 * np.maximum(d, 1.0)] *= TURN_FACTOR
     T[0] *= REST_FACTOR
     T[-1] *= REST_FACTOR
     return T
@@ -73,18 +78,30 @@ def plan_search(t0: float, start, search, planner, yaw: float = 0.0, reverse: bo
     # Start at the current position; skip the first corner when already there.
     points = corners if np.linalg.norm(corners[0] - start) < 0.05 else np.vstack([start, corners])
     points[0] = start
-    T = segment_durations(points, search.speed)
-    breaks = float(t0) + np.concatenate([[0.0], np.cumsum(T)])
-    zeros = np.zeros(3)
-    layout, C = min_snap_through(
-        breaks, Boundary({0: points[0], 1: zeros, 2: zeros, 3: zeros}),
-        Boundary({0: points[-1], 1: zeros, 2: zeros, 3: zeros}),
-        waypoints=points[1:-1].T, order=planner.order, k=K_R)
-    if not np.all(np.isfinite(C)):
-        return SearchPlan(None, False, "search QP gave non-finite coefficients",
-                          (time.perf_counter() - wall) * 1e3, float(T.sum()), points)
+    # At rest to the snap at the corners: the legs join continuous to the k_r-th derivative.
+    rest = Boundary({p: np.zeros(3) for p in range(1, K_R + 1)})
+    position, t = None, float(t0)
+    for a, b in zip(points[:-1], points[1:]):
+        if np.linalg.norm(b - a) < 1e-6:
+            continue
+        leg = leg_waypoints(a, b)
+        breaks = t + np.concatenate([[0.0], np.cumsum(segment_durations(leg, search.speed))])
+        layout, C = min_snap_through(
+            breaks, Boundary({0: leg[0], **rest.values}), Boundary({0: leg[-1], **rest.values}),
+            waypoints=leg[1:-1].T if len(leg) > 2 else None, order=planner.order, k=K_R)
+        if not np.all(np.isfinite(C)):
+            return SearchPlan(None, False, "search QP gave non-finite coefficients",
+                              (time.perf_counter() - wall) * 1e3, t - t0, points)
+        piece = layout.to_piecewise_polynomial(C)
+        if position is None:
+            position = piece
+        else:
+            position.ConcatenateInTime(piece)
+        t = float(breaks[-1])
+    if position is None:
+        return SearchPlan(None, False, "the search area is a single point", 0.0, 0.0, points)
+    breaks = [float(t0), t]
     yaw_pp = PiecewisePolynomial.ZeroOrderHold([breaks[0], breaks[-1]], np.array([[yaw, yaw]]))
-    reference = PolynomialReference(layout.to_piecewise_polynomial(C), yaw_pp, KIND_SEARCH,
-                                    gravity=gravity)
-    return SearchPlan(reference, True, f"lawnmower through {len(points)} points",
-                      (time.perf_counter() - wall) * 1e3, float(T.sum()), points)
+    reference = PolynomialReference(position, yaw_pp, KIND_SEARCH, gravity=gravity)
+    return SearchPlan(reference, True, f"lawnmower through {len(points)} corners",
+                      (time.perf_counter() - wall) * 1e3, t - float(t0), points)
