@@ -107,3 +107,26 @@ def test_closed_form_cases():
     # A jerk along y at hover rolls the body: omega_x = -j_y / tau.
     s = flat_to_state([[0, 0, 0]], [[0, 0, 0]], [[0, 0, 0]], [[0, 1.5, 0]], [0.0], [0.0])
     np.testing.assert_allclose(s.omega, [[-1.5 / G, 0, 0]], atol=1e-12)
+
+
+def test_rotation_to_quat_matches_drake_on_every_branch():
+    """Shepperd's four branches, including rotations by pi about each axis."""
+    from pydrake.common.eigen_geometry import AngleAxis
+    from pydrake.math import RotationMatrix
+
+    from vioquad_drake.flatness import rotation_to_quat
+    rng = np.random.default_rng(5)
+    axes = [np.eye(3)[i] for i in range(3)] + list(rng.normal(size=(20, 3)))
+    angles = [np.pi, np.pi - 1e-7, 2.5, 0.3, 1e-9]
+    mats, expected = [], []
+    for axis in axes:
+        for angle in angles:
+            R = RotationMatrix(AngleAxis(angle, axis / np.linalg.norm(axis)))
+            mats.append(R.matrix())
+            q = R.ToQuaternion().wxyz()
+            expected.append(q if q[0] >= 0 else -q)
+    q = rotation_to_quat(np.array(mats))
+    # Same rotation (q and -q are one rotation when w = 0) and unit norm.
+    np.testing.assert_allclose(np.abs(np.sum(q * np.array(expected), axis=1)), 1.0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
+    assert np.all(q[:, 0] >= 0)

@@ -33,14 +33,16 @@ def quat_to_rotation(q) -> np.ndarray:
 
 
 def quat_multiply(p, q) -> np.ndarray:
-    """Hamilton product p (x) q, vectorised over leading dimensions."""
+    """Hamilton product p (x) q, vectorised over leading dimensions (written out by component:
+    it sits in the MPC's innermost loop, where np.cross's overhead dominated)."""
     p = np.asarray(p, dtype=float)
     q = np.asarray(q, dtype=float)
-    pw, pv = p[..., :1], p[..., 1:]
-    qw, qv = q[..., :1], q[..., 1:]
-    w = pw * qw - np.sum(pv * qv, axis=-1, keepdims=True)
-    v = pw * qv + qw * pv + np.cross(pv, qv)
-    return np.concatenate([w, v], axis=-1)
+    pw, px, py, pz = p[..., 0], p[..., 1], p[..., 2], p[..., 3]
+    qw, qx, qy, qz = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack([pw * qw - px * qx - py * qy - pz * qz,
+                     pw * qx + px * qw + py * qz - pz * qy,
+                     pw * qy - px * qz + py * qw + pz * qx,
+                     pw * qz + px * qy - py * qx + pz * qw], axis=-1)
 
 
 def quat_omega_matrix(q) -> np.ndarray:
