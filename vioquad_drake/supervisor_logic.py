@@ -21,6 +21,7 @@ import numpy as np
 
 from vioquad_drake.interfaces import (GOTO, KIND_LANDING, KIND_SEARCH, KIND_TAKEOFF, PadEstimate,
                                       PlanRequest, PlanStatus, VehicleStatus)
+from vioquad_drake.references import segment_duration
 from vioquad_drake.state_conversion import quat_to_yaw
 from vioquad_drake.time_allocation import thesis_duration
 from vioquad_drake.touchdown import TouchdownParams, touchdown_step
@@ -33,6 +34,7 @@ ARRIVAL_SLACK_S = 0.5          # after a goto's planned end, before acting on it
 PAD_LOST_MIN_HEIGHT = 0.2      # below this camera height the pad may fill the image: no retry
 RECHECK_S = 0.1                # while searching, re-check feasibility this often
 RECENTER_AFTER_S = 1.0         # infeasible this long (or out of view again): recentre
+RECENTER_SPEED = 0.5           # m/s, the goto above the pad
 
 
 @dataclasses.dataclass
@@ -156,8 +158,11 @@ def _plan_landing(mem, inp, why):
 def _recenter(mem, inp, cfg, why):
     mem.infeasible_since = None
     pad = inp.pad.position_at(inp.t)
+    # A moving pad: aim where it will be when the vehicle gets there (the goto's duration).
+    eta = segment_duration(float(np.linalg.norm(pad[0:2] - inp.x[0:2])), RECENTER_SPEED)
+    pad = inp.pad.position_at(inp.t + eta)
     altitude = max(float(inp.x[2]), pad[2] + cfg.search_altitude)
-    _goto(mem, inp, GOTO, [pad[0], pad[1], altitude])
+    _goto(mem, inp, GOTO, [pad[0], pad[1], altitude], RECENTER_SPEED)
     _set_mode(mem, inp.t, "recenter", why)
 
 
