@@ -47,6 +47,7 @@ class Harness:
 
 def test_transitions_through_a_scripted_flight():
     scenario = Scenario()
+    scenario.mission.takeoff_delay = 0.0
     scenario.mission.hover_time = 1.0
     scenario.mission.waypoints = [[1.0, 0.0, 1.5]]
     h = Harness(scenario)

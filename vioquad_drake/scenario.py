@@ -341,15 +341,14 @@ class MissionConfig:
     kind: str = field("scripted", choices=("scripted", "search_and_land"))
     takeoff_height: float = field(1.5, min=0.2, max=20.0)
     takeoff_speed: float = field(0.5, min=0.05, max=3.0)
-    takeoff_delay: float = field(0.0, min=0.0, max=60.0,
-                                 doc="rest on the ground, disarmed, before take-off, s (VIO "
-                                     "initialises at rest)")
+    takeoff_delay: float = field(1.0, min=0.0, max=60.0,
+                                 doc="rest on the ground, disarmed, before take-off, s (the "
+                                     "VIO initialises at rest); both mission kinds")
     hover_time: float = field(2.0, min=0.0)
     waypoints: list[list[float]] = field(default_factory=list, doc="scripted: x, y, z each")
     cruise_speed: float = field(0.7, min=0.05, max=5.0)
     land_on: str = field("pad", choices=("pad", "here"), doc="scripted: the known pad or in place")
     time_limit: float = field(120.0, min=1.0)
-    start_delay: float = field(1.0, min=0.0, doc="at rest before take-off (VIO initialisation), s")
     pad_lost_timeout: float = field(1.0, min=0.05)
     max_retries: int = field(2, min=0, max=10)
     climb_height: float = field(0.5, min=0.0, max=10.0)

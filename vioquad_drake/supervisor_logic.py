@@ -65,7 +65,7 @@ class SupervisorConfig:
                    regen_fraction=p.regen_fraction, regen_min_tdur=p.regen_min_tdur,
                    s_base=p.s_base, mu=p.mu, camera_p_BC=np.asarray(camera_p_BC, dtype=float),
                    touchdown=TouchdownParams(rest_height=rest_height),
-                   start_delay=m.start_delay, time_limit=m.time_limit)
+                   start_delay=m.takeoff_delay, time_limit=m.time_limit)
 
 
 @dataclasses.dataclass
