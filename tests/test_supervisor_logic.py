@@ -245,3 +245,38 @@ def test_time_limit_aborts():
     f.cfg.time_limit = f.t + 1.0
     f.run_until(f.t + 1.1)
     assert f.mem.mode == "abort_land"
+
+
+def test_infeasible_regeneration_recentres():
+    """A regeneration the FOV check refuses (the pad left the box) means the flown plan no
+    longer leads to the pad: recentre and plan again, not fly on."""
+    f = airborne_search()
+    f.pad = pad(t_last=f.t)
+    f.step()
+    f.answer(duration=4.0)
+    f.step()
+    f.x = state([4, 4, 1.05], [0, 0, -0.3])
+    for _ in range(int(0.6 * 4.0 / DT) + 2):
+        f.pad = pad(t_last=f.t)
+        f.step()
+    assert f.mem.awaiting and f.request.kind == "landing"
+    f.answer(success=False, feasible=False, message="infeasible start")
+    f.step()
+    assert f.mem.mode == "recenter" and f.request.kind == "goto"
+
+
+def test_moving_pad_is_replanned_often():
+    f = airborne_search()
+    moving = PadEstimate(X_WA=pad(0.0).X_WA, v_W=np.array([0.3, 0.0, 0.0]), t_last=f.t,
+                         visible=True, valid=True)
+    f.pad = moving
+    f.step()
+    f.answer(duration=4.0)
+    f.step()
+    seq = f.request.seq
+    f.x = state([4, 4, 1.05], [0.3, 0, -0.3])
+    for _ in range(int(0.5 / DT) + 2):              # 0.5 s, far less than 0.6 of 4 s
+        f.pad = PadEstimate(X_WA=moving.X_WA, v_W=moving.v_W, t_last=f.t, visible=True,
+                            valid=True)
+        f.step()
+    assert f.request.seq == seq + 1 and f.mem.mode == "landing"

@@ -35,6 +35,8 @@ PAD_LOST_MIN_HEIGHT = 0.2      # below this camera height the pad may fill the i
 RECHECK_S = 0.1                # while searching, re-check feasibility this often
 RECENTER_AFTER_S = 1.0         # infeasible this long (or out of view again): recentre
 RECENTER_SPEED = 0.5           # m/s, the goto above the pad
+MOVING_PAD_SPEED = 0.05        # m/s: a pad estimated faster than this is moving
+MOVING_PAD_REPLAN_S = 0.5      # and its landing plan is regenerated at least this often
 
 
 @dataclasses.dataclass
@@ -265,9 +267,15 @@ def supervisor_step(mem: SupervisorMemory, inp: SupervisorInputs, cfg: Superviso
                 mem.landing_started = t
         elif mode == "fallback_pad_relative" and inp.source == SOURCE_PRIMARY:
             _set_mode(mem, t, "landing", "VIO healthy again")
-        if arrived is False:      # a regeneration failed: fly on, try again later
-            mem.plan_t = t
         height = camera_height_above_pad(inp, cfg)
+        if arrived is False:
+            if not inp.plan.feasible and mode == "landing" and height > PAD_LOST_MIN_HEIGHT:
+                # The pad left the FOV box (a moving pad turned back, a gust): the plan being
+                # flown no longer leads to it. Recentre above it and plan again.
+                _retry_or_abort(mem, inp, cfg, _recenter,
+                                f"regeneration infeasible: {inp.plan.message}")
+                return mem
+            mem.plan_t = t        # a solver failure: fly on, try again later
         if _check_touchdown(mem, inp, cfg, dt, "landed"):
             return mem
         lost = t - mem.last_pad_time > cfg.pad_lost_timeout
@@ -275,8 +283,12 @@ def supervisor_step(mem: SupervisorMemory, inp: SupervisorInputs, cfg: Superviso
             _retry_or_abort(mem, inp, cfg, _climb, "pad lost")
             return mem
         t_dur = thesis_duration(height, float(inp.x[5]), cfg.s_base, cfg.mu)
-        if (not mem.awaiting and t - mem.plan_t >= cfg.regen_fraction * mem.plan_duration
-                and t_dur > cfg.regen_min_tdur and not lost):
+        due = t - mem.plan_t >= cfg.regen_fraction * mem.plan_duration
+        if inp.pad.valid and np.linalg.norm(inp.pad.v_W[0:2]) > MOVING_PAD_SPEED:
+            # A moving pad's constant-velocity prediction holds for a short while only (it
+            # turns at the ends of its path): replan often.
+            due = due or t - mem.plan_t >= MOVING_PAD_REPLAN_S
+        if not mem.awaiting and due and t_dur > cfg.regen_min_tdur and not lost:
             # Regenerate with the newest pad estimate, flying the current plan meanwhile.
             _request(mem, t, KIND_LANDING, keep_flying=True)
     elif mode in ("recenter", "regain_view"):
