@@ -1,12 +1,27 @@
 import sys
 from pathlib import Path
 
+import pytest
+
 # Test helpers (closed_loop.py, ...) live beside the tests.
 sys.path.insert(0, str(Path(__file__).parent))
 
 
+@pytest.fixture(scope="module")
+def scenario():
+    """The default scenario (DESIGN.md's values)."""
+    from vioquad_drake.scenario import Scenario
+    return Scenario()
+
+
+@pytest.fixture(scope="module")
+def camera(scenario):
+    """The default down camera's model."""
+    from vioquad_drake.camera_model import CameraModel
+    return CameraModel.from_camera_config(scenario.sensors.down_camera)
+
+
 # ---- VIO (issue 7): the one rendered flight of the VIO tests ---------------------------------
-import pytest  # noqa: E402
 
 
 @pytest.fixture(scope="session")

@@ -34,16 +34,6 @@ STARTS = {
 }
 
 
-@pytest.fixture(scope="module")
-def scenario():
-    return Scenario()
-
-
-@pytest.fixture(scope="module")
-def camera(scenario):
-    return CameraModel.from_camera_config(scenario.sensors.down_camera)
-
-
 def config_for(scenario, method):
     return dataclasses.replace(scenario.planner, fov=method != "none",
                                fov_method="guaranteed" if method == "none" else method)

@@ -3,7 +3,6 @@ like to a consumer (the previous frame and its capture time)."""
 
 import numpy as np
 import pytest
-from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 

@@ -7,10 +7,8 @@ from math import factorial
 import numpy as np
 import pytest
 
-from vioquad_drake.camera_model import CameraModel
 from vioquad_drake.landing_planner import plan_landing
 from vioquad_drake.min_snap import PiecewiseLayout, unit_gram
-from vioquad_drake.scenario import Scenario
 from vioquad_drake.search_trajectory import lawnmower_waypoints, plan_search
 from vioquad_drake.time_allocation import landing_duration, thesis_duration
 
@@ -19,16 +17,6 @@ REST_HEIGHT = 0.1
 PAD = np.array([4.0, 4.0, 0.0])
 START = dict(r0=np.array([3.6, 4.3, 1.5]), v0=np.array([-0.8, 0.5, 0.2]),
              a0=np.array([0.4, -0.3, 0.5]), yaw0=0.4)
-
-
-@pytest.fixture(scope="module")
-def scenario():
-    return Scenario()
-
-
-@pytest.fixture(scope="module")
-def camera(scenario):
-    return CameraModel.from_camera_config(scenario.sensors.down_camera)
 
 
 def plan(scenario, camera, fov=False, segments=8, pad_velocity=(0.0, 0.0, 0.0), **start):

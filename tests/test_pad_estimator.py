@@ -107,7 +107,7 @@ def test_kalman_follows_a_pad_moving_at_half_a_metre_per_second():
     velocity is the pad's; the thesis's smoothing, on the same frames, lags far behind."""
     scenario = make_scenario()
     probe = PoseRenderer(scenario)
-    X_WA_render, X_BC = probe.X_WA, probe.camera_model.X_BC
+    X_WA_render = probe.X_WA
     # The virtual world V: the vehicle hovers, the pad moves.
     X_VB = RigidTransform(RollPitchYaw(0.0, 0.0, 0.3), [0.0, 0.0, 1.5])
     v_pad = 0.5 * np.array([math.cos(0.4), math.sin(0.4), 0.0])

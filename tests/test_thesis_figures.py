@@ -13,11 +13,6 @@ from vioquad_drake.thesis_figures import (IMAGE_PLANE_PNG, PIXEL_DISTANCE_PNG, f
                                           write_figures)
 
 
-@pytest.fixture(scope="module")
-def camera():
-    return CameraModel.from_camera_config(Scenario().sensors.down_camera)
-
-
 @pytest.mark.parametrize("d0", [0.3, 1.0])
 def test_track_is_the_projection_of_the_true_pad(camera, d0):
     arrays = synthetic_arrays(d0)

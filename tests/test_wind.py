@@ -1,8 +1,6 @@
 """Wind: the gust model's statistics and its force on the body."""
 
 import numpy as np
-import pytest
-from pydrake.multibody.plant import ExternallyAppliedSpatialForce  # noqa: F401 (port type)
 
 from vioquad_drake.wind import GustModel, WindForce
 
