@@ -109,7 +109,7 @@ def plot_image_plane(tracks, intrinsics, path, fov_box=None, title: str = ""):
     ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")   # the legend sits outside the axes
     plt.close(fig)
 
 
@@ -136,7 +136,7 @@ def plot_pixel_distance(tracks, intrinsics, path, title: str = ""):
     ax.legend(loc="upper right", fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")   # the legend sits outside the axes
     plt.close(fig)
 
 
