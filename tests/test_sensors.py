@@ -186,6 +186,24 @@ def test_frames_come_at_the_camera_rate_with_their_capture_time(delay):
     assert held[..., :3].std() > 20       # the textured ground, not a blank frame
 
 
+def test_async_down_camera_beside_the_synchronous_stereo_pair_sees_the_world():
+    """The one allowed async camera next to the synchronous stereo renderer: VTK's EGL warns
+    on every frame (see bench/cameras.py), but the frame is the one a fresh render gives."""
+    vehicle, simulator = small_vehicle_diagram(
+        "sensors: {imu: {enabled: false}, down_camera: {output_delay: 0.02}}\n")
+    simulator.Initialize()
+    simulator.AdvanceTo(0.3)
+    held = port_value(vehicle, simulator, "down_image").data.astype(int)
+    assert port_value(vehicle, simulator, "stereo_left_image").width() > 0   # rendered too
+    scenario = vehicle.scenario
+    scenario.sensors.down_camera.output_delay = 0.0
+    X_WB = vehicle.plant.EvalBodyPoseInWorld(
+        vehicle.plant.GetMyContextFromRoot(simulator.get_context()), vehicle.body)
+    fresh = RenderRig(scenario).render("down", X_WB)
+    assert np.abs(held - fresh.astype(int)).mean() < 1.0
+    assert held[..., :3].std() > 20
+
+
 def test_disabled_sensors_have_no_ports():
     vehicle, _ = small_vehicle_diagram(
         "sensors: {down_camera_enabled: false, stereo: {enabled: false}, imu: {enabled: false}}\n")

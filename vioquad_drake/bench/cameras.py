@@ -4,6 +4,8 @@ and the real-time factor of the default scenario with every camera
 synchronous against the down camera rendered asynchronously (`RgbdSensorAsync` on a worker
 thread, `output_delay` = 1/60 s), measured in the same run."""
 
+import contextlib
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -51,6 +53,22 @@ def scenario_rtf(duration: float, overrides) -> float:
         return float(simulate(scenario, Path(tmp), progress=False)["realtime_factor"])
 
 
+@contextlib.contextmanager
+def captured_stderr(lines: list):
+    """Send file descriptor 2 to a file for the block (C++ code writes there directly) and
+    append what was written to `lines`."""
+    with tempfile.TemporaryFile(mode="w+b") as sink:
+        saved = os.dup(2)
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            lines.extend(sink.read().decode(errors="replace").splitlines())
+
+
 def run(results: dict, args):
     frames = 10 if args.quick else 40
     per_camera = render_times(frames)
@@ -60,10 +78,22 @@ def run(results: dict, args):
               f"{stats['p95']:6.1f} ms p95  {stats['cpu_median']:6.1f} ms CPU")
     duration = 2.0 if args.quick else 6.0
     sync = scenario_rtf(duration, ["estimator.kind=ground_truth"])
-    asynchronous = scenario_rtf(duration, ["estimator.kind=ground_truth",
-                                           f"sensors.down_camera.output_delay={1 / 60}"])
+    # VTK's EGL window on the async worker thread warns "Unable to eglMakeCurrent" on every
+    # frame beside the synchronous renderer, though its frames are right (tests/test_sensors.py
+    # compares them with a fresh render): count the warnings instead of printing thousands.
+    vtk_lines = []
+    with captured_stderr(vtk_lines):
+        asynchronous = scenario_rtf(duration, ["estimator.kind=ground_truth",
+                                               f"sensors.down_camera.output_delay={1 / 60}"])
+    egl_warnings = sum("eglMakeCurrent" in line for line in vtk_lines)
+    results["camera_async_egl_warnings"] = egl_warnings
     results["camera_rtf_sync"] = sync
     results["camera_rtf_async_down"] = asynchronous
     results["camera_async_speedup"] = asynchronous / sync if sync > 0 else None
     print(f"{'rtf 3 cameras sync':28s} {sync:8.3f}x")
-    print(f"{'rtf down camera async':28s} {asynchronous:8.3f}x  ({asynchronous / sync:.2f} x sync)")
+    print(f"{'rtf down camera async':28s} {asynchronous:8.3f}x  ({asynchronous / sync:.2f} x sync; "
+          f"VTK warned eglMakeCurrent {egl_warnings} times, not shown)")
+    other = [line for line in vtk_lines if line.strip() and "eglMakeCurrent" not in line
+             and "Warning: In vtk" not in line and "RenderTimer" not in line]
+    for line in other[:20]:                       # anything else it said is shown
+        print(f"  async run: {line}")
