@@ -182,6 +182,14 @@ def flight_checks(arrays: dict) -> dict:
     return {"max_tilt_deg": tilt, "touchdown_time_s": t_touch}
 
 
+def run_metrics(summary: dict, arrays: dict, scenario) -> dict:
+    """What `judge` reads about a run: its summary.json, the log's checks, and the scenario's
+    landing target and time limit."""
+    from vioquad_drake.metrics import lands_on_pad
+    return {**summary, **flight_checks(arrays), "lands_on_pad": lands_on_pad(scenario),
+            "time_limit_s": min(scenario.mission.time_limit, scenario.duration)}
+
+
 def judge(m: dict) -> tuple:
     """(success, reasons) of a run's metrics by issue 8's criteria."""
     reasons = []
@@ -309,7 +317,7 @@ def aggregate(records) -> dict:
     return agg
 
 
-def _cell(x, digits=3) -> str:
+def format_cell(x, digits=3) -> str:
     return "-" if x is None else f"{x:.{digits}f}"
 
 
@@ -330,8 +338,8 @@ def metrics_table(agg: dict, title: str = "") -> str:
     lines += ["| metric | n | mean | median | p95 | max |", "|---|---|---|---|---|---|"]
     for name in TABLE_METRICS:
         s = agg[name]
-        lines.append(f"| {name} | {s['n']} | {_cell(s['mean'])} | {_cell(s['median'])} | "
-                     f"{_cell(s['p95'])} | {_cell(s['max'])} |")
+        lines.append(f"| {name} | {s['n']} | " + " | ".join(
+            format_cell(s[k]) for k in ("mean", "median", "p95", "max")) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -346,7 +354,7 @@ def runs_table(records) -> str:
         why = ", ".join(r["reasons"]) if r["status"] == "ok" else (r.get("error") or "")[:80]
         lines.append(f"| {r['key']} | {r['seed']} | {r['status']} | "
                      f"{'yes' if r['success'] else 'no'} | "
-                     + " | ".join(_cell(m.get(c)) for c in cols) + f" | {why} |")
+                     + " | ".join(format_cell(m.get(c)) for c in cols) + f" | {why} |")
     return "\n".join(lines) + "\n"
 
 

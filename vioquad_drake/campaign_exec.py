@@ -61,9 +61,8 @@ def deadline(seconds):
 
 def simulate_run(spec) -> dict:
     """The real run: simulate the scenario with the spec's overrides into spec.run_dir."""
-    from vioquad_drake.campaign import flight_checks
+    from vioquad_drake.campaign import run_metrics
     from vioquad_drake.commands.sim import simulate
-    from vioquad_drake.metrics import lands_on_pad
     from vioquad_drake.scenario import load_scenario, scenario_from_text
     from vioquad_drake.thesis_figures import load_log
     if spec.scenario_text:       # a cluster's workers need not share the driver's files
@@ -74,9 +73,7 @@ def simulate_run(spec) -> dict:
         scenario = load_scenario(spec.scenario, spec.overrides)
     out = Path(spec.run_dir)
     summary = simulate(scenario, out, progress=False)
-    checks = flight_checks(load_log(out / "log.npz"))
-    return {**summary, **checks, "lands_on_pad": lands_on_pad(scenario),
-            "time_limit_s": min(scenario.mission.time_limit, scenario.duration)}
+    return run_metrics(summary, load_log(out / "log.npz"), scenario)
 
 
 def base_record(spec) -> dict:

@@ -42,11 +42,15 @@ def apply_image_faults(rgba: np.ndarray, rng: np.random.Generator, blur_px: floa
 
 
 def frame_rng(seed: int, camera_index: int, frame_index: int) -> np.random.Generator:
+    """The frame's blur direction and noise."""
     return np.random.default_rng([seed, camera_index, frame_index])
 
 
 def frame_dropped(seed: int, camera_index: int, frame_index: int, fraction: float) -> bool:
-    return fraction > 0 and frame_rng(seed, camera_index, frame_index).uniform() < fraction
+    # A stream of its own: drawn from frame_rng, a kept frame's first uniform (its blur
+    # direction) would always be >= fraction.
+    return fraction > 0 and np.random.default_rng(
+        [seed, camera_index, frame_index, 1]).uniform() < fraction
 
 
 @dataclasses.dataclass

@@ -12,6 +12,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import yaml  # noqa: E402
 
+from vioquad_drake.campaign import format_cell  # noqa: E402
+
 # (name, aggregate path, axis label) of the plotted metrics.
 PLOTTED = (("success_rate", ("success_rate",), "success rate"),
            ("landing_error_p95", ("landing_error_m", "p95"), "landing error p95 (m)"),
@@ -73,10 +75,6 @@ def _get(agg, path):
     return v
 
 
-def _fmt(x, digits=3):
-    return "-" if x is None else f"{x:.{digits}f}"
-
-
 def sweep_table(params, cells) -> str:
     """Markdown: one row per cell. `cells`: dicts with 'values' and 'aggregates'."""
     keys = [k for k, _ in params]
@@ -89,11 +87,12 @@ def sweep_table(params, cells) -> str:
         rate = a["success_rate"]
         row = [c["values"][k] for k in keys] + [
             str(a["runs"]), "-" if rate is None else f"{100 * rate:.1f}",
-            _fmt(_get(a, ("landing_error_m", "mean"))), _fmt(_get(a, ("landing_error_m", "p95"))),
-            _fmt(_get(a, ("touchdown_speed_mps", "p95"))),
-            _fmt(_get(a, ("time_to_land_s", "mean")), 2),
-            _fmt(_get(a, ("pad_in_view_fraction", "mean"))),
-            _fmt(_get(a, ("pad_pixel_dist_max_px", "median")), 1)]
+            format_cell(_get(a, ("landing_error_m", "mean"))),
+            format_cell(_get(a, ("landing_error_m", "p95"))),
+            format_cell(_get(a, ("touchdown_speed_mps", "p95"))),
+            format_cell(_get(a, ("time_to_land_s", "mean")), 2),
+            format_cell(_get(a, ("pad_in_view_fraction", "mean"))),
+            format_cell(_get(a, ("pad_pixel_dist_max_px", "median")), 1)]
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
 

@@ -38,11 +38,8 @@ def _cell(v) -> str:
 
 def run_row(run) -> dict:
     """The table's values for one run: summary.json plus the campaign's checks."""
-    from vioquad_drake.campaign import flight_checks, judge
-    from vioquad_drake.metrics import lands_on_pad
-    checks = flight_checks(run.arrays)
-    metrics = {**run.summary, **checks, "lands_on_pad": lands_on_pad(run.scenario),
-               "time_limit_s": min(run.scenario.mission.time_limit, run.scenario.duration)}
+    from vioquad_drake.campaign import judge, run_metrics
+    metrics = run_metrics(run.summary, run.arrays, run.scenario)
     success, reasons = judge(metrics)
     return {**{k: metrics.get(k) for k in COLUMNS if k != "success"}, "success": success,
             "reasons": reasons}
