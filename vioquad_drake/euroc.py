@@ -161,7 +161,6 @@ class EurocDataset:
         rows = _read_csv(d / "data.csv", 8, keep_all=True)
         if len({len(r) for r in rows}) != 1:
             raise EurocError(f"{d / 'data.csv'}: rows of different lengths")
-        rows = np.array([list(r) for r in rows], dtype=object)
         stamps = rows[:, 0].astype(np.int64)
         values = rows[:, 1:].astype(float)
         T_BS = np.eye(4)

@@ -37,7 +37,8 @@ class FlatState:
 
 def rotation_to_quat(R) -> np.ndarray:
     """(n, 3, 3) -> (n, 4) [w, x, y, z] with w >= 0 (Shepperd's method: the largest of the four
-    squared components picks the stable branch), vectorised."""
+    squared components picks the stable branch), vectorised in numpy: scipy's Rotation per
+    call cost more than the rest of a reference sample."""
     R = np.asarray(R, dtype=float).reshape(-1, 3, 3)
     m00, m11, m22 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]
     trace = m00 + m11 + m22

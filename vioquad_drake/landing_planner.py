@@ -267,8 +267,9 @@ def _plan(t0, r0, v0, a0, yaw0, pad_position, pad_yaw, pad_velocity, config, cam
     if solve.unconverged:
         message += f" ({solve.unconverged} OSQP solve(s) stopped at the iteration limit)"
 
-    checked, pos, _ = prob.check(C, check_times)
-    if method == "guaranteed" and np.max(_excess(prob, C, check_times, yaw_end)) > 0:
+    check = prob.check(C, check_times)
+    checked, pos, _ = check
+    if method == "guaranteed" and np.max(_excess(prob, C, check_times, yaw_end, check)) > 0:
         # The exact check is the guarantee: a plan that loses the pad is not a plan.
         return _fail(method, f"no plan keeps the pad in view ({message})", t0, **fail,
                      **timing())
@@ -314,9 +315,10 @@ def _terminal_zone(prob: _Problem, yaw_end, depth) -> np.ndarray:
         return np.arctan(offset_1 / np.maximum(depth, 1e-9)) > alpha - 2 * BUDGET_FLOOR
 
 
-def _excess(prob: _Problem, C, check_times, yaw_end):
-    """Largest-excursion data of the exact check outside the terminal zone."""
-    checked, pos, R = prob.check(C, check_times)
+def _excess(prob: _Problem, C, check_times, yaw_end, check=None):
+    """Largest-excursion data of the exact check outside the terminal zone (`check`: the
+    result of prob.check(C, check_times) when the caller already has it)."""
+    checked, pos, R = check if check is not None else prob.check(C, check_times)
     cam_depth = pos[:, 2] + (R @ prob.camera.p_BC)[:, 2] - prob.pads(check_times)[:, 2]
     return np.where(~_terminal_zone(prob, yaw_end, cam_depth), checked.box_excess, -np.inf)
 

@@ -3,7 +3,6 @@
 import json
 from pathlib import Path
 
-
 from vioquad_drake.metrics import compute_summary
 from vioquad_drake.plots import plot_flight
 from vioquad_drake.scenario import dump_scenario
