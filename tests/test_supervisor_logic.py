@@ -85,6 +85,17 @@ def airborne_search():
     return f
 
 
+def landing_from_search():
+    """Searching, the pad seen, a feasible 4 s landing plan: landing."""
+    f = airborne_search()
+    f.pad = pad(t_last=f.t)
+    f.step()
+    f.answer(duration=4.0)
+    f.step()
+    assert f.mem.mode == "landing"
+    return f
+
+
 def test_idle_waits_for_the_estimator():
     f = Flight()
     f.source = SOURCE_NOT_READY
@@ -163,12 +174,7 @@ def test_feasible_on_a_later_check_lands_from_the_search():
 
 
 def test_pad_lost_climbs_then_aborts_after_the_retries():
-    f = airborne_search()
-    f.pad = pad(t_last=f.t)
-    f.step()
-    f.answer(duration=4.0)
-    f.step()
-    assert f.mem.mode == "landing"
+    f = landing_from_search()
     for attempt in range(f.cfg.max_retries):
         f.x = state([4, 4, 1.0])
         f.run_until(f.t + f.cfg.pad_lost_timeout + 0.1)
@@ -202,11 +208,7 @@ def test_search_without_a_pad_repeats_then_aborts():
 
 
 def test_vio_failure_with_the_pad_in_view_flies_on_the_pad_relative_pose():
-    f = airborne_search()
-    f.pad = pad(t_last=f.t)
-    f.step()
-    f.answer(duration=4.0)
-    f.step()
+    f = landing_from_search()
     seq = f.request.seq
     f.source = SOURCE_PAD_RELATIVE
     f.step()
@@ -250,11 +252,7 @@ def test_time_limit_aborts():
 def test_infeasible_regeneration_recentres():
     """A regeneration the FOV check refuses (the pad left the box) means the flown plan no
     longer leads to the pad: recentre and plan again, not fly on."""
-    f = airborne_search()
-    f.pad = pad(t_last=f.t)
-    f.step()
-    f.answer(duration=4.0)
-    f.step()
+    f = landing_from_search()
     f.x = state([4, 4, 1.05], [0, 0, -0.3])
     for _ in range(int(0.6 * 4.0 / DT) + 2):
         f.pad = pad(t_last=f.t)
