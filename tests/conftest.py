@@ -10,14 +10,14 @@ sys.path.insert(0, str(Path(__file__).parent))
 @pytest.fixture(scope="module")
 def scenario():
     """The default scenario (DESIGN.md's values)."""
-    from vioquad_drake.scenario import Scenario
+    from vioquad_drake.config.scenario import Scenario
     return Scenario()
 
 
 @pytest.fixture(scope="module")
 def camera(scenario):
     """The default down camera's model."""
-    from vioquad_drake.camera_model import CameraModel
+    from vioquad_drake.core.camera_model import CameraModel
     return CameraModel.from_camera_config(scenario.sensors.down_camera)
 
 
@@ -40,7 +40,7 @@ def offline(vio_flight, tmp_path_factory):
 
     from vio_flight_fixture import replay_args
     from vioquad_drake.cli import main
-    from vioquad_drake.vio_metrics import read_tum
+    from vioquad_drake.estimation.vio.trajectory_metrics import read_tum
     tmp = tmp_path_factory.mktemp("vio_offline")
     out, report = tmp / "traj.txt", tmp / "report.json"
     assert main(["vio", str(vio_flight.euroc), "--out", str(out), "--json", str(report),

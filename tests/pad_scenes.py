@@ -8,8 +8,8 @@ from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
-from vioquad_drake.camera_render import add_camera_world, body_state, camera_only_scenario
-from vioquad_drake.scenario import Scenario
+from vioquad_drake.vehicle.pose_renderer import add_camera_world, body_state, camera_only_scenario
+from vioquad_drake.config.scenario import Scenario
 
 R_DOWN = RotationMatrix(RollPitchYaw(math.pi, 0.0, 0.0))   # optical axis straight down
 
@@ -55,7 +55,7 @@ def estimator_diagram(scenario, render_body_state, estimate_state, estimators):
     """World rendered from `render_body_state(t)` (13), each estimator (from a factory
     f(scenario, camera_model)) fed its images and `estimate_state(t)` (or None: unconnected).
     Returns (diagram, world, [estimators])."""
-    from vioquad_drake.pad_estimator import LandingPadEstimator
+    from vioquad_drake.estimation.pad.landing_pad_estimator import LandingPadEstimator
     builder = DiagramBuilder()
     world = add_camera_world(builder, scenario)
     camera = world.camera_models["down"]

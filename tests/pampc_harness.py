@@ -11,13 +11,13 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (Adder, ConstantValueSource, ConstantVectorSource,
                                         LogVectorOutput, MatrixGain)
 
-from vioquad_drake.camera_model import CameraModel
-from vioquad_drake.interfaces import PadEstimate
-from vioquad_drake.landing_planner import plan_landing
-from vioquad_drake.rate_model import QuadrotorRateModel
-from vioquad_drake.scenario import Scenario
-from vioquad_drake.state_conversion import yaw_to_quat
-from vioquad_drake.world import pad_pose
+from vioquad_drake.core.camera_model import CameraModel
+from vioquad_drake.core.port_types import PadEstimate
+from vioquad_drake.planning.landing_planner import plan_landing
+from vioquad_drake.vehicle.quadrotor_rate_model import QuadrotorRateModel
+from vioquad_drake.config.scenario import Scenario
+from vioquad_drake.core.state_conversion import yaw_to_quat
+from vioquad_drake.vehicle.world import pad_pose
 
 SCENARIO = Scenario()
 CAMERA = CameraModel.from_camera_config(SCENARIO.sensors.down_camera)
@@ -97,7 +97,7 @@ def fly_rate_model(controller, reference, x0, duration, pad=None, control_bias=N
 
 def pixel_distances(states, pad_position=PAD_POSITION) -> np.ndarray:
     """Distance (px) of the pad centre's projection to the principal point along a path."""
-    from vioquad_drake.rate_model import quat_to_rotation
+    from vioquad_drake.core.rate_model import quat_to_rotation
     q = states[:, 6:10] / np.linalg.norm(states[:, 6:10], axis=1, keepdims=True)
     uv, depth = CAMERA.project_many(pad_position, states[:, 0:3], quat_to_rotation(q))
     return CAMERA.pixel_distance_to_principal_point(uv)
@@ -109,7 +109,7 @@ def fly_sim_vehicle(make_controller, reference, start, yaw=0.0, scenario=SCENARI
     hovering at `start`. `make_controller(params)` gets the VehicleParams.
 
     Returns (times, true states (n, 13), controls (n, 4), controller)."""
-    from vioquad_drake.sim_vehicle import SimVehicle
+    from vioquad_drake.vehicle.sim_vehicle import SimVehicle
     builder = DiagramBuilder()
     vehicle = builder.AddSystem(SimVehicle(scenario))
     controller = builder.AddSystem(make_controller(vehicle.params))

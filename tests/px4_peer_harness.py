@@ -6,9 +6,9 @@ import sys
 import time
 from pathlib import Path
 
-from vioquad_drake.mavlink_link import MavlinkLink, local_port, mavlink
-from vioquad_drake.paths import DIAGRAMS_DIR, REPO_ROOT
-from vioquad_drake.scenario import load_scenario
+from vioquad_drake.hardware.mavlink_link import MavlinkLink, local_port, mavlink
+from vioquad_drake.core.paths import DIAGRAMS_DIR, REPO_ROOT
+from vioquad_drake.config.scenario import load_scenario
 
 sys.path.insert(0, str(REPO_ROOT / "tools"))
 from fake_px4 import FakePx4  # noqa: E402

@@ -10,13 +10,13 @@ from pathlib import Path
 import pytest
 
 import campaign_fakes
-from vioquad_drake.campaign import (RESULTS_JSONL, Randomisation, ResultStore, aggregate,
+from vioquad_drake.campaigns.campaign import (RESULTS_JSONL, Randomisation, ResultStore, aggregate,
                                     metrics_table, pending_specs, plan_runs, runs_table,
                                     table_view)
-from vioquad_drake.campaign_exec import (CampaignProgress, LocalBackend, RayBackend,
+from vioquad_drake.campaigns.executors import (CampaignProgress, LocalBackend, RayBackend,
                                          init_ray, run_campaign)
-from vioquad_drake.paths import DIAGRAMS_DIR
-from vioquad_drake.scenario_loader import ScenarioError
+from vioquad_drake.core.paths import DIAGRAMS_DIR
+from vioquad_drake.config.loader import ScenarioError
 
 GT = DIAGRAMS_DIR / "sim_landing_gt.yaml"
 HOVER = DIAGRAMS_DIR / "hover.yaml"
@@ -153,7 +153,7 @@ def test_ray_records_a_timed_out_run(tmp_path, ray_instance):
 
 def test_a_real_landing_is_the_same_on_both_backends(tmp_path, ray_instance):
     """The one real simulation of the campaign tests, flown once per backend."""
-    from vioquad_drake.campaign_exec import simulate_run
+    from vioquad_drake.campaigns.executors import simulate_run
     records = []
     for name, backend in (("local", LocalBackend(1)), ("ray", RayBackend(jobs=1))):
         specs = plan_runs(HOVER, 1, 5, CFG, tmp_path / name, base_overrides=SHORT_LANDING)

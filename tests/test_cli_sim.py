@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from vioquad_drake.metrics import SUMMARY_KEYS
+from vioquad_drake.outputs.metrics import SUMMARY_KEYS
 
 
 @pytest.fixture(scope="module")

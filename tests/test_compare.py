@@ -6,7 +6,7 @@ import pytest
 
 from synthetic_runs import search_scenario, synthetic_arrays, write_run_dir
 from vioquad_drake.cli import main
-from vioquad_drake.thesis_figures import IMAGE_PLANE_PNG, PIXEL_DISTANCE_PNG
+from vioquad_drake.outputs.thesis_figures import IMAGE_PLANE_PNG, PIXEL_DISTANCE_PNG
 
 
 @pytest.fixture(scope="module")

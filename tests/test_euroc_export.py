@@ -16,10 +16,10 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from vioquad_drake import cli
-from vioquad_drake.euroc_export import add_euroc_recorder
-from vioquad_drake.render_rig import RenderRig
-from vioquad_drake.scenario import scenario_from_text
-from vioquad_drake.sensors import add_sensors
+from vioquad_drake.outputs.euroc_recorder import add_euroc_recorder
+from vioquad_drake.vehicle.render_rig import RenderRig
+from vioquad_drake.config.scenario import scenario_from_text
+from vioquad_drake.vehicle.sensors import add_sensors
 
 SCENARIO = "sensors: {down_camera_enabled: false}\n"
 SECONDS = 0.45
@@ -39,7 +39,7 @@ def read_yaml(path):
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
     """A tossed, spinning, disarmed vehicle falling through the world, recorded."""
-    from vioquad_drake.sim_vehicle import SimVehicle
+    from vioquad_drake.vehicle.sim_vehicle import SimVehicle
     out = tmp_path_factory.mktemp("euroc")
     scenario = scenario_from_text(SCENARIO)
     builder = DiagramBuilder()

@@ -8,12 +8,12 @@ import pytest
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 
-from vioquad_drake.camera_model import CameraModel
-from vioquad_drake.flatness import flat_to_state
-from vioquad_drake.landing_planner import plan_landing
-from vioquad_drake.rate_model import quat_to_rotation, rate_model_dynamics
-from vioquad_drake.scenario import Scenario
-from vioquad_drake.search_trajectory import plan_search
+from vioquad_drake.core.camera_model import CameraModel
+from vioquad_drake.core.flatness import flat_to_state
+from vioquad_drake.planning.landing_planner import plan_landing
+from vioquad_drake.core.rate_model import quat_to_rotation, rate_model_dynamics
+from vioquad_drake.config.scenario import Scenario
+from vioquad_drake.planning.search_trajectory import plan_search
 
 G = 9.81
 PAD = np.array([4.0, 4.0, 0.0])
@@ -114,7 +114,7 @@ def test_rotation_to_quat_matches_drake_on_every_branch():
     from pydrake.common.eigen_geometry import AngleAxis
     from pydrake.math import RotationMatrix
 
-    from vioquad_drake.flatness import rotation_to_quat
+    from vioquad_drake.core.flatness import rotation_to_quat
     rng = np.random.default_rng(5)
     axes = [np.eye(3)[i] for i in range(3)] + list(rng.normal(size=(20, 3)))
     angles = [np.pi, np.pi - 1e-7, 2.5, 0.3, 1e-9]

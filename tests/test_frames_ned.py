@@ -6,7 +6,7 @@ import pytest
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 
-from vioquad_drake import frames_ned as f
+from vioquad_drake.hardware import frames_ned as f
 
 
 def quat(R):

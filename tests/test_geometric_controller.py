@@ -3,10 +3,10 @@
 import numpy as np
 
 from closed_loop import fly_reference
-from vioquad_drake.geometric_controller import GeometricController, GeometricGains, geometric_control
-from vioquad_drake.interfaces import GRAVITY
-from vioquad_drake.references import FigureEightReference, HoverReference
-from vioquad_drake.scenario import Scenario
+from vioquad_drake.control.geometric_controller import GeometricController, GeometricGains, geometric_control
+from vioquad_drake.core.port_types import GRAVITY
+from vioquad_drake.core.references import FigureEightReference, HoverReference
+from vioquad_drake.config.scenario import Scenario
 
 
 def make_geometric(vehicle):

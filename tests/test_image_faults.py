@@ -6,9 +6,9 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from vioquad_drake.image_faults import (apply_image_faults, frame_dropped, frame_rng,
+from vioquad_drake.vehicle.image_faults import (apply_image_faults, frame_dropped, frame_rng,
                                         motion_blur_kernel)
-from vioquad_drake.scenario import Scenario
+from vioquad_drake.config.scenario import Scenario
 
 
 def test_noise_has_the_requested_std():
@@ -40,8 +40,8 @@ def test_dropping_is_seeded_and_at_the_requested_rate():
 
 
 def test_faulty_camera_in_the_vehicle_holds_the_last_frame_when_one_is_dropped():
-    from vioquad_drake.sensors import add_sensors
-    from vioquad_drake.sim_vehicle import SimVehicle
+    from vioquad_drake.vehicle.sensors import add_sensors
+    from vioquad_drake.vehicle.sim_vehicle import SimVehicle
     scenario = Scenario()
     scenario.sensors.stereo.enabled = False
     scenario.sensors.imu.enabled = False

@@ -11,9 +11,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, RandomSource, VectorLogSink
 
-from vioquad_drake.imu_noise import NOISE_SIZE, ImuNoise, walk_step_std, white_noise_std
-from vioquad_drake.scenario import ImuBiasStep, ImuConfig, scenario_from_text
-from vioquad_drake.sensors import add_sensors
+from vioquad_drake.vehicle.imu_noise import NOISE_SIZE, ImuNoise, walk_step_std, white_noise_std
+from vioquad_drake.config.scenario import ImuBiasStep, ImuConfig, scenario_from_text
+from vioquad_drake.vehicle.sensors import add_sensors
 
 RATE = 200.0
 
@@ -21,7 +21,7 @@ RATE = 200.0
 def imu_flight(imu_yaml, seconds, setup, seed=1):
     """SimVehicle with only the IMU (`imu_yaml`: its settings); returns (times, imu (n, 6))
     of every IMU sample."""
-    from vioquad_drake.sim_vehicle import SimVehicle
+    from vioquad_drake.vehicle.sim_vehicle import SimVehicle
     scenario = scenario_from_text("sensors: {down_camera_enabled: false, stereo: {enabled: false}, "
                                   f"imu: {{{imu_yaml}}}}}\n")
     builder = DiagramBuilder()

@@ -12,12 +12,12 @@ import pupil_apriltags
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from vioquad_drake.pad_layout import (CELLS, PUPIL_FROM_OPENCV, load_pad_layout,
+from vioquad_drake.core.pad_layout import (CELLS, PUPIL_FROM_OPENCV, load_pad_layout,
                                       multiscale_layout)
-from vioquad_drake.paths import MODELS_DIR, REPO_ROOT
-from vioquad_drake.render_rig import RenderRig
-from vioquad_drake.scenario import Scenario
-from vioquad_drake.world import pad_pose
+from vioquad_drake.core.paths import MODELS_DIR, REPO_ROOT
+from vioquad_drake.vehicle.render_rig import RenderRig
+from vioquad_drake.config.scenario import Scenario
+from vioquad_drake.vehicle.world import pad_pose
 
 PAD_DIR = MODELS_DIR / "landing_pad"
 

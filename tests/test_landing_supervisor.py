@@ -6,10 +6,10 @@ import json
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from vioquad_drake.interfaces import (MODES, PadEstimate, PlanStatus, VehicleStatus, GRAVITY)
-from vioquad_drake.landing_supervisor import LandingSupervisor
-from vioquad_drake.scenario import Scenario
-from vioquad_drake.supervisor_logic import SOURCE_NOT_READY, SOURCE_PRIMARY, SupervisorConfig
+from vioquad_drake.core.port_types import (MODES, PadEstimate, PlanStatus, VehicleStatus, GRAVITY)
+from vioquad_drake.mission.landing_supervisor import LandingSupervisor
+from vioquad_drake.config.scenario import Scenario
+from vioquad_drake.mission.supervisor_logic import SOURCE_NOT_READY, SOURCE_PRIMARY, SupervisorConfig
 
 
 def make():

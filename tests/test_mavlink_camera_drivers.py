@@ -12,10 +12,10 @@ import yaml
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from vioquad_drake.camera_drivers import FrameGrabber, VideoCaptureCamera, has_gstreamer, \
+from vioquad_drake.hardware.camera_drivers import FrameGrabber, VideoCaptureCamera, has_gstreamer, \
     open_capture
-from vioquad_drake.kalibr import Undistorter, load_camchain, stereo_rectifiers
-from vioquad_drake.scenario_loader import ScenarioError
+from vioquad_drake.hardware.kalibr import Undistorter, load_camchain, stereo_rectifiers
+from vioquad_drake.config.loader import ScenarioError
 
 FISHEYE = {"camera_model": "pinhole", "distortion_model": "equidistant",
            "intrinsics": [460.0, 458.0, 641.0, 362.0], "resolution": [1280, 720],
@@ -165,6 +165,6 @@ def test_unavailable_camera_back_ends_fail_with_a_message():
     try:
         import pyrealsense2  # noqa: F401  (installed: nothing to refuse)
     except ImportError:
-        from vioquad_drake.realsense_driver import import_pyrealsense2
+        from vioquad_drake.hardware.realsense_d435i import import_pyrealsense2
         with pytest.raises(ScenarioError, match="pyrealsense2"):
             import_pyrealsense2()

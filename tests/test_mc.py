@@ -12,14 +12,14 @@ import pytest
 import yaml
 
 import campaign_fakes
-from vioquad_drake.campaign import (Randomisation, aggregate, flight_checks, judge, plan_runs,
+from vioquad_drake.campaigns.campaign import (Randomisation, aggregate, flight_checks, judge, plan_runs,
                                     randomise, run_streams, wilson_interval)
-from vioquad_drake.campaign_exec import CampaignProgress
+from vioquad_drake.campaigns.executors import CampaignProgress
 from vioquad_drake.cli import build_parser, main
 from vioquad_drake.commands import mc
-from vioquad_drake.paths import DIAGRAMS_DIR
-from vioquad_drake.scenario import load_scenario
-from vioquad_drake.scenario_loader import ScenarioError
+from vioquad_drake.core.paths import DIAGRAMS_DIR
+from vioquad_drake.config.scenario import load_scenario
+from vioquad_drake.config.loader import ScenarioError
 
 GT = DIAGRAMS_DIR / "sim_landing_gt.yaml"
 
@@ -185,7 +185,7 @@ def test_mc_command_with_an_injected_run(tmp_path, capsys):
 
 
 def test_one_campaign_at_a_time_per_directory(tmp_path):
-    from vioquad_drake.campaign import RESULTS_JSONL, ResultStore
+    from vioquad_drake.campaigns.campaign import RESULTS_JSONL, ResultStore
     with ResultStore(tmp_path / RESULTS_JSONL).lock():
         with pytest.raises(ScenarioError, match="another campaign is running there"):
             mc.run(args_for(tmp_path), run_fn=campaign_fakes.fake_run)

@@ -7,10 +7,10 @@ from math import factorial
 import numpy as np
 import pytest
 
-from vioquad_drake.landing_planner import plan_landing
-from vioquad_drake.min_snap import PiecewiseLayout, unit_gram
-from vioquad_drake.search_trajectory import lawnmower_waypoints, plan_search
-from vioquad_drake.time_allocation import landing_duration, thesis_duration
+from vioquad_drake.planning.landing_planner import plan_landing
+from vioquad_drake.planning.min_snap import PiecewiseLayout, unit_gram
+from vioquad_drake.planning.search_trajectory import lawnmower_waypoints, plan_search
+from vioquad_drake.planning.time_allocation import landing_duration, thesis_duration
 
 G = 9.81
 REST_HEIGHT = 0.1

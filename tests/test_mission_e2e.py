@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from vioquad_drake.commands.sim import simulate
-from vioquad_drake.paths import DIAGRAMS_DIR
-from vioquad_drake.rate_model import quat_to_rotation
-from vioquad_drake.scenario import load_scenario
+from vioquad_drake.core.paths import DIAGRAMS_DIR
+from vioquad_drake.core.rate_model import quat_to_rotation
+from vioquad_drake.config.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")

@@ -8,11 +8,11 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
 from pad_scenes import camera_over_pad, make_scenario, yaw_error
-from vioquad_drake.camera_render import PoseRenderer
-from vioquad_drake.pad_detection import (TagDetection, decimation_for_distance, gate_border,
+from vioquad_drake.vehicle.pose_renderer import PoseRenderer
+from vioquad_drake.estimation.pad.tag_detection import (TagDetection, decimation_for_distance, gate_border,
                                          gate_ids, make_backend, to_gray)
-from vioquad_drake.pad_pose import solve_pad_pose
-from vioquad_drake.scenario import PadEstimatorConfig
+from vioquad_drake.estimation.pad.pad_pose import solve_pad_pose
+from vioquad_drake.config.scenario import PadEstimatorConfig
 
 MIN_PX = PadEstimatorConfig().min_decimated_tag_px
 HEIGHTS = (0.1, 0.2, 0.4, 0.7, 1.0, 1.5, 2.0, 2.5, 3.0)
@@ -165,7 +165,7 @@ def test_foreign_tags_and_outlier_corners_are_gated(renderer, frames):
 def test_covariance_matches_corner_noise():
     """With Gaussian corner noise of known sigma, the fit's covariance predicts the spread of
     its errors (Monte Carlo, exact projections of the layout)."""
-    from vioquad_drake.pad_layout import multiscale_layout
+    from vioquad_drake.core.pad_layout import multiscale_layout
     layout = multiscale_layout(1.0)
     K = np.array([[317.07, 0.0, 319.5], [0.0, 317.07, 239.5], [0.0, 0.0, 1.0]])
     X_CA = RigidTransform(RollPitchYaw(math.pi + 0.15, -0.1, 0.6), [0.2, -0.1, 1.8])
@@ -194,7 +194,7 @@ def test_world_covariance_adds_the_camera_pose_error():
     """An isotropic camera attitude/position error, propagated through X_WA = X_WC X_CA by
     Monte Carlo, has the covariance `covariance_in_world` predicts (lever arm of the range)."""
     from pydrake.common.eigen_geometry import AngleAxis
-    from vioquad_drake.pad_pose import covariance_in_world
+    from vioquad_drake.estimation.pad.pad_pose import covariance_in_world
     X_WC = RigidTransform(RollPitchYaw(math.pi + 0.2, 0.1, 0.7), [1.0, 2.0, 2.5])
     X_CA = RigidTransform(RollPitchYaw(0.1, -0.2, 0.4), [0.3, -0.2, 2.4])
     X_WA = X_WC @ X_CA

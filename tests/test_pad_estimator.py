@@ -11,9 +11,9 @@ from pydrake.systems.sensors import ImageRgba8U
 
 from pad_scenes import (camera_over_pad, estimator_diagram, hover_state, make_scenario,
                         yaw_error)
-from vioquad_drake.camera_render import PoseRenderer, body_state
-from vioquad_drake.pad_estimator import LandingPadEstimator
-from vioquad_drake.scenario import OcclusionInterval
+from vioquad_drake.vehicle.pose_renderer import PoseRenderer, body_state
+from vioquad_drake.estimation.pad.landing_pad_estimator import LandingPadEstimator
+from vioquad_drake.config.scenario import OcclusionInterval
 
 
 def within_range_tolerance(p_est, p_true, p_camera):

@@ -10,15 +10,15 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from vioquad_drake.pad_motion import line_coordinate, path_offset
-from vioquad_drake.scenario import PadMotionConfig, scenario_from_text
-from vioquad_drake.world import pad_pose
+from vioquad_drake.vehicle.pad_motion import line_coordinate, path_offset
+from vioquad_drake.config.scenario import PadMotionConfig, scenario_from_text
+from vioquad_drake.vehicle.world import pad_pose
 
 
 def pad_world(text, seconds, vehicle_on_pad=False):
     """SimVehicle (no sensors) with the scenario's pad; returns times, pad states and body
     states sampled every 0.1 s."""
-    from vioquad_drake.sim_vehicle import SimVehicle
+    from vioquad_drake.vehicle.sim_vehicle import SimVehicle
     scenario = scenario_from_text(text)
     builder = DiagramBuilder()
     vehicle = builder.AddNamedSystem("vehicle", SimVehicle(scenario))
@@ -103,6 +103,6 @@ def test_line_profile_reverses_smoothly_at_the_ends():
 
 
 def test_a_path_through_the_walls_is_a_scenario_error():
-    from vioquad_drake.scenario_loader import ScenarioError
+    from vioquad_drake.config.loader import ScenarioError
     with pytest.raises(ScenarioError, match="pad.motion.extent"):
         pad_world("pad: {position: [8.0, 2.0, 0.0], motion: {kind: circle, extent: 1.0}}\n", 0.0)

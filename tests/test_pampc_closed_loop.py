@@ -8,8 +8,8 @@ import pytest
 
 from pampc_harness import (CAMERA, LANDING_START, SCENARIO, default_landing_reference,
                            fly_sim_vehicle)
-from vioquad_drake.geometric_controller import GeometricController
-from vioquad_drake.pampc import Pampc
+from vioquad_drake.control.geometric_controller import GeometricController
+from vioquad_drake.control.pampc import Pampc
 
 
 def tracking_rms(reference, t, states) -> float:

@@ -11,14 +11,14 @@ from pydrake.math import RigidTransform, RotationMatrix
 
 from pampc_harness import (CAMERA, TAU_MAX, default_landing_reference, pad_estimate,
                            pampc_config)
-from vioquad_drake.pampc_problem import (DEPTH_FLOOR, NU, NX, HorizonData, PampcProblem,
+from vioquad_drake.control.pampc_problem import (DEPTH_FLOOR, NU, NX, HorizonData, PampcProblem,
                                          discrete_jacobian_masks, horizon_data, initial_guess,
                                          model_step, perception_residual, rk4_jacobians,
                                          rollout, shift_solution, total_cost, trajectory_cost,
                                          update_disturbance)
-from vioquad_drake.pampc_qp import RtiSolver
-from vioquad_drake.pampc_reference_nlp import solve_reference_nlp
-from vioquad_drake.rate_model import quat_multiply, rk4_step
+from vioquad_drake.control.pampc_rti import RtiSolver
+from vioquad_drake.control.pampc_reference_nlp import solve_reference_nlp
+from vioquad_drake.core.rate_model import quat_multiply, rk4_step
 
 
 def random_states(rng, n):
@@ -237,7 +237,7 @@ def test_disturbance_increment_is_exact_for_rk4_of_the_disturbed_model():
     h = 0.1
 
     def f(xi, ui):
-        from vioquad_drake.rate_model import rate_model_dynamics
+        from vioquad_drake.core.rate_model import rate_model_dynamics
         return rate_model_dynamics(xi, ui) + np.r_[0, 0, 0, a, 0, 0, 0, 0]
     for xi, ui in zip(x, u):
         k1 = f(xi, ui)
@@ -300,7 +300,7 @@ def test_thrust_bounds_that_cannot_hold_are_refused_with_the_key():
 def test_a_moving_pad_is_predicted_along_the_horizon(problem):
     """PadEstimate's constant-velocity model: the pad at node i is where it will be then."""
     from pydrake.math import RigidTransform
-    from vioquad_drake.interfaces import PadEstimate
+    from vioquad_drake.core.port_types import PadEstimate
     pad = PadEstimate(X_WA=RigidTransform([4.0, 4.0, 0.1]), v_W=np.array([0.3, -0.1, 0.0]),
                       t_last=0.9, visible=True, valid=True)
     data = horizon_data(problem, default_landing_reference(), 1.0, pad, True)

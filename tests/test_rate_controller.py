@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from vioquad_drake.rate_controller import allocation_matrix, mix
+from vioquad_drake.vehicle.body_rate_controller import allocation_matrix, mix
 
 XY = np.array([[1, -1], [-1, 1], [1, 1], [-1, -1]]) * 0.25 / np.sqrt(2)
 A = allocation_matrix(XY, 0.016, [-1, -1, 1, 1])

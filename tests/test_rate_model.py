@@ -8,9 +8,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from vioquad_drake.interfaces import GRAVITY
-from vioquad_drake.rate_model import (QuadrotorRateModel, quat_multiply, quat_to_rotation,
-                                      rate_model_dynamics, rate_model_jacobians, rk4_step)
+from vioquad_drake.core.port_types import GRAVITY
+from vioquad_drake.core.rate_model import (quat_multiply, quat_to_rotation, rate_model_dynamics,
+                                           rate_model_jacobians, rk4_step)
+from vioquad_drake.vehicle.quadrotor_rate_model import QuadrotorRateModel
 
 
 def random_quaternion(rng):

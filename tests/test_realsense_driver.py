@@ -4,8 +4,8 @@ pyrealsense2 is a clear error. The frame path itself is exercised only on hardwa
 
 import pytest
 
-from vioquad_drake.realsense_driver import _DeviceClock, import_pyrealsense2
-from vioquad_drake.scenario_loader import ScenarioError
+from vioquad_drake.hardware.realsense_d435i import _DeviceClock, import_pyrealsense2
+from vioquad_drake.config.loader import ScenarioError
 
 
 def test_device_clock_maps_with_one_offset_never_before_arrival():

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from vioquad_drake.interfaces import GRAVITY
-from vioquad_drake.rate_model import rate_model_dynamics
-from vioquad_drake.references import (FigureEightReference, HoverReference,
+from vioquad_drake.core.port_types import GRAVITY
+from vioquad_drake.core.rate_model import rate_model_dynamics
+from vioquad_drake.core.references import (FigureEightReference, HoverReference,
                                       boundary_value_reference, line_reference,
                                       rest_to_rest_reference, septic_coefficients)
 

@@ -6,16 +6,16 @@ import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.framework import DiagramBuilder
 
-from vioquad_drake.paths import DIAGRAMS_DIR
-from vioquad_drake.scenario import load_scenario
-from vioquad_drake.state_conversion import yaw_to_quat
+from vioquad_drake.core.paths import DIAGRAMS_DIR
+from vioquad_drake.config.scenario import load_scenario
+from vioquad_drake.core.state_conversion import yaw_to_quat
 
 
 def test_render_world_is_posed_from_the_state_with_the_down_camera_mount():
     """Moving the vehicle 0.3 m over the flat ground shifts the down image by what the camera
     model projects: the render-only world (posed from HIL truth in SITL) sees what it should."""
-    from vioquad_drake.hardware_vehicle import _sensor_factory
-    from vioquad_drake.render_world import RenderWorld
+    from vioquad_drake.hardware.hardware_vehicle import _sensor_factory
+    from vioquad_drake.vehicle.render_world import RenderWorld
     scenario = load_scenario(DIAGRAMS_DIR / "sitl_landing.yaml", ["sensors.stereo.enabled=false"])
     builder = DiagramBuilder()
     world = builder.AddSystem(RenderWorld(scenario, add_sensors=_sensor_factory()))

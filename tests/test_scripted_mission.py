@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from vioquad_drake.interfaces import GRAVITY, MODES
-from vioquad_drake.scenario import Scenario
-from vioquad_drake.scripted_mission import ScriptedMission, landing_end_state
-from vioquad_drake.touchdown import TouchdownParams, touchdown_step
+from vioquad_drake.core.port_types import GRAVITY, MODES
+from vioquad_drake.config.scenario import Scenario
+from vioquad_drake.mission.scripted_mission import ScriptedMission, landing_end_state
+from vioquad_drake.mission.touchdown import TouchdownParams, touchdown_step
 
 
 def state(p, v=(0, 0, 0)):
@@ -124,7 +124,7 @@ def test_landing_end_state_rides_a_moving_pad():
 
 
 def test_lands_on_the_known_pad_in_closed_loop():
-    from vioquad_drake.diagram_builder import build_diagram
+    from vioquad_drake.stack.build import build_diagram
     scenario = Scenario()
     scenario.name = "land_test"
     scenario.controller.kind = "geometric"

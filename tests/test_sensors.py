@@ -10,14 +10,14 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from vioquad_drake.camera_model import DOWN_CAMERA_R_BC, CameraModel
-from vioquad_drake.pad_layout import load_pad_layout
-from vioquad_drake.paths import resolve
-from vioquad_drake.render_rig import RenderRig
-from vioquad_drake.scenario import Scenario, scenario_from_text
-from vioquad_drake.scenario_loader import ScenarioError
-from vioquad_drake.sensors import add_sensors, right_camera_config
-from vioquad_drake.world import pad_pose
+from vioquad_drake.core.camera_model import DOWN_CAMERA_R_BC, CameraModel
+from vioquad_drake.core.pad_layout import load_pad_layout
+from vioquad_drake.core.paths import resolve
+from vioquad_drake.vehicle.render_rig import RenderRig
+from vioquad_drake.config.scenario import Scenario, scenario_from_text
+from vioquad_drake.config.loader import ScenarioError
+from vioquad_drake.vehicle.sensors import add_sensors, right_camera_config
+from vioquad_drake.vehicle.world import pad_pose
 
 
 def detector():
@@ -133,7 +133,7 @@ def test_mounts_and_intrinsics_are_design_md():
 
 
 def small_vehicle_diagram(text):
-    from vioquad_drake.sim_vehicle import SimVehicle
+    from vioquad_drake.vehicle.sim_vehicle import SimVehicle
     scenario = scenario_from_text(text)
     builder = DiagramBuilder()
     vehicle = builder.AddNamedSystem("vehicle", SimVehicle(scenario, add_sensors=add_sensors))

@@ -4,11 +4,11 @@ import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.analysis import Simulator
 
-from vioquad_drake.camera_model import down_camera_mount
-from vioquad_drake.interfaces import GRAVITY, PadEstimate, PadRelative, VioStatus
-from vioquad_drake.state_source import (StateSourceSwitch, body_from_pad_relative,
+from vioquad_drake.core.camera_model import down_camera_mount
+from vioquad_drake.core.port_types import GRAVITY, PadEstimate, PadRelative, VioStatus
+from vioquad_drake.mission.state_source_switch import (StateSourceSwitch, body_from_pad_relative,
                                         integrate_gyro)
-from vioquad_drake.supervisor_logic import (SOURCE_INERTIAL, SOURCE_NOT_READY,
+from vioquad_drake.mission.supervisor_logic import (SOURCE_INERTIAL, SOURCE_NOT_READY,
                                             SOURCE_PAD_RELATIVE, SOURCE_PRIMARY)
 
 X_BC = down_camera_mount()

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from vioquad_drake.interfaces import GRAVITY, PadEstimate, PlanStatus, VehicleStatus
-from vioquad_drake.scenario import Scenario
-from vioquad_drake.supervisor_logic import (SOURCE_INERTIAL, SOURCE_NOT_READY, SOURCE_PAD_RELATIVE,
+from vioquad_drake.core.port_types import GRAVITY, PadEstimate, PlanStatus, VehicleStatus
+from vioquad_drake.config.scenario import Scenario
+from vioquad_drake.mission.supervisor_logic import (SOURCE_INERTIAL, SOURCE_NOT_READY, SOURCE_PAD_RELATIVE,
                                             SOURCE_PRIMARY, SupervisorConfig, SupervisorInputs,
                                             SupervisorMemory, supervisor_step)
 

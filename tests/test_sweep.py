@@ -7,8 +7,8 @@ import pytest
 import campaign_fakes
 from vioquad_drake.cli import build_parser, main
 from vioquad_drake.commands import sweep as sweep_cmd
-from vioquad_drake.paths import DIAGRAMS_DIR
-from vioquad_drake.sweep import grid, parse_params, split_values
+from vioquad_drake.core.paths import DIAGRAMS_DIR
+from vioquad_drake.campaigns.sweep import grid, parse_params, split_values
 
 GT = DIAGRAMS_DIR / "sim_landing_gt.yaml"
 
@@ -37,7 +37,7 @@ def test_grid_is_the_cartesian_product():
     (["a=1", "a=2"], "given twice"),
 ])
 def test_bad_params(params, message):
-    from vioquad_drake.scenario_loader import ScenarioError
+    from vioquad_drake.config.loader import ScenarioError
     with pytest.raises(ScenarioError, match=message):
         parse_params(params)
 

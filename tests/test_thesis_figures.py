@@ -6,9 +6,9 @@ import pytest
 
 from synthetic_runs import (CX, CY, F, expected_track, search_scenario, synthetic_arrays,
                             write_run_dir)
-from vioquad_drake.camera_model import CameraModel
-from vioquad_drake.scenario import Scenario
-from vioquad_drake.thesis_figures import (IMAGE_PLANE_PNG, PIXEL_DISTANCE_PNG, fov_box_px,
+from vioquad_drake.core.camera_model import CameraModel
+from vioquad_drake.config.scenario import Scenario
+from vioquad_drake.outputs.thesis_figures import (IMAGE_PLANE_PNG, PIXEL_DISTANCE_PNG, fov_box_px,
                                           landing_image_track, load_log, load_run,
                                           write_figures)
 
@@ -81,6 +81,6 @@ def test_a_run_directory_reads_back(tmp_path):
     assert run.summary == summary and run.scenario.name == "synthetic"
     assert run.camera.intrinsics == CameraModel.from_camera_config(
         Scenario().sensors.down_camera).intrinsics
-    from vioquad_drake.scenario_loader import ScenarioError
+    from vioquad_drake.config.loader import ScenarioError
     with pytest.raises(ScenarioError, match="not a run directory"):
         load_run(tmp_path)

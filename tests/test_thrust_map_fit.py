@@ -10,9 +10,9 @@ import pytest
 import yaml
 
 from ulog_synthetic import write_ulog
-from vioquad_drake.interfaces import GRAVITY
-from vioquad_drake.paths import REPO_ROOT
-from vioquad_drake.thrust_map import ThrustMap
+from vioquad_drake.core.port_types import GRAVITY
+from vioquad_drake.core.paths import REPO_ROOT
+from vioquad_drake.hardware.thrust_map import ThrustMap
 
 sys.path.insert(0, str(REPO_ROOT / "tools"))
 import fit_thrust_map  # noqa: E402

@@ -14,11 +14,11 @@ from pydrake.systems.analysis import Simulator
 from vio_flight_fixture import replay_args
 from vio_synthetic import TexturedRoom, lawnmower_flight, write_euroc
 from vioquad_drake.cli import main
-from vioquad_drake.euroc import EurocDataset, EurocError
-from vioquad_drake.interfaces import GRAVITY, VioStatus
-from vioquad_drake.scenario import scenario_from_text
-from vioquad_drake.vio import GtsamVio
-from vioquad_drake.vio_metrics import interpolate_poses, read_tum
+from vioquad_drake.estimation.vio.euroc_dataset import EurocDataset, EurocError
+from vioquad_drake.core.port_types import GRAVITY, VioStatus
+from vioquad_drake.config.scenario import scenario_from_text
+from vioquad_drake.estimation.vio.gtsam_vio import GtsamVio
+from vioquad_drake.estimation.vio.trajectory_metrics import interpolate_poses, read_tum
 
 slow = pytest.mark.slow
 

@@ -8,12 +8,12 @@ import pytest
 
 from vio_synthetic import (ProjectingFrontEnd, lawnmower_flight, room_landmarks, run_estimator,
                            scenario_stereo, truth_at)
-from vioquad_drake.interfaces import GRAVITY
-from vioquad_drake.rate_model import quat_to_rotation
-from vioquad_drake.state_conversion import quat_to_yaw
-from vioquad_drake.vio_backend import BackendParams, VioBackend, imu_params
-from vioquad_drake.vio_estimator import VioEstimator, VioParams, gravity_aligned_rotation
-from vioquad_drake.vio_frontend import StereoFrame
+from vioquad_drake.core.port_types import GRAVITY
+from vioquad_drake.core.rate_model import quat_to_rotation
+from vioquad_drake.core.state_conversion import quat_to_yaw
+from vioquad_drake.estimation.vio.vio_backend import BackendParams, VioBackend, imu_params
+from vioquad_drake.estimation.vio.vio_estimator import VioEstimator, VioParams, gravity_aligned_rotation
+from vioquad_drake.estimation.vio.stereo_front_end import StereoFrame
 
 DURATION = 12.0
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from vioquad_drake.vio_metrics import read_tum
+from vioquad_drake.estimation.vio.trajectory_metrics import read_tum
 
 slow = pytest.mark.slow
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from vioquad_drake.wind import GustModel, WindForce
+from vioquad_drake.vehicle.wind_force import GustModel, WindForce
 
 
 def test_gust_rms_and_mean():

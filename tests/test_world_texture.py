@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from vioquad_drake.paths import MODELS_DIR, REPO_ROOT
-from vioquad_drake.render_rig import RenderRig
-from vioquad_drake.scenario import Scenario
-from vioquad_drake.world import pad_pose
+from vioquad_drake.core.paths import MODELS_DIR, REPO_ROOT
+from vioquad_drake.vehicle.render_rig import RenderRig
+from vioquad_drake.config.scenario import Scenario
+from vioquad_drake.vehicle.world import pad_pose
 
 MIN_CORNERS = 150
 

@@ -13,10 +13,10 @@ import cv2
 import numpy as np
 from scipy.ndimage import gaussian_filter
 
-from vioquad_drake.flatness import flat_to_state
-from vioquad_drake.interfaces import KIND_SEARCH
-from vioquad_drake.references import rest_to_rest_reference, segment_duration
-from vioquad_drake.rate_model import quat_to_rotation
+from vioquad_drake.core.flatness import flat_to_state
+from vioquad_drake.core.port_types import KIND_SEARCH
+from vioquad_drake.core.references import rest_to_rest_reference, segment_duration
+from vioquad_drake.core.rate_model import quat_to_rotation
 
 
 def _texture(rng, size=1024):
@@ -195,8 +195,8 @@ def write_euroc(root, flight: Flight, cameras, fps=30.0, world=None, T_BI=np.eye
 
 def default_stereo(distortion=None, width=752, height=480):
     """The scenario's stereo pair as two EuRoC cameras (optionally with radtan distortion)."""
-    from vioquad_drake.camera_model import CameraModel
-    from vioquad_drake.scenario import StereoConfig
+    from vioquad_drake.core.camera_model import CameraModel
+    from vioquad_drake.config.scenario import StereoConfig
     cfg = StereoConfig()
     model = CameraModel.from_camera_config(cfg.camera)
     T_BC0 = model.X_BC.GetAsMatrix4()
@@ -237,7 +237,7 @@ class ProjectingFrontEnd:
         self._visible = np.zeros(0, np.int64)
 
     def process(self, t, left, right, R_prev_cur=None, T_kf_cur=None):
-        from vioquad_drake.vio_frontend import StereoFrame
+        from vioquad_drake.estimation.vio.stereo_front_end import StereoFrame
         p, R, _ = truth_at(self.flight, np.array([t]))
         uv, z = self.model.project_many(self.landmarks, p[0], R[0])
         ok = self.model.in_image(uv, z, 10) & (z > 0.3) & (z < 30)
@@ -258,9 +258,9 @@ class ProjectingFrontEnd:
 
 def scenario_stereo():
     """(CameraModel of the left camera, baseline, StereoRig) of the scenario's pair."""
-    from vioquad_drake.scenario import StereoConfig
-    from vioquad_drake.vio import stereo_rig_from_scenario
-    from vioquad_drake.camera_model import CameraModel
+    from vioquad_drake.config.scenario import StereoConfig
+    from vioquad_drake.estimation.vio.gtsam_vio import stereo_rig_from_scenario
+    from vioquad_drake.core.camera_model import CameraModel
     cfg = StereoConfig()
     return CameraModel.from_camera_config(cfg.camera), cfg.baseline, stereo_rig_from_scenario(cfg)
 

@@ -32,12 +32,12 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from vioquad_drake import frames_ned  # noqa: E402
-from vioquad_drake.geometric_controller import GeometricGains  # noqa: E402
-from vioquad_drake.interfaces import GRAVITY_W  # noqa: E402
-from vioquad_drake.mavlink_link import mavlink, open_connection  # noqa: E402
-from vioquad_drake.rate_model import quat_to_rotation  # noqa: E402
-from vioquad_drake.thrust_map import ThrustMap  # noqa: E402
+from vioquad_drake.hardware import frames_ned  # noqa: E402
+from vioquad_drake.control.geometric_controller import GeometricGains  # noqa: E402
+from vioquad_drake.core.port_types import GRAVITY_W  # noqa: E402
+from vioquad_drake.hardware.mavlink_link import mavlink, open_connection  # noqa: E402
+from vioquad_drake.core.rate_model import quat_to_rotation  # noqa: E402
+from vioquad_drake.hardware.thrust_map import ThrustMap  # noqa: E402
 from px4_commander import Commander, Px4Params  # noqa: E402
 
 R = mavlink
@@ -61,7 +61,7 @@ class FakePx4:
                  sync=0.01, lockstep_timeout=3.0, params=None, drop_commands=0, battery_v=16.2,
                  battery_drain_v_per_s=0.0, system_id=1, verbose=False):
         from pydrake.systems.analysis import Simulator
-        from vioquad_drake.sim_vehicle import SimVehicle
+        from vioquad_drake.vehicle.sim_vehicle import SimVehicle
         from pydrake.common import RandomGenerator
         sim_scenario = copy.deepcopy(scenario)
         sim_scenario.vehicle.kind = "sim"
@@ -352,7 +352,7 @@ def _noisy_imu(builder, vehicle, scenario):
     """SimVehicle's sensor hook for the peer: the IMU of the sensors component, no cameras (the
     fly diagram renders those from HIL_STATE_QUATERNION)."""
     if scenario.sensors.imu.enabled:
-        from vioquad_drake.sensors import add_imu
+        from vioquad_drake.vehicle.sensors import add_imu
         add_imu(builder, vehicle, scenario)
 
 
@@ -369,7 +369,7 @@ def main(argv=None) -> int:
     parser.add_argument("--fail-act-t", type=float, default=5.0, help="COM_FAIL_ACT_T, s")
     parser.add_argument("--verbose", action="store_true")
     args = parser.parse_args(argv)
-    from vioquad_drake.scenario import load_scenario
+    from vioquad_drake.config.scenario import load_scenario
     scenario = load_scenario(args.scenario, args.overrides)
     peer = FakePx4(scenario, url=args.url, lockstep=args.lockstep, sync=args.sync,
                    lockstep_timeout=args.lockstep_timeout,

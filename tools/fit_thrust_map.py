@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from vioquad_drake.interfaces import GRAVITY  # noqa: E402
-from vioquad_drake.thrust_map import fit_thrust_map  # noqa: E402
+from vioquad_drake.core.port_types import GRAVITY  # noqa: E402
+from vioquad_drake.hardware.thrust_map import fit_thrust_map  # noqa: E402
 
 GRAVITY_NED = np.array([0.0, 0.0, GRAVITY])
 
@@ -70,7 +70,7 @@ def read_ulog(path):
 
 def read_tlog(path):
     """(t_thrust, thrust, t_tau, tau) from a MAVLink telemetry log, read by pymavlink."""
-    from vioquad_drake.mavlink_link import mavutil
+    from vioquad_drake.hardware.mavlink_link import mavutil
     log = mavutil.mavlink_connection(str(path))
     thrust, tau = [], []
     while True:

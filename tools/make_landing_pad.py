@@ -8,7 +8,7 @@ Writes OUT/pad.png (the pad seen from above: +x_A right, +y_A up), OUT/pad.obj +
 and in Meshcat), OUT/pad_layout.yaml (each tag's id, size, pose and corners in A; read by
 the pad estimator) and OUT/pad.pdf (vector, true scale: the page is the pad). The markers
 are OpenCV's DICT_APRILTAG_36h11 (the same codes and ids as AprilTag 3's tag36h11). The design
-is `vioquad_drake.pad_layout.multiscale_layout`.
+is `vioquad_drake.core.pad_layout.multiscale_layout`.
 """
 
 import argparse
@@ -21,7 +21,7 @@ import numpy as np
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from vioquad_drake.pad_layout import CELLS, layout_to_dict, multiscale_layout  # noqa: E402
+from vioquad_drake.core.pad_layout import CELLS, layout_to_dict, multiscale_layout  # noqa: E402
 
 
 def marker_cells(tag_id: int) -> np.ndarray:
@@ -124,7 +124,7 @@ def main(argv=None) -> int:
                 [cv2.IMWRITE_PNG_COMPRESSION, 9])
     write_mesh(out, layout.pad_size, "pad.png")
     header = ("# Landing pad layout, written by tools/make_landing_pad.py (edit the design there\n"
-              "# or in vioquad_drake/pad_layout.py). Read it with pad_layout.load_pad_layout.\n")
+              "# or in vioquad_drake/core/pad_layout.py). Read it with pad_layout.load_pad_layout.\n")
     (out / "pad_layout.yaml").write_text(
         header + yaml.safe_dump(layout_to_dict(layout), sort_keys=False, width=100,
                                 default_flow_style=None))

@@ -38,7 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    from vioquad_drake.scenario_loader import ScenarioError
+    from vioquad_drake.config.loader import ScenarioError
     args = build_parser().parse_args(argv)
     try:
         code = args._module.run(args)

@@ -14,7 +14,7 @@ from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RotationMatrix
 
 from vioquad_drake.bench import timing_stats
-from vioquad_drake.pad_detection import BACKENDS
+from vioquad_drake.estimation.pad.tag_detection import BACKENDS
 
 R_DOWN = RotationMatrix(np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]))
 
@@ -48,10 +48,10 @@ def search_poses(X_WA, n: int, rng, altitude: float = 1.5):
 
 
 def measure(n_pad: int, n_search: int, repeats: int) -> dict:
-    from vioquad_drake.camera_render import PoseRenderer
-    from vioquad_drake.pad_detection import to_gray
-    from vioquad_drake.pad_tracker import PadTracker
-    from vioquad_drake.scenario import Scenario
+    from vioquad_drake.vehicle.pose_renderer import PoseRenderer
+    from vioquad_drake.estimation.pad.tag_detection import to_gray
+    from vioquad_drake.estimation.pad.pad_tracker import PadTracker
+    from vioquad_drake.config.scenario import Scenario
     scenario = Scenario()
     renderer = PoseRenderer(scenario)
     camera, X_WA = renderer.camera_model, renderer.X_WA
@@ -108,7 +108,7 @@ def measure(n_pad: int, n_search: int, repeats: int) -> dict:
 
 
 def run(results: dict, args):
-    from vioquad_drake.scenario import PadEstimatorConfig
+    from vioquad_drake.config.scenario import PadEstimatorConfig
     n_pad, n_search, repeats = (16, 8, 2) if args.quick else (48, 24, 5)
     summary = measure(n_pad, n_search, repeats)
     default = PadEstimatorConfig().backend

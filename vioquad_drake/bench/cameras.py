@@ -14,7 +14,7 @@ import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
 
 from vioquad_drake.bench import timing_stats
-from vioquad_drake.paths import DEFAULT_SCENARIO
+from vioquad_drake.core.paths import DEFAULT_SCENARIO
 
 
 def lawnmower_poses(n: int, altitude: float = 1.5):
@@ -29,8 +29,8 @@ def lawnmower_poses(n: int, altitude: float = 1.5):
 
 
 def render_times(frames: int) -> dict:
-    from vioquad_drake.render_rig import RenderRig
-    from vioquad_drake.scenario import load_scenario
+    from vioquad_drake.vehicle.render_rig import RenderRig
+    from vioquad_drake.config.scenario import load_scenario
     rig = RenderRig(load_scenario(DEFAULT_SCENARIO))
     out = {}
     for camera in ("down", "stereo_left", "stereo_right"):
@@ -47,7 +47,7 @@ def render_times(frames: int) -> dict:
 
 def scenario_rtf(duration: float, overrides) -> float:
     from vioquad_drake.commands.sim import simulate
-    from vioquad_drake.scenario import load_scenario
+    from vioquad_drake.config.scenario import load_scenario
     scenario = load_scenario(DEFAULT_SCENARIO, list(overrides) + [f"duration={duration}"])
     with tempfile.TemporaryDirectory() as tmp:
         return float(simulate(scenario, Path(tmp), progress=False)["realtime_factor"])

@@ -9,7 +9,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from vioquad_drake.paths import DIAGRAMS_DIR
+from vioquad_drake.core.paths import DIAGRAMS_DIR
 
 GOOD = {"landed": True, "landing_error_m": 0.0, "touchdown_speed_mps": 0.3,
         "max_tilt_deg": 0.0, "touchdown_time_s": 1.0, "time_limit_s": 10.0, "lands_on_pad": True}
@@ -21,7 +21,7 @@ def noop_run(spec) -> dict:
 
 
 def _timed_campaign(backend, specs, run_fn) -> float:
-    from vioquad_drake.campaign_exec import run_campaign
+    from vioquad_drake.campaigns.executors import run_campaign
     start = time.perf_counter()
     records = run_campaign(specs, backend, run_fn)
     elapsed = time.perf_counter() - start
@@ -32,8 +32,8 @@ def _timed_campaign(backend, specs, run_fn) -> float:
 
 
 def run(results: dict, args):
-    from vioquad_drake.campaign import Randomisation, plan_runs
-    from vioquad_drake.campaign_exec import LocalBackend, RayBackend, simulate_run
+    from vioquad_drake.campaigns.campaign import Randomisation, plan_runs
+    from vioquad_drake.campaigns.executors import LocalBackend, RayBackend, simulate_run
     jobs = 2
     n_real = 4 if args.quick else 8
     n_noop = 40 if args.quick else 100
@@ -55,7 +55,7 @@ def run(results: dict, args):
             ray = None
             print("campaign: Ray not installed (pip install '.[ray]'): local backend only")
         if ray is not None:
-            from vioquad_drake.campaign_exec import init_ray
+            from vioquad_drake.campaigns.executors import init_ray
             start = time.perf_counter()
             init_ray(num_cpus=jobs)
             out["ray_start_s"] = time.perf_counter() - start

@@ -13,16 +13,16 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, LogVectorOutput, MatrixGain
 
 from vioquad_drake.bench import timing_stats
-from vioquad_drake.camera_model import CameraModel
-from vioquad_drake.interfaces import PadEstimate
-from vioquad_drake.world import pad_pose
+from vioquad_drake.core.camera_model import CameraModel
+from vioquad_drake.core.port_types import PadEstimate
+from vioquad_drake.vehicle.world import pad_pose
 
 _START_OFFSET = np.array([-0.4, -0.3, 1.5])     # from the pad, as the PAMPC tests
 
 
 def _fly(scenario, camera, tau_max, reference, pad, x0, perception: bool):
-    from vioquad_drake.pampc import Pampc
-    from vioquad_drake.rate_model import QuadrotorRateModel
+    from vioquad_drake.control.pampc import Pampc
+    from vioquad_drake.vehicle.quadrotor_rate_model import QuadrotorRateModel
     builder = DiagramBuilder()
     model = builder.AddSystem(QuadrotorRateModel(initial_state=x0))
     controller = builder.AddSystem(Pampc(scenario.controller.pampc, tau_max, camera,
@@ -48,12 +48,12 @@ def _print(key, stats):
 
 
 def run(results: dict, args):
-    from vioquad_drake.landing_planner import plan_landing
-    from vioquad_drake.pampc_problem import (horizon_data, initial_guess, trajectory_cost)
-    from vioquad_drake.pampc_qp import RtiSolver
-    from vioquad_drake.pampc_reference_nlp import solve_reference_nlp
-    from vioquad_drake.scenario import Scenario
-    from vioquad_drake.sim_vehicle import SimVehicle
+    from vioquad_drake.planning.landing_planner import plan_landing
+    from vioquad_drake.control.pampc_problem import (horizon_data, initial_guess, trajectory_cost)
+    from vioquad_drake.control.pampc_rti import RtiSolver
+    from vioquad_drake.control.pampc_reference_nlp import solve_reference_nlp
+    from vioquad_drake.config.scenario import Scenario
+    from vioquad_drake.vehicle.sim_vehicle import SimVehicle
 
     scenario = Scenario()
     params = SimVehicle(scenario).params        # tau_max and h_r of the project's quadrotor

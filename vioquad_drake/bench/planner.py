@@ -19,7 +19,7 @@ HOVER_START = (PAD + [0.3, 0.2, 1.5], np.zeros(3), np.zeros(3), 0.0)
 
 
 def measure(config, camera, rest_height, start, repeats: int):
-    from vioquad_drake.landing_planner import plan_landing
+    from vioquad_drake.planning.landing_planner import plan_landing
     r0, v0, a0, yaw0 = start
     args = (r0, v0, a0, yaw0, PAD, PAD_YAW, np.zeros(3), config, camera, rest_height)
     plan_landing(0.0, *args)                       # warm-up: the structure's factorisation
@@ -37,10 +37,10 @@ def measure(config, camera, rest_height, start, repeats: int):
 
 
 def run(results: dict, args):
-    from vioquad_drake.camera_model import CameraModel
-    from vioquad_drake.paths import DEFAULT_SCENARIO
-    from vioquad_drake.scenario import load_scenario
-    from vioquad_drake.search_trajectory import plan_search
+    from vioquad_drake.core.camera_model import CameraModel
+    from vioquad_drake.core.paths import DEFAULT_SCENARIO
+    from vioquad_drake.config.scenario import load_scenario
+    from vioquad_drake.planning.search_trajectory import plan_search
     scenario = load_scenario(DEFAULT_SCENARIO)
     camera = CameraModel.from_camera_config(scenario.sensors.down_camera)
     rest_height = 0.1

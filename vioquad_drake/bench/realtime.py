@@ -4,12 +4,12 @@ import tempfile
 import time
 from pathlib import Path
 
-from vioquad_drake.paths import DIAGRAMS_DIR
+from vioquad_drake.core.paths import DIAGRAMS_DIR
 
 
 def measure_rtf(scenario_path: Path, duration: float, overrides=()) -> float:
     from vioquad_drake.commands.sim import simulate
-    from vioquad_drake.scenario import load_scenario
+    from vioquad_drake.config.scenario import load_scenario
     scenario = load_scenario(scenario_path, list(overrides) + [f"duration={duration}"])
     with tempfile.TemporaryDirectory() as tmp:
         summary = simulate(scenario, Path(tmp), progress=False)

@@ -8,7 +8,7 @@ import time
 import numpy as np
 
 from vioquad_drake.bench import timing_stats
-from vioquad_drake.paths import DIAGRAMS_DIR
+from vioquad_drake.core.paths import DIAGRAMS_DIR
 
 
 def measure(duration: float, scenario_path=DIAGRAMS_DIR / "vio_flight.yaml"):
@@ -16,8 +16,8 @@ def measure(duration: float, scenario_path=DIAGRAMS_DIR / "vio_flight.yaml"):
     from pydrake.common import RandomGenerator
     from pydrake.systems.analysis import Simulator
 
-    from vioquad_drake.diagram_builder import build_diagram
-    from vioquad_drake.scenario import load_scenario
+    from vioquad_drake.stack.build import build_diagram
+    from vioquad_drake.config.scenario import load_scenario
     scenario = load_scenario(scenario_path, [f"duration={duration}"])
     built = build_diagram(scenario)
     simulator = Simulator(built.diagram)

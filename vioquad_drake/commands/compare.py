@@ -38,7 +38,7 @@ def _cell(v) -> str:
 
 def run_row(run) -> dict:
     """The table's values for one run: summary.json plus the campaign's checks."""
-    from vioquad_drake.campaign import judge, run_metrics
+    from vioquad_drake.campaigns.campaign import judge, run_metrics
     metrics = run_metrics(run.summary, run.arrays, run.scenario)
     success, reasons = judge(metrics)
     return {**{k: metrics.get(k) for k in COLUMNS if k != "success"}, "success": success,
@@ -46,8 +46,8 @@ def run_row(run) -> dict:
 
 
 def run(args) -> int:
-    from vioquad_drake.scenario_loader import ScenarioError
-    from vioquad_drake.thesis_figures import (IMAGE_PLANE_PNG, PIXEL_DISTANCE_PNG,
+    from vioquad_drake.config.loader import ScenarioError
+    from vioquad_drake.outputs.thesis_figures import (IMAGE_PLANE_PNG, PIXEL_DISTANCE_PNG,
                                               landing_image_track, load_run, plot_image_plane,
                                               plot_pixel_distance, scenario_fov_box)
     if args.labels is not None and len(args.labels) != len(args.runs):

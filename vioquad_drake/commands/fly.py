@@ -41,7 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser):
 
 
 def run(args) -> int:
-    from vioquad_drake.scenario_loader import ScenarioError
+    from vioquad_drake.config.loader import ScenarioError
     if args.mavlink:
         args.overrides = list(args.overrides) + [f"vehicle.mavlink.url={args.mavlink}"]
     scenario = load(args)
@@ -65,10 +65,10 @@ def run(args) -> int:
 
 def start_peer(scenario, link, out: Path):
     """tools/fake_px4.py for this scenario, sending to our udpin port."""
-    from vioquad_drake.mavlink_link import local_port
-    from vioquad_drake.paths import REPO_ROOT
-    from vioquad_drake.scenario import dump_scenario
-    from vioquad_drake.scenario_loader import ScenarioError
+    from vioquad_drake.hardware.mavlink_link import local_port
+    from vioquad_drake.core.paths import REPO_ROOT
+    from vioquad_drake.config.scenario import dump_scenario
+    from vioquad_drake.config.loader import ScenarioError
     port = local_port(link.conn)
     if not link.url.startswith("udpin:127.0.0.1:") or port is None:
         raise ScenarioError(f"--spawn-peer needs vehicle.mavlink.url udpin:127.0.0.1:PORT, got "
@@ -84,7 +84,7 @@ def start_peer(scenario, link, out: Path):
 
 
 def message_rates(scenario) -> dict:
-    from vioquad_drake.mavlink_link import mavlink
+    from vioquad_drake.hardware.mavlink_link import mavlink
     rates = {mavlink.MAVLINK_MSG_ID_HIGHRES_IMU: scenario.sensors.imu.rate_hz,
              mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 100.0,
              mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 50.0,
@@ -114,7 +114,7 @@ def wait_for_telemetry(link, timeout: float, need_truth: bool) -> bool:
 
 def preflight(link, config, lockstep: bool):
     """Idle setpoints (zero thrust, zero rates) for `preflight_stream_s` of the flight clock."""
-    from vioquad_drake.scenario_loader import ScenarioError
+    from vioquad_drake.config.loader import ScenarioError
     rate = config.setpoint_rate_hz
     t_end = link.now() + config.preflight_stream_s
     next_send = link.now()
@@ -138,7 +138,7 @@ def preflight(link, config, lockstep: bool):
 
 def land_now(link, timeout: float = 2.0):
     """Ctrl-C in flight: ask PX4 to land before the setpoints stop."""
-    from vioquad_drake.mavlink_link import mavlink
+    from vioquad_drake.hardware.mavlink_link import mavlink
     if not (link.link_ok and link.telemetry.armed):
         return
     handle = link.command(mavlink.MAV_CMD_NAV_LAND, name="land (interrupted)")
@@ -149,7 +149,7 @@ def land_now(link, timeout: float = 2.0):
 
 def connect(link, scenario):
     """Heartbeat, stream rates and the first telemetry, or a clear error."""
-    from vioquad_drake.scenario_loader import ScenarioError
+    from vioquad_drake.config.loader import ScenarioError
     mc = scenario.vehicle.mavlink
     if not link.wait_link(mc.heartbeat_wait_s):
         raise ScenarioError(f"no heartbeat from a flight controller at {link.url} within "
@@ -166,7 +166,7 @@ def connect(link, scenario):
 def advance(simulator, built, link, scenario, progress: bool):
     """The run: real time (lag measured), or lockstep on the peer's clock; until the duration,
     the mission's end (and PX4's disarm), or a lost link. Returns (t, wall s, lags)."""
-    from vioquad_drake.interfaces import MODES
+    from vioquad_drake.core.port_types import MODES
     mc = scenario.vehicle.mavlink
     core = built.wiring.systems["mavlink"]
     context = simulator.get_mutable_context()
@@ -217,11 +217,11 @@ def fly(scenario, out: Path, spawn_peer: bool = False, meshcat=None, progress: b
     from pydrake.common import RandomGenerator
     from pydrake.systems.analysis import Simulator
 
-    from vioquad_drake.diagram_builder import build_diagram
-    from vioquad_drake.hardware_vehicle import link_session
-    from vioquad_drake.mavlink_link import MavlinkLink
-    from vioquad_drake.run_outputs import write_outputs
-    from vioquad_drake.scenario_loader import ScenarioError
+    from vioquad_drake.stack.build import build_diagram
+    from vioquad_drake.hardware.hardware_vehicle import link_session
+    from vioquad_drake.hardware.mavlink_link import MavlinkLink
+    from vioquad_drake.outputs.run_outputs import write_outputs
+    from vioquad_drake.config.loader import ScenarioError
 
     mc = scenario.vehicle.mavlink
     if mc.lockstep and not mc.sitl:

@@ -19,7 +19,7 @@ import sys
 import time
 from pathlib import Path
 
-from vioquad_drake.paths import DEFAULT_SCENARIO
+from vioquad_drake.core.paths import DEFAULT_SCENARIO
 
 
 def add_campaign_arguments(parser: argparse.ArgumentParser, default_out: str):
@@ -61,8 +61,8 @@ def add_arguments(parser: argparse.ArgumentParser):
 
 
 def randomisation(args):
-    from vioquad_drake.campaign import Randomisation
-    from vioquad_drake.scenario_loader import ScenarioError
+    from vioquad_drake.campaigns.campaign import Randomisation
+    from vioquad_drake.config.loader import ScenarioError
     try:
         return Randomisation(start_radius=args.start_radius, pad_margin=args.pad_margin,
                              pad_yaw=not args.no_pad_yaw, wind_max=args.wind_max,
@@ -72,7 +72,7 @@ def randomisation(args):
 
 
 def check_args(args):
-    from vioquad_drake.scenario_loader import ScenarioError
+    from vioquad_drake.config.loader import ScenarioError
     if args.runs < 1:
         raise ScenarioError(f"--runs: expected >= 1, got {args.runs}")
     if args.jobs is not None and args.jobs < 1:
@@ -92,9 +92,9 @@ def campaign_config(args, kind: str) -> dict:
 
 def execute_campaign(args, specs, label: str, run_fn=None) -> tuple:
     """Run what is not yet in DIR/results.jsonl; returns (all records of `specs`, timing)."""
-    from vioquad_drake.campaign import RESULTS_JSONL, ResultStore
-    from vioquad_drake.campaign_exec import make_backend
-    from vioquad_drake.scenario_loader import ScenarioError
+    from vioquad_drake.campaigns.campaign import RESULTS_JSONL, ResultStore
+    from vioquad_drake.campaigns.executors import make_backend
+    from vioquad_drake.config.loader import ScenarioError
     out = Path(args.out)
     try:
         backend = make_backend(args.backend, args.jobs, args.address)
@@ -106,8 +106,8 @@ def execute_campaign(args, specs, label: str, run_fn=None) -> tuple:
 
 
 def _execute_locked(args, specs, label, run_fn, store, backend):
-    from vioquad_drake.campaign import pending_specs
-    from vioquad_drake.campaign_exec import CampaignProgress, run_campaign, simulate_run
+    from vioquad_drake.campaigns.campaign import pending_specs
+    from vioquad_drake.campaigns.executors import CampaignProgress, run_campaign, simulate_run
     done = store.load()
     todo = pending_specs(specs, done, retry_failed=args.retry_failed)
     skipped = len(specs) - len(todo)
@@ -135,7 +135,7 @@ def _execute_locked(args, specs, label, run_fn, store, backend):
 
 
 def run(args, run_fn=None) -> int:
-    from vioquad_drake.campaign import aggregate, metrics_table, plan_runs, runs_table
+    from vioquad_drake.campaigns.campaign import aggregate, metrics_table, plan_runs, runs_table
     check_args(args)
     out = Path(args.out)
     specs = plan_runs(args.scenario, args.runs, args.seed, randomisation(args), out,

@@ -10,7 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from vioquad_drake.paths import DEFAULT_SCENARIO
+from vioquad_drake.core.paths import DEFAULT_SCENARIO
 
 CSV_COLUMNS = ["t", "x", "y", "z", "yaw", "vx", "vy", "vz", "ax", "ay", "az", "jx", "jy", "jz",
                "qw", "qx", "qy", "qz", "wx", "wy", "wz", "tau", "u_px", "v_px"]
@@ -37,7 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser):
 def parse_numbers(flag: str, text: str, counts, expected: str):
     """Comma-separated floats; ScenarioError naming the flag otherwise."""
     import numpy as np
-    from vioquad_drake.scenario_loader import ScenarioError
+    from vioquad_drake.config.loader import ScenarioError
     try:
         values = [float(v) for v in text.split(",")]
     except ValueError:
@@ -52,8 +52,8 @@ def model_rest_height(scenario) -> float:
     from pydrake.multibody.parsing import Parser
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
     from pydrake.systems.framework import DiagramBuilder
-    from vioquad_drake.paths import add_project_packages
-    from vioquad_drake.sim_vehicle import lowest_collision_point
+    from vioquad_drake.core.paths import add_project_packages
+    from vioquad_drake.vehicle.sim_vehicle import lowest_collision_point
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
     parser = Parser(plant)
@@ -67,7 +67,7 @@ def model_rest_height(scenario) -> float:
 def plan_table(plan, camera, pad_position, pad_velocity=(0.0, 0.0, 0.0)):
     """(N, len(CSV_COLUMNS)) samples of a successful plan at 100 Hz from its start."""
     import numpy as np
-    from vioquad_drake.rate_model import quat_to_rotation
+    from vioquad_drake.core.rate_model import quat_to_rotation
     ref = plan.reference
     n = int(np.floor(ref.duration * SAMPLE_RATE_HZ + 1e-9)) + 1
     t = ref.t0 + np.arange(n) / SAMPLE_RATE_HZ
@@ -80,10 +80,10 @@ def plan_table(plan, camera, pad_position, pad_velocity=(0.0, 0.0, 0.0)):
 
 def run(args) -> int:
     import numpy as np
-    from vioquad_drake.camera_model import CameraModel
-    from vioquad_drake.landing_planner import plan_landing
-    from vioquad_drake.scenario import load_scenario
-    from vioquad_drake.scenario_loader import ScenarioError
+    from vioquad_drake.core.camera_model import CameraModel
+    from vioquad_drake.planning.landing_planner import plan_landing
+    from vioquad_drake.config.scenario import load_scenario
+    from vioquad_drake.config.loader import ScenarioError
 
     start = parse_numbers("--start", args.start, (3, 6, 9),
                           "x,y,z[,vx,vy,vz[,ax,ay,az]] (3, 6 or 9 numbers)")

@@ -12,7 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from vioquad_drake.paths import DEFAULT_SCENARIO
+from vioquad_drake.core.paths import DEFAULT_SCENARIO
 
 SETTLE_AFTER_END_S = 2.0
 
@@ -33,11 +33,11 @@ def add_arguments(parser: argparse.ArgumentParser):
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
     parser.add_argument("--record-euroc", metavar="DIR",
                         help="also write the stereo images, IMU and ground truth as a EuRoC "
-                             "ASL dataset in DIR/mav0 (vioquad_drake/euroc_export.py)")
+                             "ASL dataset in DIR/mav0 (vioquad_drake/outputs/euroc_recorder.py)")
 
 
 def load(args):
-    from vioquad_drake.scenario import load_scenario
+    from vioquad_drake.config.scenario import load_scenario
     overrides = list(args.overrides)
     if args.seed is not None:
         overrides.append(f"seed={args.seed}")
@@ -47,7 +47,7 @@ def load(args):
 
 
 def check_output_dir(out: Path):
-    from vioquad_drake.scenario_loader import ScenarioError
+    from vioquad_drake.config.loader import ScenarioError
     if out.exists() and not out.is_dir():
         raise ScenarioError(f"--out {out}: exists and is not a directory")
 
@@ -80,13 +80,13 @@ def simulate(scenario, out: Path, meshcat=None, html: Path | None = None,
     from pydrake.common import RandomGenerator
     from pydrake.systems.analysis import Simulator
 
-    from vioquad_drake.diagram_builder import build_diagram
-    from vioquad_drake.interfaces import MODES
-    from vioquad_drake.run_outputs import write_outputs
+    from vioquad_drake.stack.build import build_diagram
+    from vioquad_drake.core.port_types import MODES
+    from vioquad_drake.outputs.run_outputs import write_outputs
 
     extras = []
     if record_euroc is not None:
-        from vioquad_drake.euroc_export import add_euroc_recorder
+        from vioquad_drake.outputs.euroc_recorder import add_euroc_recorder
         extras.append(lambda w: w.systems.__setitem__("euroc", add_euroc_recorder(
             w.builder, w.vehicle, scenario, record_euroc)))
     built = build_diagram(scenario, meshcat=meshcat, extras=extras)

@@ -28,8 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser):
 
 
 def run(args, run_fn=None) -> int:
-    from vioquad_drake.campaign import aggregate, plan_runs
-    from vioquad_drake.sweep import grid, parse_params, plot_sweep, sweep_table
+    from vioquad_drake.campaigns.campaign import aggregate, plan_runs
+    from vioquad_drake.campaigns.sweep import grid, parse_params, plot_sweep, sweep_table
     check_args(args)
     params = parse_params(args.param)
     cells = grid(params)

@@ -50,12 +50,12 @@ def run(args) -> int:
     import numpy as np
 
     from vioquad_drake.bench import timing_stats
-    from vioquad_drake.euroc import EurocDataset, EurocError
-    from vioquad_drake.scenario import load_scenario, scenario_from_text
-    from vioquad_drake.scenario_loader import ScenarioError
-    from vioquad_drake.vio_estimator import VioParams
-    from vioquad_drake.vio_metrics import write_tum
-    from vioquad_drake.vio_offline import evaluate_against_ground_truth, run_dataset
+    from vioquad_drake.estimation.vio.euroc_dataset import EurocDataset, EurocError
+    from vioquad_drake.config.scenario import load_scenario, scenario_from_text
+    from vioquad_drake.config.loader import ScenarioError
+    from vioquad_drake.estimation.vio.vio_estimator import VioParams
+    from vioquad_drake.estimation.vio.trajectory_metrics import write_tum
+    from vioquad_drake.estimation.vio.offline_runner import evaluate_against_ground_truth, run_dataset
 
     if not 0.0 <= args.drop_fraction < 1.0:
         raise ScenarioError("--drop-fraction: expected a value in [0, 1), got "
@@ -70,7 +70,7 @@ def run(args) -> int:
     if args.scenario_sensors:
         if not args.scenario:
             raise ScenarioError("--scenario-sensors: needs --scenario (the run's scenario.yaml)")
-        from vioquad_drake.vio import stereo_rig_from_scenario
+        from vioquad_drake.estimation.vio.gtsam_vio import stereo_rig_from_scenario
         rig = stereo_rig_from_scenario(scenario.sensors.stereo)
     params = VioParams.from_scenario(scenario.estimator.vio,
                                      scenario.sensors.imu if args.scenario_sensors else None,

@@ -1,0 +1,440 @@
+"""The scenario: every choice of a run, as dataclasses read with Drake's `yaml_load_typed`.
+
+Defaults are DESIGN.md's (the thesis's own values where it has them). Angles are radians,
+except inside Drake's own schema types (`CameraConfig` poses take `!Rpy {deg: ...}`).
+Each component owns one section; `load_scenario` checks keys, types and ranges and raises
+`ScenarioError` with one line naming the file, the key and what was expected.
+"""
+
+
+import dataclasses
+import math
+from pathlib import Path
+
+
+import numpy as np
+from pydrake.common.schema import Transform
+from pydrake.common.yaml import yaml_dump_typed
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.systems.sensors import CameraConfig
+
+from vioquad_drake.config.loader import ScenarioError, field, load_typed
+
+__all__ = ["Scenario", "load_scenario", "ScenarioError", "dump_scenario"]
+
+
+def _vec(*values):
+    return lambda: list(values)
+
+
+# ---- vehicle --------------------------------------------------------------------------------
+
+@dataclasses.dataclass
+class RotorConfig:
+    max_thrust: float = field(7.0, min=0.1, doc="per rotor, N (iris: 5.84e-6 * 1100^2)")
+    moment_ratio: float = field(0.016, min=0.0, doc="reaction torque / thrust, m")
+    spin: list[float] = field(default_factory=_vec(-1.0, -1.0, 1.0, 1.0), length=4,
+                              doc="sign of each rotor's reaction torque about +z (CCW = -1)")
+    time_constant: float = field(0.03, min=0.001, max=1.0, doc="first-order motor lag, s")
+
+
+@dataclasses.dataclass
+class RateControllerConfig:
+    """PX4-like body-rate PID; gains act on angular acceleration (rad/s^2 per rad/s)."""
+    rate_hz: float = field(500.0, min=50.0, max=2000.0)
+    kp: list[float] = field(default_factory=_vec(18.0, 18.0, 8.0), length=3, min=0.0)
+    ki: list[float] = field(default_factory=_vec(6.0, 6.0, 2.0), length=3, min=0.0)
+    kd: list[float] = field(default_factory=_vec(0.05, 0.05, 0.0), length=3, min=0.0)
+    integrator_limit: float = field(1.0, min=0.0, doc="|integral of rate error|, rad")
+    derivative_cutoff_hz: float = field(40.0, min=1.0)
+
+
+@dataclasses.dataclass
+class WindConfig:
+    constant: list[float] = field(default_factory=_vec(0.0, 0.0, 0.0), length=3,
+                                  doc="steady force on the body in W, N")
+    gust_std: float = field(0.0, min=0.0, doc="RMS of the gust force per horizontal axis, N")
+    gust_bandwidth_hz: float = field(0.5, min=0.01, max=20.0)
+
+
+@dataclasses.dataclass
+class HardwareCamerasConfig:
+    """Camera drivers of `vioquad fly` on hardware (docs/HARDWARE.md); SITL renders instead."""
+    down_source: str = field("", doc="cv2.VideoCapture source: device index, file or GStreamer "
+                                     "pipeline (contains '!'); empty: no down camera")
+    down_camchain: str = field("", doc="Kalibr camchain YAML of the down camera (cam0)")
+    stereo_left_source: str = ""
+    stereo_right_source: str = ""
+    stereo_camchain: str = field("", doc="Kalibr camchain YAML of the stereo pair (cam0, cam1)")
+    realsense: bool = field(False, doc="RealSense D435i IR pair + IMU (needs pyrealsense2)")
+
+    def enabled(self) -> bool:
+        return bool(self.down_source or self.stereo_left_source or self.realsense)
+
+
+@dataclasses.dataclass
+class MavlinkConfig:
+    url: str = "udpin:127.0.0.1:14540"
+    source_system: int = field(1, min=1, max=255)
+    source_component: int = field(191, min=1, max=255, doc="MAV_COMP_ID_ONBOARD_COMPUTER")
+    target_system: int = field(1, min=1, max=255)
+    thrust_map: list[float] = field(
+        default_factory=_vec(0.0, 0.05, -0.0015, 0.00004), length=4,
+        doc="PX4 thrust in [0, 1] = c0 + c1 tau + c2 tau^2 + c3 tau^3 (tau in m/s^2)")
+    setpoint_rate_hz: float = field(50.0, min=20.0, max=500.0)
+    odometry_rate_hz: float = field(30.0, min=1.0, max=200.0)
+    setpoint_timeout_s: float = field(0.2, min=0.01)
+    link_timeout_s: float = field(3.0, min=0.1)
+    low_battery_v: float = field(0.0, min=0.0, doc="LAND below this voltage (0: off)")
+    command_timeout_s: float = field(0.5, min=0.01, doc="resend a COMMAND_LONG without ACK after")
+    command_retries: int = field(3, min=0, max=20)
+    command_retry_interval_s: float = field(1.0, min=0.0, doc="after a rejection, ask again after")
+    timesync_rate_hz: float = field(5.0, min=0.1, max=100.0)
+    offboard_min_stream_s: float = field(1.0, min=0.0, doc="stream this long before OFFBOARD")
+    preflight_stream_s: float = field(1.2, min=0.0, doc="vioquad fly streams idle setpoints first")
+    motors_off_land_timeout_s: float = field(3.0, min=0.1, doc="not landed by then: NAV_LAND")
+    motors_off_max_height: float = field(0.15, min=0.0, doc="motors off asked higher: NAV_LAND")
+    heartbeat_wait_s: float = field(10.0, min=0.1, doc="vioquad fly waits this long for PX4")
+    fcu_origin: list[float] = field(default_factory=list,
+                                    doc="PX4's local origin in W; []: the vehicle at rest at "
+                                        "initial_position (3 values when EKF2 uses our VIO)")
+    sitl: bool = field(False, doc="the peer is a simulator: truth from HIL_STATE_QUATERNION, "
+                                  "cameras rendered from it")
+    lockstep: bool = field(False, doc="SITL: the peer's simulated clock drives the diagram")
+    cameras: HardwareCamerasConfig = dataclasses.field(default_factory=HardwareCamerasConfig)
+
+
+@dataclasses.dataclass
+class VehicleConfig:
+    kind: str = field("sim", choices=("sim", "mavlink"))
+    model: str = "package://vioquad_models/quadrotor.sdf"
+    time_step: float = field(0.002, min=1e-4, max=0.01, doc="MultibodyPlant discrete step, s")
+    initial_position: list[float] = field(
+        default_factory=_vec(0.0, 0.0), doc="x, y on the ground (z from the gear); or x, y, z")
+    initial_yaw: float = 0.0
+    initial_velocity: list[float] = field(default_factory=_vec(0.0, 0.0, 0.0), length=3)
+    rotors: RotorConfig = dataclasses.field(default_factory=RotorConfig)
+    rate_controller: RateControllerConfig = dataclasses.field(default_factory=RateControllerConfig)
+    wind: WindConfig = dataclasses.field(default_factory=WindConfig)
+    mavlink: MavlinkConfig = dataclasses.field(default_factory=MavlinkConfig)
+
+
+# ---- sensors --------------------------------------------------------------------------------
+
+def _transform(rpy_deg, xyz) -> Transform:
+    return Transform(RigidTransform(RollPitchYaw(np.radians(rpy_deg)), list(xyz)))
+
+
+def default_down_camera() -> CameraConfig:
+    # R_BC = [[0,-1,0],[-1,0,0],[0,0,-1]]: image up = body forward, looking down.
+    return CameraConfig(name="down_camera", width=640, height=480,
+                        focal=CameraConfig.FocalLength(x=317.07, y=317.07), fps=30.0,
+                        clipping_near=0.02, clipping_far=50.0,
+                        X_PB=_transform([180.0, 0.0, -90.0], [0.0, 0.0, -0.05]),
+                        rgb=True, depth=False, label=False)
+
+
+def default_stereo_camera() -> CameraConfig:
+    # The left camera; the right one is `baseline` along the left camera's +x.
+    fx = 376.0 / math.tan(math.radians(40.0))
+    return CameraConfig(name="stereo_left", width=752, height=480,
+                        focal=CameraConfig.FocalLength(x=fx, y=fx), fps=30.0,
+                        clipping_near=0.05, clipping_far=100.0,
+                        X_PB=_transform([-90.0, 0.0, -90.0], [0.1, 0.055, 0.0]),
+                        rgb=True, depth=False, label=False)
+
+
+@dataclasses.dataclass
+class StereoConfig:
+    enabled: bool = True
+    camera: CameraConfig = dataclasses.field(default_factory=default_stereo_camera)
+    baseline: float = field(0.11, min=0.01, max=1.0)
+
+
+@dataclasses.dataclass
+class ImuConfig:
+    enabled: bool = True
+    rate_hz: float = field(200.0, min=10.0, max=2000.0)
+    gyro_noise_density: float = field(1.7e-4, min=0.0, doc="rad/s/sqrt(Hz)")
+    accel_noise_density: float = field(2.0e-3, min=0.0, doc="m/s^2/sqrt(Hz)")
+    gyro_random_walk: float = field(1.9e-5, min=0.0, doc="rad/s^2/sqrt(Hz)")
+    accel_random_walk: float = field(3.0e-3, min=0.0, doc="m/s^3/sqrt(Hz)")
+    bias_walk: bool = True
+    accel_bias_initial: list[float] = field(default_factory=_vec(0.0, 0.0, 0.0), length=3,
+                                            doc="turn-on accelerometer bias, m/s^2")
+    gyro_bias_initial: list[float] = field(default_factory=_vec(0.0, 0.0, 0.0), length=3,
+                                           doc="turn-on gyro bias, rad/s")
+
+
+@dataclasses.dataclass
+class SensorsConfig:
+    down_camera_enabled: bool = True
+    down_camera: CameraConfig = dataclasses.field(default_factory=default_down_camera)
+    stereo: StereoConfig = dataclasses.field(default_factory=StereoConfig)
+    imu: ImuConfig = dataclasses.field(default_factory=ImuConfig)
+
+
+# ---- world and pad ----------------------------------------------------------------------------
+
+@dataclasses.dataclass
+class PadMotionConfig:
+    kind: str = field("still", choices=("still", "line", "circle"))
+    speed: float = field(0.3, min=0.0, max=5.0)
+    extent: float = field(1.0, min=0.0, doc="half-length of the line or radius of the circle, m")
+    heading: float = field(0.0, doc="direction of the line in W (circle: start angle), rad")
+    turn_accel: float = field(0.5, min=0.01, max=20.0,
+                              doc="line: deceleration at the ends; circle: the start, m/s^2")
+    platform_height: float = field(0.10, min=0.01, max=1.0, doc="a moving pad rides a platform")
+
+
+@dataclasses.dataclass
+class PadConfig:
+    position: list[float] = field(default_factory=_vec(4.0, 4.0, 0.0), length=3)
+    yaw: float = 1.2
+    size: float = field(1.0, min=0.05, max=10.0)
+    layout: str = "models/landing_pad/pad_layout.yaml"
+    motion: PadMotionConfig = dataclasses.field(default_factory=PadMotionConfig)
+
+
+@dataclasses.dataclass
+class WorldConfig:
+    textured: bool = True
+    obstacles: bool = True
+
+
+@dataclasses.dataclass
+class SearchConfig:
+    x_range: list[float] = field(default_factory=_vec(0.0, 4.0), length=2)
+    y_lines: list[float] = field(default_factory=_vec(0.0, 1.0, 2.0, 3.0, 4.0))
+    altitude: float = field(1.5, min=0.3, max=20.0)
+    speed: float = field(1.0, min=0.1, max=5.0)
+    repeats: int = field(1, min=0, max=10, doc="extra passes before abort if no pad is found")
+
+
+# ---- planning and control -----------------------------------------------------------------------
+
+@dataclasses.dataclass
+class PlannerConfig:
+    order: int = field(7, min=5, max=12, doc="polynomial order n")
+    segments: int = field(8, min=1, max=40, doc="m")
+    fov: bool = True
+    fov_method: str = field("guaranteed", choices=("guaranteed", "thesis"))
+    alpha_x: float = field(0.5925, min=0.05, max=1.5, doc="half-angle across the image height")
+    alpha_y: float = field(0.70, min=0.05, max=1.5, doc="half-angle across the image width")
+    fov_samples: int = field(40, min=4, max=400)
+    fov_calibrate: bool = field(True, doc="guaranteed: per-sample budgets from the exact "
+                                "projection of the previous iterate (false: the strict 1-norm "
+                                "cone at min alpha)")
+    s_base: float = field(0.43, min=0.01)
+    mu: float = 0.45
+    t_min: float = field(1.0, min=0.1)
+    v_max: float = field(1.5, min=0.1)
+    a_max: float = field(3.0, min=0.1)
+    v_land: float = field(0.3, min=0.05, max=2.0)
+    end_height_margin: float = field(0.05, min=0.0, max=1.0, doc="plan ends h_r + this above pad")
+    max_climb: float = field(2.5, min=0.0, doc="a landing plan climbing more than this above "
+                             "its start is refused (the mission recentres instead), m")
+    regen_fraction: float = field(0.6, min=0.1, max=1.0)
+    regen_min_tdur: float = field(0.6, min=0.0)
+
+
+@dataclasses.dataclass
+class PampcConfig:
+    horizon: int = field(20, min=2, max=200)
+    dt: float = field(0.1, min=0.005, max=1.0)
+    rate_hz: float = field(50.0, min=1.0, max=1000.0)
+    iterations: int = field(3, min=1, max=50)
+    w_position: float = field(500.0, min=0.0)
+    w_quaternion: float = field(100.0, min=0.0)
+    w_velocity: float = field(5.0, min=0.0)
+    w_perception: float = field(100.0, min=0.0)
+    w_tau: float = field(1.0, min=0.0)
+    w_omega_xy: float = field(15.0, min=0.0)
+    w_omega_z: float = field(1.0, min=0.0)
+    tau_min: float = field(2.0, min=0.0)
+    omega_xy_max: float = field(3.0, min=0.1)
+    omega_z_max: float = field(1.0, min=0.1)
+    disturbance_time_constant: float = field(
+        0.0, min=0.0, max=10.0, doc="s; > 0: estimate a constant acceleration disturbance "
+                                    "(wind) and predict with it (offset-free MPC); 0: off")
+
+
+@dataclasses.dataclass
+class GeometricConfig:
+    rate_hz: float = field(100.0, min=10.0, max=1000.0)
+    kp: list[float] = field(default_factory=_vec(10.0, 10.0, 12.0), length=3, min=0.0)
+    kv: list[float] = field(default_factory=_vec(6.0, 6.0, 7.0), length=3, min=0.0)
+    ki: list[float] = field(default_factory=_vec(1.0, 1.0, 2.0), length=3, min=0.0)
+    k_attitude: list[float] = field(default_factory=_vec(9.0, 9.0, 4.0), length=3, min=0.0)
+    integrator_limit: float = field(1.0, min=0.0, doc="|integral of position error|, m s")
+    integrator_radius: float = field(0.1, min=0.0, doc="integrate only within this error, m")
+    max_tilt: float = field(0.8, min=0.05, max=1.5)
+    tau_min: float = field(2.0, min=0.0)
+    omega_xy_max: float = field(3.0, min=0.1)
+    omega_z_max: float = field(1.0, min=0.1)
+
+
+@dataclasses.dataclass
+class ControllerConfig:
+    kind: str = field("pampc", choices=("pampc", "mpc", "geometric"))
+    pampc: PampcConfig = dataclasses.field(default_factory=PampcConfig)
+    geometric: GeometricConfig = dataclasses.field(default_factory=GeometricConfig)
+
+
+# ---- estimation -------------------------------------------------------------------------------
+
+@dataclasses.dataclass
+class VioConfig:
+    max_features: int = field(200, min=10, max=2000)
+    grid: list[int] = field(default_factory=lambda: [8, 6], length=2)
+    min_distance_px: float = field(12.0, min=1.0)
+    keyframe_parallax_px: float = field(12.0, min=0.0)
+    keyframe_max_interval_s: float = field(0.3, min=0.01)
+    smoother_lag_s: float = field(2.0, min=0.1, max=60.0)
+    pixel_sigma: float = field(1.0, min=0.01)
+    ransac_threshold_px: float = field(1.0, min=0.1)
+    init_duration_s: float = field(0.5, min=0.05, doc="IMU at rest before the first keyframe")
+    imu_noise_scale: float = field(1.0, min=0.1, max=100.0,
+                                   doc="inflates the IMU noise densities the smoother assumes")
+
+
+@dataclasses.dataclass
+class EstimatorConfig:
+    kind: str = field("ground_truth", choices=("vio", "ground_truth", "fcu"))
+    vio: VioConfig = dataclasses.field(default_factory=VioConfig)
+
+
+@dataclasses.dataclass
+class PadEstimatorConfig:
+    backend: str = field("apriltag3", choices=("apriltag3", "opencv"))
+    filter: str = field("exponential", choices=("exponential", "kalman", "none"))
+    smoothing_alpha: float = field(0.01, min=0.0, max=1.0, doc="a of s = a x + (1 - a) s at 30 Hz")
+    max_normal_angle: float = field(math.pi / 8, min=0.0, max=math.pi / 2)
+    max_reprojection_px: float = field(3.0, min=0.1)
+    kalman_accel_std: float = field(0.5, min=0.0, doc="m/s^2, constant-velocity process noise")
+    threads: int = field(2, min=1, max=16)
+    smoothing_max_gap: float = field(0.5, min=0.0, max=10.0,
+                                     doc="s: the longest gap between detections the rate-aware "
+                                         "smoothing weight counts")
+    kalman_rotation_std: float = field(0.05, min=0.0, doc="rad/sqrt(s), pad orientation random walk")
+    pixel_sigma_floor: float = field(0.3, min=0.01, max=10.0,
+                                     doc="px: least corner noise assumed in the PnP covariance")
+    min_decimated_tag_px: float = field(12.0, min=2.0, max=200.0,
+                                        doc="decimate quad finding while the largest pad tag "
+                                            "stays this wide in the decimated image")
+    search_decimate: float = field(2.0, choices=(1.0, 1.5, 2.0, 3.0, 4.0),
+                                   doc="quad decimation with no distance estimate")
+    update_period: float = field(0.01, min=0.001, max=0.1,
+                                 doc="s: state-history sampling and new-frame polling")
+    history_length: float = field(0.5, min=0.05, max=5.0, doc="s of state estimates kept")
+    state_position_std: float = field(0.01, min=0.0, max=10.0,
+                                      doc="m: error assumed in the state estimate's position "
+                                          "(added to the pad covariance in W)")
+    state_attitude_std: float = field(0.005, min=0.0, max=1.0,
+                                      doc="rad: error assumed in its attitude (times the range)")
+
+
+# ---- mission, faults, output ------------------------------------------------------------------
+
+@dataclasses.dataclass
+class MissionConfig:
+    kind: str = field("scripted", choices=("scripted", "search_and_land"))
+    takeoff_height: float = field(1.5, min=0.2, max=20.0)
+    takeoff_speed: float = field(0.5, min=0.05, max=3.0)
+    takeoff_delay: float = field(1.0, min=0.0, max=60.0,
+                                 doc="rest on the ground, disarmed, before take-off, s (the "
+                                     "VIO initialises at rest); both mission kinds")
+    hover_time: float = field(2.0, min=0.0)
+    waypoints: list[list[float]] = field(default_factory=list, doc="scripted: x, y, z each")
+    cruise_speed: float = field(0.7, min=0.05, max=5.0)
+    land_on: str = field("pad", choices=("pad", "here"), doc="scripted: the known pad or in place")
+    time_limit: float = field(120.0, min=1.0)
+    pad_lost_timeout: float = field(1.0, min=0.05)
+    max_retries: int = field(2, min=0, max=10)
+    climb_height: float = field(0.5, min=0.0, max=10.0)
+    fallback_descent_speed: float = field(0.2, min=0.05, max=1.0)
+
+
+@dataclasses.dataclass
+class OcclusionInterval:
+    start: float = field(0.0, min=0.0)
+    end: float = field(0.0, min=0.0)
+
+
+@dataclasses.dataclass
+class ImuBiasStep:
+    time: float = field(-1.0, doc="< 0: off")
+    accel: list[float] = field(default_factory=_vec(0.0, 0.0, 0.0), length=3)
+    gyro: list[float] = field(default_factory=_vec(0.0, 0.0, 0.0), length=3)
+
+
+@dataclasses.dataclass
+class FaultsConfig:
+    dropped_frame_fraction: float = field(0.0, min=0.0, max=1.0)
+    tag_occlusions: list[OcclusionInterval] = dataclasses.field(default_factory=list)
+    motion_blur_px: float = field(0.0, min=0.0, max=50.0)
+    image_noise_std: float = field(0.0, min=0.0, max=100.0)
+    imu_bias_step: ImuBiasStep = dataclasses.field(default_factory=ImuBiasStep)
+
+
+@dataclasses.dataclass
+class VisualizationConfig:
+    publish_hz: float = field(30.0, min=1.0, max=240.0)
+    trail_hz: float = field(10.0, min=0.5, max=100.0)
+    log_hz: float = field(100.0, min=1.0, max=1000.0)
+
+
+@dataclasses.dataclass
+class Scenario:
+    name: str = "unnamed"
+    description: str = ""
+    seed: int = field(0, min=0)
+    duration: float = field(60.0, min=0.01, max=3600.0)
+    vehicle: VehicleConfig = dataclasses.field(default_factory=VehicleConfig)
+    sensors: SensorsConfig = dataclasses.field(default_factory=SensorsConfig)
+    world: WorldConfig = dataclasses.field(default_factory=WorldConfig)
+    pad: PadConfig = dataclasses.field(default_factory=PadConfig)
+    search: SearchConfig = dataclasses.field(default_factory=SearchConfig)
+    planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
+    controller: ControllerConfig = dataclasses.field(default_factory=ControllerConfig)
+    estimator: EstimatorConfig = dataclasses.field(default_factory=EstimatorConfig)
+    pad_estimator: PadEstimatorConfig = dataclasses.field(default_factory=PadEstimatorConfig)
+    mission: MissionConfig = dataclasses.field(default_factory=MissionConfig)
+    faults: FaultsConfig = dataclasses.field(default_factory=FaultsConfig)
+    visualization: VisualizationConfig = dataclasses.field(default_factory=VisualizationConfig)
+
+    def validate(self):
+        """Checks across fields; a ValueError names the key."""
+        if len(self.vehicle.initial_position) not in (2, 3):
+            raise ValueError("key 'vehicle.initial_position': expected 2 (x, y) or 3 values, "
+                             f"got {len(self.vehicle.initial_position)}")
+        for i, w in enumerate(self.mission.waypoints):
+            if len(w) != 3:
+                raise ValueError(f"key 'mission.waypoints[{i}]': expected 3 values, got {len(w)}")
+        if self.search.x_range[1] <= self.search.x_range[0]:
+            raise ValueError("key 'search.x_range': expected [min, max] with min < max")
+        if self.vehicle.kind == "sim" and self.estimator.kind == "fcu":
+            raise ValueError("key 'estimator.kind': 'fcu' needs vehicle.kind 'mavlink'")
+        if self.vehicle.kind == "mavlink" and self.estimator.kind == "ground_truth":
+            raise ValueError("key 'estimator.kind': 'ground_truth' needs vehicle.kind 'sim'")
+        if self.planner.segments * (self.planner.order + 1) > 400:
+            raise ValueError("key 'planner.segments': too many coefficients (segments * (order+1) > 400)")
+        for i, occ in enumerate(self.faults.tag_occlusions):
+            if occ.end < occ.start:
+                raise ValueError(f"key 'faults.tag_occlusions[{i}]': end before start")
+
+
+def load_scenario(path, overrides=()) -> Scenario:
+    """Read and check a scenario file; `overrides` are `key=value` strings."""
+    scenario = load_typed(Scenario, path=path, overrides=overrides)
+    if scenario.name == "unnamed":
+        scenario.name = Path(path).stem
+    return scenario
+
+
+def dump_scenario(scenario: Scenario) -> str:
+    return yaml_dump_typed(scenario)
+
+
+def scenario_from_text(text: str, overrides=()) -> Scenario:
+    return load_typed(Scenario, text=text, overrides=overrides)

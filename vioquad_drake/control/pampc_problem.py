@@ -1,0 +1,327 @@
+"""The PAMPC nonlinear program (4.20)-(4.21) as pure, vectorised functions.
+
+Multiple shooting over N RK4 steps of the rate model (2.1): nodes x_0..x_N (10 each) and inputs
+u_0..u_{N-1} (4 each). The cost is a weighted least-squares sum (DESIGN.md, PAMPC row):
+
+  sum_{i=0}^{N} e^{-i/N} [ 500 |r - r_d|^2 + 5 |v - v_d|^2 + 100 |q - s_i q_d|^2 + w_s |s(x)|^2 ]
+  + sum_{i=0}^{N-1} e^{-i/N} (u - u_d)^T diag(1, 15, 15, 1) (u - u_d)
+
+with s_i = +-1 aligning the reference quaternion's sign with the node's, and s(x) the pad centre
+in normalised image coordinates of the down camera (4.19), measured from the principal point.
+Its depth is guarded smoothly (the role of rpg_mpc's z + 0.1): a soft max of z and 0.1 m, so a
+pad beside or behind the camera gives a bounded residual. The Jacobians (RK4 by the chain rule
+through its four stages, the projection analytically) serve the Gauss-Newton RTI in `pampc_qp`
+and the reference NLP in `pampc_reference_nlp`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from vioquad_drake.core.port_types import CONTROL_SIZE, GRAVITY, MODEL_STATE_SIZE
+from vioquad_drake.core.rate_model import (quat_to_rotation, rate_model_dynamics,
+                                      rate_model_jacobians, rk4_step)
+
+NX = MODEL_STATE_SIZE
+NU = CONTROL_SIZE
+# State indices that the perception residual depends on: position and quaternion.
+PERCEPTION_STATE_INDICES = np.array([0, 1, 2, 6, 7, 8, 9])
+DEPTH_FLOOR = 0.1      # m, the smallest depth the projection divides by (rpg_mpc's epsilon)
+DEPTH_SOFTNESS = 0.05  # m, width of the smooth transition to the floor
+
+
+@dataclasses.dataclass(frozen=True)
+class PampcProblem:
+    """Dimensions, weights, bounds and camera mount of (4.20)-(4.21)."""
+    horizon: int
+    dt: float
+    state_weights: np.ndarray      # (10,) position x3, velocity x3, quaternion x4
+    input_weights: np.ndarray      # (4,) tau, omega_x, omega_y, omega_z
+    w_perception: float
+    u_min: np.ndarray              # (4,)
+    u_max: np.ndarray              # (4,)
+    R_BC: np.ndarray               # (3, 3) down camera in the body
+    p_BC: np.ndarray               # (3,)
+    gravity: float = GRAVITY
+
+    @classmethod
+    def from_config(cls, config, tau_max: float, camera, perception: bool = True):
+        """From scenario.PampcConfig, the vehicle's tau_max and the down CameraModel."""
+        if not config.tau_min < tau_max:
+            raise ValueError(f"controller.pampc.tau_min ({config.tau_min}) must be below the "
+                             f"vehicle's tau_max ({tau_max})")
+        w_q, w_v = config.w_quaternion, config.w_velocity
+        return cls(
+            horizon=int(config.horizon), dt=float(config.dt),
+            state_weights=np.array([config.w_position] * 3 + [w_v] * 3 + [w_q] * 4),
+            input_weights=np.array([config.w_tau, config.w_omega_xy, config.w_omega_xy,
+                                    config.w_omega_z]),
+            w_perception=float(config.w_perception) if perception else 0.0,
+            u_min=np.array([config.tau_min, -config.omega_xy_max, -config.omega_xy_max,
+                            -config.omega_z_max]),
+            u_max=np.array([tau_max, config.omega_xy_max, config.omega_xy_max,
+                            config.omega_z_max]),
+            R_BC=np.array(camera.R_BC, dtype=float), p_BC=np.array(camera.p_BC, dtype=float))
+
+    @property
+    def stage_scale(self) -> np.ndarray:
+        """exp(-i/N) for the nodes i = 0..N."""
+        return np.exp(-np.arange(self.horizon + 1) / self.horizon)
+
+    def clip_input(self, u) -> np.ndarray:
+        return np.clip(u, self.u_min, self.u_max)
+
+
+@dataclasses.dataclass
+class HorizonData:
+    """What the cost tracks over one horizon: x_d (N+1, 10), u_d (N, 4), the pad centre
+    at each node (N+1, 3), the perception weight of each node (N+1,), before exp(-i/N)
+    (zero where the term is off), and an estimated disturbance acceleration in W held over
+    the horizon (zero: the plain model (2.1))."""
+    x_ref: np.ndarray
+    u_ref: np.ndarray
+    pad_W: np.ndarray
+    w_perception: np.ndarray
+    accel_W: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self):
+        self.w_perception = np.broadcast_to(
+            np.asarray(self.w_perception, dtype=float), (len(self.x_ref),)).copy()
+
+
+def horizon_data(problem: PampcProblem, reference, t: float, pad=None,
+                 perception_on: bool = False, accel_W=None) -> HorizonData:
+    """Samples the reference at t + i dt and predicts the pad with its estimated velocity.
+
+    The perception weight fades out (linearly over the last DEPTH_FLOOR of depth) at nodes
+    where the reference itself would put the camera at or below the pad: past the plan's end
+    a landing reference keeps descending into the pad, and there the projection means nothing.
+    """
+    times = t + problem.dt * np.arange(problem.horizon + 1)
+    x_ref, u_ref = reference.sample_many(times)
+    x_ref = np.asarray(x_ref, dtype=float)
+    if pad is not None and perception_on and problem.w_perception > 0.0:
+        t_pad = pad.t_last if np.isfinite(pad.t_last) else t
+        pad_W = pad.X_WA.translation()[None, :] + np.outer(times - t_pad, pad.v_W)
+        depth = pad_in_camera(x_ref, pad_W, problem.R_BC, problem.p_BC)[:, 2]
+        w = problem.w_perception * np.clip(depth / DEPTH_FLOOR, 0.0, 1.0)
+    else:
+        pad_W, w = np.zeros((problem.horizon + 1, 3)), 0.0
+    return HorizonData(x_ref=x_ref, u_ref=np.asarray(u_ref[:-1], float), pad_W=pad_W,
+                       w_perception=w, accel_W=np.zeros(3) if accel_W is None
+                       else np.asarray(accel_W, dtype=float))
+
+
+# ---- discretised dynamics ------------------------------------------------------------------
+
+def rk4_jacobians(x, u, dt: float, gravity: float = GRAVITY):
+    """x+ = RK4(x, u) and its Jacobians Ad (..., 10, 10), Bd (..., 10, 4), by the chain rule
+    through the four stages (exact for the discretisation, vectorised over leading axes)."""
+    x = np.asarray(x, dtype=float)
+    u = np.asarray(u, dtype=float)
+    h2 = 0.5 * dt
+    k1 = rate_model_dynamics(x, u, gravity)
+    k2 = rate_model_dynamics(x + h2 * k1, u, gravity)
+    k3 = rate_model_dynamics(x + h2 * k2, u, gravity)
+    k4 = rate_model_dynamics(x + dt * k3, u, gravity)
+    # The Jacobians at the four stage points in one vectorised call.
+    stages = np.stack([x, x + h2 * k1, x + h2 * k2, x + dt * k3])
+    A, B = rate_model_jacobians(stages, np.broadcast_to(u, stages.shape[:-1] + (NU,)))
+    (A1, A2, A3, A4), (B1, B2, B3, B4) = A, B
+    # dk_j/dx and dk_j/du for the stage points x + c (dk_{j-1}).
+    K2x = A2 + h2 * A2 @ A1
+    K2u = B2 + h2 * A2 @ B1
+    K3x = A3 + h2 * A3 @ K2x
+    K3u = B3 + h2 * A3 @ K2u
+    K4x = A4 + dt * A4 @ K3x
+    K4u = B4 + dt * A4 @ K3u
+    x_next = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    Ad = np.eye(NX) + dt / 6.0 * (A1 + 2 * K2x + 2 * K3x + K4x)
+    Bd = dt / 6.0 * (B1 + 2 * K2u + 2 * K3u + K4u)
+    return x_next, Ad, Bd
+
+
+def discrete_jacobian_masks():
+    """The structural non-zeros of Ad and Bd: the union over random generic points."""
+    rng = np.random.default_rng(7)
+    x = rng.normal(size=(8, NX))
+    x[:, 6:10] /= np.linalg.norm(x[:, 6:10], axis=1, keepdims=True)
+    u = rng.normal(size=(8, NU)) + [GRAVITY, 0, 0, 0]
+    _, Ad, Bd = rk4_jacobians(x, u, 0.1)
+    return np.any(Ad != 0, axis=0), np.any(Bd != 0, axis=0)
+
+
+def disturbance_increment(accel_W, dt: float) -> np.ndarray:
+    """What a constant acceleration a adds to one RK4 step of (2.1): [dt^2/2 a, dt a, 0].
+    Exact: a reaches only r and v, which feed nothing nonlinear, so RK4 integrates it exactly
+    and the Jacobians do not change."""
+    inc = np.zeros(NX)
+    inc[0:3] = 0.5 * dt * dt * np.asarray(accel_W, dtype=float)
+    inc[3:6] = dt * np.asarray(accel_W, dtype=float)
+    return inc
+
+
+def model_step(x, u, dt: float, gravity: float = GRAVITY, accel_W=None) -> np.ndarray:
+    """One RK4 step of (2.1), plus a constant disturbance acceleration when given."""
+    x_next = rk4_step(x, u, dt, gravity)
+    return x_next if accel_W is None else x_next + disturbance_increment(accel_W, dt)
+
+
+def update_disturbance(accel_W, x_before, u_applied, x_now, elapsed: float,
+                       time_constant: float, max_accel: float) -> np.ndarray:
+    """One step of a first-order disturbance observer (offset-free MPC): the velocity the
+    model (with the current estimate a) predicts from the last estimate and the command sent
+    since, against the new estimate; a moves towards the disturbance with `time_constant`."""
+    predicted = model_step(x_before, u_applied, elapsed, accel_W=accel_W)
+    innovation = (x_now[3:6] - predicted[3:6]) / elapsed       # (a_true - a), m/s^2
+    a = accel_W + min(elapsed / time_constant, 1.0) * innovation
+    norm = float(np.linalg.norm(a))
+    return a if norm <= max_accel else a * (max_accel / norm)
+
+
+def rollout(x0, u, dt: float, gravity: float = GRAVITY, accel_W=None) -> np.ndarray:
+    """The single-shooting trajectory (N+1, 10) of inputs u (N, 4) from x0."""
+    x = np.empty((len(u) + 1, NX))
+    x[0] = x0
+    for i, ui in enumerate(u):
+        x[i + 1] = model_step(x[i], ui, dt, gravity, accel_W)
+    return x
+
+
+# ---- perception (4.19) ---------------------------------------------------------------------
+
+def _rotate_transpose_jacobian(q, w):
+    """d(R(q)^T w)/dq (..., 3, 4) for R of `quat_to_rotation`, columns w, x, y, z."""
+    qw, qx, qy, qz = (q[..., k] for k in range(4))
+    a, b, c = (w[..., k] for k in range(3))
+    J = np.empty(q.shape[:-1] + (3, 4))
+    J[..., 0, :] = np.stack([2 * qz * b - 2 * qy * c, 2 * qy * b + 2 * qz * c,
+                             -4 * qy * a + 2 * qx * b - 2 * qw * c,
+                             -4 * qz * a + 2 * qw * b + 2 * qx * c], axis=-1)
+    J[..., 1, :] = np.stack([-2 * qz * a + 2 * qx * c, 2 * qy * a - 4 * qx * b + 2 * qw * c,
+                             2 * qx * a + 2 * qz * c, -2 * qw * a - 4 * qz * b + 2 * qy * c],
+                            axis=-1)
+    J[..., 2, :] = np.stack([2 * qy * a - 2 * qx * b, 2 * qz * a - 2 * qw * b - 4 * qx * c,
+                             2 * qw * a + 2 * qz * b - 4 * qy * c, 2 * qx * a + 2 * qy * b],
+                            axis=-1)
+    return J
+
+
+def guarded_depth(z):
+    """Smooth max(z, DEPTH_FLOOR): about z above ~0.2 m, DEPTH_FLOOR far behind the camera."""
+    d = z - DEPTH_FLOOR
+    root = np.sqrt(d * d + DEPTH_SOFTNESS ** 2)
+    return DEPTH_FLOOR + 0.5 * (d + root), 0.5 * (1.0 + d / root)
+
+
+def pad_in_camera(x, pad_W, R_BC, p_BC, R_WB=None):
+    """p_C of the pad centre (..., 3) for states x (..., 10), (4.19)."""
+    R = quat_to_rotation(x[..., 6:10]) if R_WB is None else R_WB
+    p_B = np.einsum("...ji,...j->...i", R, pad_W - x[..., 0:3])
+    return (p_B - p_BC) @ R_BC
+
+
+def perception_residual(x, pad_W, R_BC, p_BC, jacobian: bool = True):
+    """s = [x_c, y_c] / d(z_c) (..., 2) and ds/dx (..., 2, 10) (zero on the velocity)."""
+    x = np.asarray(x, dtype=float)
+    pad_W = np.asarray(pad_W, dtype=float)
+    R = quat_to_rotation(x[..., 6:10])
+    p_C = pad_in_camera(x, pad_W, R_BC, p_BC, R)
+    d, dd = guarded_depth(p_C[..., 2])
+    s = p_C[..., 0:2] / d[..., None]
+    if not jacobian:
+        return s, None
+    RT_BC = R_BC.T
+    dpC_dr = -np.einsum("ij,...kj->...ik", RT_BC, R)               # -R_BC^T R^T
+    dpC_dq = np.einsum("ij,...jk->...ik", RT_BC,
+                       _rotate_transpose_jacobian(x[..., 6:10], pad_W - x[..., 0:3]))
+    ds_dpC = np.zeros(x.shape[:-1] + (2, 3))
+    ds_dpC[..., 0, 0] = ds_dpC[..., 1, 1] = 1.0 / d
+    ds_dpC[..., :, 2] = -s * (dd / d)[..., None]
+    J = np.zeros(x.shape[:-1] + (2, NX))
+    J[..., 0:3] = ds_dpC @ dpC_dr
+    J[..., 6:10] = ds_dpC @ dpC_dq
+    return s, J
+
+
+# ---- cost ----------------------------------------------------------------------------------
+
+def aligned_reference_quaternions(q, q_ref) -> np.ndarray:
+    """q_ref with each row's sign flipped to the side of q (q and -q are one rotation)."""
+    sign = np.where(np.sum(q * q_ref, axis=-1) < 0.0, -1.0, 1.0)
+    return q_ref * sign[..., None]
+
+
+def continuous_quaternions(q) -> np.ndarray:
+    """A sequence (n, 4) with signs flipped so that neighbours lie on the same side: the
+    flatness output keeps w >= 0, which jumps where the yaw passes pi."""
+    q = np.asarray(q, dtype=float)
+    flips = np.where(np.sum(q[1:] * q[:-1], axis=-1) < 0.0, -1.0, 1.0)
+    return q * np.concatenate([[1.0], np.cumprod(flips)])[:, None]
+
+
+def stage_costs(problem: PampcProblem, x, u, data: HorizonData) -> np.ndarray:
+    """Cost of each node i = 0..N (N+1,), inputs included for i < N."""
+    x = np.asarray(x, dtype=float)
+    u = np.asarray(u, dtype=float)
+    x_ref = data.x_ref.copy()
+    x_ref[:, 6:10] = aligned_reference_quaternions(x[:, 6:10], x_ref[:, 6:10])
+    e = x - x_ref
+    c = np.sum(problem.state_weights * e * e, axis=1)
+    if np.any(data.w_perception > 0.0):
+        s, _ = perception_residual(x, data.pad_W, problem.R_BC, problem.p_BC, jacobian=False)
+        c = c + data.w_perception * np.sum(s * s, axis=1)
+    eu = u - data.u_ref
+    c[:-1] += np.sum(problem.input_weights * eu * eu, axis=1)
+    return problem.stage_scale * c
+
+
+def total_cost(problem: PampcProblem, x, u, data: HorizonData) -> float:
+    return float(np.sum(stage_costs(problem, x, u, data)))
+
+
+def trajectory_cost(problem: PampcProblem, x0, u, data: HorizonData) -> float:
+    """The cost of an input sequence on its own rollout from x0 (dynamically exact)."""
+    return total_cost(problem, rollout(x0, u, problem.dt, problem.gravity, data.accel_W), u,
+                      data)
+
+
+# ---- warm start ----------------------------------------------------------------------------
+
+def normalise_quaternions(x) -> np.ndarray:
+    x = np.array(x, dtype=float)
+    x[..., 6:10] /= np.linalg.norm(x[..., 6:10], axis=-1, keepdims=True)
+    return x
+
+
+def shift_solution(problem: PampcProblem, x, u, elapsed: float, accel_W=None):
+    """The previous solution moved `elapsed` seconds on: nodes interpolated at the new times,
+    the tail extended with the last input through the model."""
+    N, dt = problem.horizon, problem.dt
+    s = elapsed / dt + np.arange(N + 1)
+    j = np.floor(s).astype(int)
+    a = (s - j)[:, None]
+    x_new = np.empty_like(x)
+    inside = j < N
+    ji = j[inside]
+    x_new[inside] = (1 - a[inside]) * x[ji] + a[inside] * x[ji + 1]
+    if np.any(~inside):
+        tail = (s[~inside] - N) * dt
+        x_new[~inside] = [model_step(x[N], u[N - 1], h, problem.gravity, accel_W)
+                          for h in tail]
+    su = s[:N]
+    ju = np.minimum(np.floor(su).astype(int), N - 1)
+    au = np.clip(su - ju, 0.0, 1.0)[:, None]
+    u_new = (1 - au) * u[ju] + au * u[np.minimum(ju + 1, N - 1)]
+    return normalise_quaternions(x_new), problem.clip_input(u_new)
+
+
+def initial_guess(problem: PampcProblem, x0, data: HorizonData):
+    """A cold start: the reference itself, from the measured state at node 0."""
+    x = data.x_ref.copy()
+    q = continuous_quaternions(x[:, 6:10])
+    x[:, 6:10] = q if np.dot(q[0], x0[6:10]) >= 0.0 else -q
+    x[0] = x0
+    return normalise_quaternions(x), problem.clip_input(data.u_ref)

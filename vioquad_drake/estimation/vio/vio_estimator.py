@@ -1,0 +1,314 @@
+"""The stereo-inertial estimator of GtsamVio as a plain event-driven object, shared by the
+LeafSystem (online) and `vioquad vio` (offline), so that both compute the same thing.
+
+Feed it in time order: `add_imu(t, accel, gyro)` (specific force and rates on the IMU's
+axes) and `add_stereo(t, left, right)`; read `state_estimate()` (the 13-state of the body B
+in W, propagated with the IMU to the newest sample) and `status()`.
+
+Initialisation at rest: the newest `init.duration_s` of IMU must be still (accelerometer
+and gyro spread below thresholds, |a| near g). Then roll and pitch come from the mean specific
+force, yaw and position are the given initial ones (the scenario's: W has its origin on the
+ground below take-off), the gyro bias is the mean rate and the accelerometer bias the
+magnitude error along gravity. The first stereo frame after that is keyframe 0.
+
+IMU samples are held (zero-order) until the next one; a frame at time t integrates the held
+sample up to t exactly, so keyframe intervals are exact whatever the rates.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import time
+
+import gtsam
+import numpy as np
+
+from vioquad_drake.core.port_types import GRAVITY, VioStatus
+from vioquad_drake.core.flatness import rotation_to_quat
+from vioquad_drake.estimation.vio.vio_backend import BackendParams, VioBackend
+from vioquad_drake.estimation.vio.stereo_front_end import FrontEndParams, StereoFrontEnd, StereoRig, to_gray
+
+
+@dataclasses.dataclass(frozen=True)
+class InitParams:
+    # A quadrotor's accelerometer reads ~[0, 0, tau] in smooth flight too: the rest test
+    # needs tight bounds (about 4 sigma of EuRoC-like noise at 200 Hz) and the gyro's mean.
+    duration_s: float = 0.5
+    max_accel_std: float = 0.1           # m/s^2 per axis
+    max_gyro_std: float = 0.01           # rad/s per axis
+    max_gyro_mean: float = 0.05          # |mean rate|, rad/s (what a gyro bias can be)
+    max_gravity_error: float = 0.15      # | |mean a| - g |, m/s^2
+
+
+@dataclasses.dataclass(frozen=True)
+class VioParams:
+    frontend: FrontEndParams = FrontEndParams()
+    backend: BackendParams = BackendParams()
+    init: InitParams = InitParams()
+    vision: bool = True                  # False: IMU-only propagation after initialisation
+
+    @classmethod
+    def from_scenario(cls, vio_config, imu_config=None, vision: bool = True) -> "VioParams":
+        """From `scenario.VioConfig` (and the IMU's noise from `scenario.ImuConfig`)."""
+        backend = dict(smoother_lag_s=vio_config.smoother_lag_s,
+                       pixel_sigma=vio_config.pixel_sigma,
+                       imu_noise_scale=vio_config.imu_noise_scale)
+        if imu_config is not None:
+            backend.update(gyro_noise_density=imu_config.gyro_noise_density,
+                           accel_noise_density=imu_config.accel_noise_density,
+                           gyro_random_walk=imu_config.gyro_random_walk,
+                           accel_random_walk=imu_config.accel_random_walk)
+        return cls(frontend=FrontEndParams.from_config(vio_config),
+                   backend=BackendParams(**backend),
+                   init=InitParams(duration_s=vio_config.init_duration_s), vision=vision)
+
+
+def _skew(w):
+    return np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+
+
+def gravity_aligned_rotation(f_B, yaw: float) -> np.ndarray:
+    """R_WB with the given Z-Y-X yaw whose z axis is along the measured specific force f_B
+    at rest (f_B = R_WB^T [0, 0, g])."""
+    fx, fy, fz = np.asarray(f_B, float) / np.linalg.norm(f_B)
+    roll = np.arctan2(fy, fz)
+    pitch = np.arctan2(-fx, np.hypot(fy, fz))
+    cr, sr, cp, sp, cy, sy = (np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch),
+                              np.cos(yaw), np.sin(yaw))
+    Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    return Rz @ Ry @ Rx
+
+
+class VioEstimator:
+    def __init__(self, rig: StereoRig, params: VioParams = VioParams(), T_BI=np.eye(4),
+                 initial_position=(0.0, 0.0, 0.0), initial_yaw: float = 0.0,
+                 initial_pose_at=None):
+        """`T_BI`: the IMU in the body frame. The body's pose at initialisation is
+        (initial_position, initial_yaw), or `initial_pose_at(t) -> (position, yaw)`."""
+        self.rig, self.p = rig, params
+        self.T_BI = np.asarray(T_BI, float)
+        self.T_IB = np.linalg.inv(self.T_BI)
+        self.initial_position = np.asarray(initial_position, float)
+        self.initial_yaw = float(initial_yaw)
+        self._initial_pose_at = initial_pose_at
+        self.frontend = StereoFrontEnd(rig, params.frontend)
+        self.backend = VioBackend(params.backend, rig.fx, rig.fy, rig.cx, rig.cy,
+                                  rig.baseline, rig.T_IL)
+        self._window = collections.deque()            # (t, accel, gyro) for initialisation
+        self._pending = collections.deque()           # frames waiting for the next IMU sample
+        self.history: list = []                       # (t, state_estimate) after each frame
+        self._held = None                             # newest IMU sample (t, accel, gyro)
+        self._t_integrated = None
+        self._kf_pim = None                           # since the newest keyframe
+        self._R_kf_prev_frame = np.eye(3)
+        self.frames = 0
+        self.keyframes = 0
+        self.last_frame_ms = 0.0
+        self.frontend_ms: list[float] = []
+        self.backend_ms: list[float] = []          # per keyframe
+        self.frame_ms: list[float] = []            # front + back end, per frame
+        self.tracked = 0
+        self.t_init = None
+        self.nonfinite_outputs = 0
+        self._last_output = None
+
+    # -- inputs ----------------------------------------------------------------------------
+
+    def add_imu(self, t: float, accel, gyro):
+        accel, gyro = np.asarray(accel, float), np.asarray(gyro, float)
+        if not (np.all(np.isfinite(accel)) and np.all(np.isfinite(gyro))):
+            return                                    # a lost sample: hold the previous one
+        if self._held is not None and t <= self._held[0]:
+            return
+        sample = (float(t), accel, gyro)
+        while self._pending and self._pending[0][0] <= t:
+            t_c, left, right = self._pending.popleft()
+            self._integrate(self._held, sample, t_c)
+            self._process(t_c, left, right)
+        self._integrate(self._held, sample, t)
+        self._held = sample
+        if not self.initialised:
+            self._window.append(sample)
+            while self._window and self._window[0][0] < t - self.p.init.duration_s - 1e-9:
+                self._window.popleft()
+
+    def add_stereo(self, t: float, left, right):
+        """A stereo frame captured at t. It is processed once the IMU sample at or after t is
+        in (so that the motion up to t is integrated exactly): now if there is one, else on
+        the next `add_imu`. Returns the StereoFrame when processed now."""
+        t = float(t)
+        if self.p.vision and left is not None:
+            # own grey copies: a frame may wait, and Drake's image memory is not ours to keep
+            left, right = to_gray(left).copy(), to_gray(right).copy()
+        if self._held is not None and t <= self._held[0]:
+            return self._process(t, left, right)
+        self._pending.append((t, left, right))
+        return None
+
+    def flush(self):
+        """Process frames still waiting for IMU (end of data), holding the newest sample."""
+        while self._pending:
+            t_c, left, right = self._pending.popleft()
+            if self._held is not None:
+                self._integrate(self._held, self._held, t_c)
+            self._process(t_c, left, right)
+
+    def _process(self, t: float, left, right):
+        if not self.initialised:
+            if not self._try_initialise(t):
+                return None
+        elif self.backend.t is not None and t <= self.backend.t:
+            return None
+        start = time.perf_counter()
+        first = self.frames == 0
+        R_kf_cur = np.eye(3) if first else self._kf_pim.deltaRij().matrix()
+        R_prev_cur = self._R_kf_prev_frame.T @ R_kf_cur
+        frame = None
+        if self.p.vision:
+            frame = self.frontend.process(t, left, right, None if first else R_prev_cur,
+                                          None if first else self._motion_since_keyframe())
+            self.tracked = len(frame.ids)
+        t_front = time.perf_counter()
+        if first:
+            self._R_kf_prev_frame = np.eye(3)
+            if frame is not None:
+                self.backend.observe_first(frame)
+        elif frame is not None and frame.keyframe:
+            self.backend.add_keyframe(t, self._kf_pim, frame)
+            self.keyframes += 1
+            self._kf_pim = self.backend.new_pim()
+            self._R_kf_prev_frame = np.eye(3)
+        else:
+            self._R_kf_prev_frame = R_kf_cur
+        end = time.perf_counter()
+        self.frames += 1
+        self.frontend_ms.append((t_front - start) * 1e3)
+        if frame is not None and frame.keyframe and not first:
+            self.backend_ms.append((end - t_front) * 1e3)
+        self.last_frame_ms = (end - start) * 1e3
+        self.frame_ms.append(self.last_frame_ms)
+        self.history.append((t, self.state_estimate()))
+        return frame
+
+    def _motion_since_keyframe(self):
+        """T_kf_cur (4x4) of the IMU frame, predicted by preintegration from the keyframe."""
+        if self._kf_pim.deltaTij() <= 0:
+            return np.eye(4)
+        nav_kf = self.backend.nav
+        nav = self._kf_pim.predict(nav_kf, self.backend.bias)
+        return nav_kf.pose().between(nav.pose()).matrix()
+
+    # -- IMU bookkeeping -------------------------------------------------------------------
+
+    def _integrate(self, a, b, t_end: float):
+        """Integrate from the last integrated time to t_end, inside the interval between
+        samples a and b, with the rates and specific force interpolated linearly to the
+        middle of the step: the midpoint rule (second order; a zero-order hold of the
+        samples lags by half a sample, a bias GTSAM's noise model cannot absorb)."""
+        t0 = self._t_integrated
+        if t0 is None or a is None:
+            self._t_integrated = float(t_end)
+            return
+        dt = t_end - t0
+        if dt <= 0:
+            return
+        if self._kf_pim is not None:
+            span = b[0] - a[0]
+            lam = 0.0 if span <= 0 else np.clip((t0 + 0.5 * dt - a[0]) / span, 0.0, 1.0)
+            accel = (1 - lam) * a[1] + lam * b[1]
+            gyro = (1 - lam) * a[2] + lam * b[2]
+            # GTSAM rotates the step's specific force with the attitude at its start: give it
+            # the mid-step force seen from there (first order in the half-step rotation)
+            w = gyro - self._kf_pim.biasHat().gyroscope()
+            accel = accel + np.cross(w, accel) * (0.5 * dt)
+            self._kf_pim.integrateMeasurement(accel, gyro, dt)
+        self._t_integrated = float(t_end)
+
+    # -- initialisation --------------------------------------------------------------------
+
+    @property
+    def initialised(self) -> bool:
+        return self.backend.started
+
+    def at_rest(self) -> bool:
+        ip = self.p.init
+        w = self._window
+        if len(w) < 2 or w[-1][0] - w[0][0] < ip.duration_s - 0.02:
+            return False
+        acc = np.array([s[1] for s in w])
+        gyr = np.array([s[2] for s in w])
+        return (np.max(acc.std(axis=0)) <= ip.max_accel_std
+                and np.max(gyr.std(axis=0)) <= ip.max_gyro_std
+                and np.linalg.norm(gyr.mean(axis=0)) <= ip.max_gyro_mean
+                and abs(np.linalg.norm(acc.mean(axis=0)) - GRAVITY) <= ip.max_gravity_error)
+
+    def _try_initialise(self, t: float) -> bool:
+        if not self.at_rest():
+            return False
+        if self._initial_pose_at is not None:
+            position, yaw = self._initial_pose_at(t)
+            self.initial_position, self.initial_yaw = np.asarray(position, float), float(yaw)
+        acc = np.mean([s[1] for s in self._window], axis=0)
+        gyr = np.mean([s[2] for s in self._window], axis=0)
+        R_IB = self.T_IB[:3, :3]
+        R_WB = gravity_aligned_rotation(R_IB.T @ acc, self.initial_yaw)
+        R_WI = R_WB @ self.T_BI[:3, :3]
+        p_WI = self.initial_position + R_WB @ self.T_BI[:3, 3]
+        g_I = R_WI.T @ np.array([0.0, 0.0, GRAVITY])
+        bias = gtsam.imuBias.ConstantBias(acc - g_I, gyr)
+        nav = gtsam.NavState(gtsam.Rot3(R_WI), p_WI, np.zeros(3))
+        self._t_integrated = t
+        self.backend.start(t, nav, bias)
+        self._kf_pim = self.backend.new_pim()
+        self._window.clear()
+        self.t_init = float(t)
+        return True
+
+    # -- outputs ---------------------------------------------------------------------------
+
+    def nav_state_I(self):
+        """(R_WI, p_WI, v_WI, omega_I) at the newest integrated time."""
+        if not self.initialised:
+            return None
+        nav = self._kf_pim.predict(self.backend.nav, self.backend.bias) \
+            if self._kf_pim.deltaTij() > 0 else self.backend.nav
+        omega = (self._held[2] - self.backend.bias.gyroscope()) if self._held is not None \
+            else np.zeros(3)
+        return nav.attitude().matrix(), nav.position(), nav.velocity(), omega
+
+    def state_estimate(self) -> np.ndarray:
+        """[r_W, v_W, q_WB, omega_B] of the body; before initialisation the initial pose at
+        rest (attitude from the newest specific force when there is one)."""
+        R_IB, p_IB = self.T_IB[:3, :3], self.T_IB[:3, 3]
+        nav = self.nav_state_I()
+        if nav is None:
+            if self._held is not None and np.linalg.norm(self._held[1]) > 1.0:
+                R_WB = gravity_aligned_rotation(R_IB.T @ self._held[1], self.initial_yaw)
+            else:
+                R_WB = gravity_aligned_rotation([0, 0, 1], self.initial_yaw)
+            omega_B = R_IB.T @ self._held[2] if self._held is not None else np.zeros(3)
+            self._last_output = np.concatenate([self.initial_position, np.zeros(3),
+                                                rotation_to_quat(R_WB)[0], omega_B])
+            return self._last_output.copy()
+        R_WI, p_WI, v_WI, omega_I = nav
+        R_WB = R_WI @ R_IB
+        p_WB = p_WI + R_WI @ p_IB
+        v_WB = v_WI + R_WI @ (_skew(omega_I) @ p_IB)
+        out = np.concatenate([p_WB, v_WB, rotation_to_quat(R_WB)[0], R_IB.T @ omega_I])
+        if not np.all(np.isfinite(out)):            # never hand out NaN: hold the last one
+            self.nonfinite_outputs += 1
+            return self._last_output.copy()
+        self._last_output = out
+        return out
+
+    def status(self) -> VioStatus:
+        b = self.backend
+        return VioStatus(initialised=self.initialised,
+                         healthy=bool(self.initialised and (not self.p.vision or b.healthy())),
+                         tracked_features=int(self.tracked), keyframes=int(self.keyframes),
+                         last_update_ms=float(self.last_frame_ms), resets=int(b.resets),
+                         landmarks=int(b.landmarks_in_graph), t_initialised=self.t_init)
+

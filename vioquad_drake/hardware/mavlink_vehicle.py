@@ -1,0 +1,204 @@
+"""`MavlinkVehicle`: PX4 over MAVLink as a LeafSystem, the drop-in for SimVehicle's ports.
+
+In: `control` [tau, omega_B FLU], `vehicle_command` [arm, offboard, land], `state_estimate` (13,
+optional: when connected it goes to PX4 as external-vision ODOMETRY at `odometry_rate_hz`).
+Out: `imu` (HIGHRES_IMU, FLU), `fcu_state` (PX4's own estimate: ATTITUDE_QUATERNION +
+LOCAL_POSITION_NED or ODOMETRY, in W), `vehicle_status` (HEARTBEAT, EXTENDED_SYS_STATE,
+SYS_STATUS), and for logs and metrics `true_state` (SITL: HIL_STATE_QUATERNION ground truth;
+hardware: the same as `fcu_state`, there being no truth), `gear_contact`, `rotor_thrusts`.
+
+Nothing here blocks: `MavlinkLink`'s receive thread fills the telemetry; a periodic update at
+the IMU rate latches it into the state (so outputs are functions of the context), a periodic
+update at `setpoint_rate_hz` runs `offboard_policy.policy_step` and sends SET_ATTITUDE_TARGET
+(type_mask 128, thrust through the thrust map) and COMMAND_LONGs. Diagram time t is the flight
+clock minus `epoch` (set by `vioquad fly` when the run starts).
+"""
+
+import dataclasses
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from vioquad_drake.hardware import frames_ned
+from vioquad_drake.core.port_types import CONTROL_SIZE, STATE_SIZE, VEHICLE_COMMAND_SIZE, \
+    VehicleStatus
+from vioquad_drake.hardware.mavlink_link import mavlink
+from vioquad_drake.hardware.offboard_policy import AutopilotView, PolicyState, policy_step
+from vioquad_drake.hardware.px4_modes import MAIN_OFFBOARD
+from vioquad_drake.hardware.thrust_map import ThrustMap
+
+# Latched vector state: [imu (6), fcu_state (13), true_state (13), gear (1), rotors (4),
+# imu_time (1, flight clock)].
+_IMU, _FCU, _TRUTH, _GEAR, _ROTORS, _IMU_TIME = (slice(0, 6), slice(6, 19), slice(19, 32),
+                                                 slice(32, 33), slice(33, 37), slice(37, 38))
+_LATCH_SIZE = 38
+LANDED_ON_GROUND = 1                      # MAV_LANDED_STATE_ON_GROUND
+
+COMMANDS = {   # policy request -> (MAV_CMD, params)
+    "arm": (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,)),
+    "disarm": (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (0.0,)),
+    "offboard": (mavlink.MAV_CMD_DO_SET_MODE,
+                 (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MAIN_OFFBOARD, 0.0)),
+    "land": (mavlink.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, float("nan"), float("nan"),
+                                        float("nan"), float("nan"))),
+}
+
+
+@dataclasses.dataclass
+class LatchConfig:
+    """How telemetry becomes `fcu_state` and friends."""
+    fcu_origin_W: np.ndarray            # PX4's local origin in W
+    max_rotor_thrust: float             # N at actuator output 1 (log only)
+    rest_height: float                  # h_r, for SITL's gear contact from the truth
+    ground_height: object               # callable (x, y) -> ground z in W
+    highest_surface: float = 0.0        # z of the highest place to land (the motors-off guard)
+
+
+def _newest(samples, t_flight: float, lockstep: bool):
+    """The newest (t, ...) sample; in lockstep the newest not after the diagram's time."""
+    for sample in reversed(samples):
+        if not lockstep or sample[0] <= t_flight + 1e-6:
+            return sample
+    return None
+
+
+def latch_telemetry(tel, t_flight: float, lockstep: bool, cfg: LatchConfig, previous) -> np.ndarray:
+    """The latched vector from a telemetry snapshot (pure; `previous` where nothing is new)."""
+    out = np.array(previous, dtype=float)
+    imu = _newest(tel.imu, t_flight, lockstep)
+    if imu is not None:
+        t_imu, accel, gyro = imu
+        out[_IMU] = np.concatenate([frames_ned.frd_to_flu(accel), frames_ned.frd_to_flu(gyro)])
+        out[_IMU_TIME] = t_imu
+    attitude = _newest(tel.attitude, t_flight, lockstep)
+    position = _newest(tel.local_position, t_flight, lockstep)
+    odometry = _newest(tel.odometry, t_flight, lockstep)
+    sources = [m for m in (position, odometry) if m is not None]
+    if attitude is not None and sources:
+        newest = max(sources, key=lambda m: m[0])
+        q, rates = attitude[1], attitude[2]
+        if newest is odometry and odometry[0] >= attitude[0]:
+            q, rates = odometry[3], odometry[4]
+        state = frames_ned.ned_to_state(newest[1], newest[2], q, rates)
+        state[0:3] += cfg.fcu_origin_W
+        out[_FCU] = state
+    truth = _newest(tel.truth, t_flight, lockstep)
+    if truth is not None:
+        out[_TRUTH] = truth[1]
+        x, y, z = out[_TRUTH][0:3]
+        out[_GEAR] = float(z - cfg.ground_height(x, y) <= cfg.rest_height + 0.003)
+    else:
+        out[_TRUTH] = out[_FCU]
+        out[_GEAR] = float(tel.landed_state == LANDED_ON_GROUND)
+    if tel.actuators is not None:
+        out[_ROTORS] = np.clip(tel.actuators[1][:4], 0.0, 1.0) * cfg.max_rotor_thrust
+    return out
+
+
+def status_from(tel, link_ok: bool) -> VehicleStatus:
+    return VehicleStatus(armed=tel.armed, mode=tel.mode,
+                         landed=tel.landed_state == LANDED_ON_GROUND, link_ok=link_ok,
+                         battery_v=tel.battery_v)
+
+
+class MavlinkVehicle(LeafSystem):
+    """See the module docstring. `link` is a started `MavlinkLink`."""
+
+    def __init__(self, config, link, latch: LatchConfig, imu_rate_hz: float = 200.0):
+        super().__init__()
+        self._config = config
+        self.link = link
+        self._latch = latch
+        self._thrust_map = ThrustMap(config.thrust_map)
+        self.epoch = 0.0                         # flight clock at diagram time 0
+        self._control = self.DeclareVectorInputPort("control", CONTROL_SIZE)
+        self._command = self.DeclareVectorInputPort("vehicle_command", VEHICLE_COMMAND_SIZE)
+        self._estimate = self.DeclareVectorInputPort("state_estimate", STATE_SIZE)
+        initial = np.full(_LATCH_SIZE, np.nan)
+        initial[_GEAR], initial[_ROTORS], initial[_IMU_TIME] = 1.0, 0.0, -np.inf
+        self._latched = self.DeclareDiscreteState(BasicVector(initial))
+        self._status = self.DeclareAbstractState(AbstractValue.Make(VehicleStatus(link_ok=False)))
+        self._policy = self.DeclareAbstractState(AbstractValue.Make(PolicyState()))
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._update_latch)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_sec=1.0 / imu_rate_hz, offset_sec=0.0,
+                                                    update=self._update_latch)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_sec=1.0 / config.setpoint_rate_hz,
+                                                    offset_sec=0.0, update=self._update_policy)
+        self.DeclarePeriodicPublishEvent(period_sec=1.0 / config.odometry_rate_hz, offset_sec=0.0,
+                                         publish=self._publish_odometry)
+        for name, part in (("imu", _IMU), ("fcu_state", _FCU), ("true_state", _TRUTH),
+                           ("gear_contact", _GEAR), ("rotor_thrusts", _ROTORS)):
+            self.DeclareVectorOutputPort(
+                name, part.stop - part.start,
+                lambda c, out, part=part: out.SetFromVector(
+                    c.get_discrete_state(self._latched).get_value()[part]),
+                prerequisites_of_calc={self.xd_ticket()})
+        # The sample time of `imu` on the diagram's clock (-1 before the first), as SimVehicle's.
+        self.DeclareVectorOutputPort(
+            "imu_time", 1, lambda c, out: out.SetFromVector([max(
+                c.get_discrete_state(self._latched).get_value()[_IMU_TIME][0] - self.epoch, -1.0)]),
+            prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareAbstractOutputPort(
+            "vehicle_status", lambda: AbstractValue.Make(VehicleStatus()),
+            lambda c, out: out.set_value(c.get_abstract_state(self._status).get_value()),
+            prerequisites_of_calc={self.abstract_state_ticket(self._status)})
+        self.events = []                          # (diagram time, text) of the policy
+        self.setpoints_sent = 0
+
+    def flight_time(self, context) -> float:
+        return context.get_time() + self.epoch
+
+    def _update_latch(self, context, state):
+        link = self.link
+        with link.lock:
+            tel = link.telemetry
+            previous = context.get_discrete_state(self._latched).get_value()
+            latched = latch_telemetry(tel, self.flight_time(context), link.lockstep, self._latch,
+                                      previous)
+            status = status_from(tel, link.link_ok)
+        state.get_mutable_discrete_state(self._latched).set_value(latched)
+        state.get_mutable_abstract_state(self._status).set_value(status)
+
+    def _update_policy(self, context, state):
+        link = self.link
+        t_flight = self.flight_time(context)
+        pending = link.pending_commands()
+        with link.lock:
+            tel = link.telemetry
+            view = AutopilotView(now=link.now(), link_ok=link.link_ok, armed=tel.armed,
+                                 mode=tel.mode, landed=tel.landed_state == LANDED_ON_GROUND,
+                                 battery_v=tel.battery_v, streaming_for=link.streaming_for(),
+                                 pending=pending)
+        fcu = context.get_discrete_state(self._latched).get_value()[_FCU]
+        if np.isfinite(fcu[2]):
+            view.height = float(fcu[2] - self._latch.rest_height - self._latch.highest_surface)
+        policy = context.get_abstract_state(self._policy).get_value()
+        new_policy, out = policy_step(policy, view, self._command.Eval(context),
+                                      self._control.Eval(context), t_flight, self._config)
+        state.get_mutable_abstract_state(self._policy).set_value(new_policy)
+        if out.setpoint is not None:
+            rates_frd = frames_ned.flu_to_frd(out.setpoint[1:4])
+            thrust = 0.0 if not out.setpoint[0] > 0 else self._thrust_map.thrust(out.setpoint[0])
+            link.send_setpoint(t_flight, thrust, rates_frd)
+            self.setpoints_sent += 1
+        for name in out.requests:
+            command, params = COMMANDS[name]
+            link.command(command, params, name=name)
+        for text in out.events:
+            self.events.append((round(context.get_time(), 3), text))
+            link.event(text)
+
+    def _publish_odometry(self, context):
+        if not self._estimate.HasValue(context) or not self.link.link_ok:
+            return
+        x = self._estimate.Eval(context)
+        if np.all(np.isfinite(x)) and np.linalg.norm(x[6:10]) > 0.5:
+            self.link.send_odometry(self.flight_time(context), x)
+
+    def summary_fields(self) -> dict:
+        latency = self.link.latency_s()
+        return {"mavlink_setpoints_sent": self.setpoints_sent,
+                "mavlink_odometry_sent": self.link.odometry_sent,
+                "mavlink_latency_ms": None if latency is None else latency * 1e3,
+                "mavlink_events": list(self.link.events)}

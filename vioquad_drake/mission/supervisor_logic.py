@@ -1,0 +1,303 @@
+"""The search-and-land flow of Figure 4.2 as a pure state machine (no Context): the
+`LandingSupervisor` LeafSystem calls `supervisor_step` at a fixed rate.
+
+Nominal flow: idle (estimator ready) -> takeoff -> search -> (pad seen) plan_landing ->
+landing (regenerate at 0.6 of the plan while the thesis's t_dur > 0.6 s) -> touchdown ->
+disarm -> landed. Failure paths, after PX4's precision landing:
+- an infeasible FOV check or a failed plan: recenter above the pad estimate, then try again;
+- the pad lost for longer than `pad_lost_timeout` during the landing: regain_view (climb), then
+  plan again, up to `max_retries` times; then abort_land (land in place) -> aborted;
+- the search finished without a pad: fly it again (reversed) `search.repeats` times, then abort;
+- the state source on the pad-relative pose (VIO unhealthy, pad in view): continue the landing
+  as fallback_pad_relative; on dead reckoning only: fallback_descend (level, slow descent in
+  place) -> aborted.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from vioquad_drake.core.port_types import (GOTO, KIND_LANDING, KIND_SEARCH, KIND_TAKEOFF, PadEstimate,
+                                      PlanRequest, PlanStatus, VehicleStatus)
+from vioquad_drake.core.references import segment_duration
+from vioquad_drake.core.state_conversion import quat_to_yaw
+from vioquad_drake.planning.time_allocation import thesis_duration
+from vioquad_drake.mission.touchdown import TouchdownParams, touchdown_step
+
+# State sources (StateSourceSwitch's `source` output).
+SOURCE_PRIMARY, SOURCE_PAD_RELATIVE, SOURCE_INERTIAL, SOURCE_NOT_READY = 0, 1, 2, 3
+
+FRESH_DETECTION_S = 0.2        # a pad detection newer than this counts as "in view"
+ARRIVAL_SLACK_S = 0.5          # after a goto's planned end, before acting on it
+PAD_LOST_MIN_HEIGHT = 0.2      # below this camera height the pad may fill the image: no retry
+RECHECK_S = 0.1                # while searching, re-check feasibility this often
+RECENTER_AFTER_S = 1.0         # infeasible this long (or out of view again): recentre
+RECENTER_SPEED = 0.5           # m/s, the goto above the pad
+MOVING_PAD_SPEED = 0.05        # m/s: a pad estimated faster than this is moving
+MOVING_PAD_REPLAN_S = 0.5      # and its landing plan is regenerated at least this often
+
+
+@dataclasses.dataclass
+class SupervisorConfig:
+    takeoff_height: float
+    takeoff_speed: float
+    search_altitude: float
+    search_repeats: int
+    pad_lost_timeout: float
+    max_retries: int
+    climb_height: float
+    regen_fraction: float
+    regen_min_tdur: float
+    s_base: float
+    mu: float
+    camera_p_BC: np.ndarray
+    touchdown: TouchdownParams
+    start_delay: float = 1.0   # at rest on the ground before take-off (VIO initialisation)
+    time_limit: float = 1e9
+
+    @classmethod
+    def from_scenario(cls, scenario, rest_height: float, camera_p_BC) -> "SupervisorConfig":
+        m, p = scenario.mission, scenario.planner
+        return cls(takeoff_height=m.takeoff_height, takeoff_speed=m.takeoff_speed,
+                   search_altitude=scenario.search.altitude,
+                   search_repeats=scenario.search.repeats, pad_lost_timeout=m.pad_lost_timeout,
+                   max_retries=m.max_retries, climb_height=m.climb_height,
+                   regen_fraction=p.regen_fraction, regen_min_tdur=p.regen_min_tdur,
+                   s_base=p.s_base, mu=p.mu, camera_p_BC=np.asarray(camera_p_BC, dtype=float),
+                   touchdown=TouchdownParams(rest_height=rest_height),
+                   start_delay=m.takeoff_delay, time_limit=m.time_limit)
+
+
+@dataclasses.dataclass
+class SupervisorMemory:
+    mode: str = "idle"
+    mode_since: float = 0.0
+    request: PlanRequest = dataclasses.field(default_factory=PlanRequest)
+    armed: bool = False
+    retries: int = 0
+    search_passes: int = 0
+    touchdown_timer: float = 0.0
+    plan_t: float = 0.0              # start of the reference being flown
+    plan_duration: float = 0.0
+    plan_ok: bool = False            # a reference from a successful plan is being flown
+    awaiting: bool = False           # the newest request has not been answered yet
+    landing_started: float | None = None
+    infeasible_since: float | None = None   # first failed FOV check of this sighting
+    last_check: float = -np.inf
+    last_pad_time: float = -np.inf   # newest fresh detection seen
+    log: tuple = ()                  # (t, mode, why) of every change
+
+
+@dataclasses.dataclass
+class SupervisorInputs:
+    t: float
+    x: np.ndarray                    # state estimate (13)
+    pad: PadEstimate
+    plan: PlanStatus
+    vehicle: VehicleStatus
+    tau_command: float
+    source: int = SOURCE_PRIMARY
+
+
+def pad_in_view(inp: SupervisorInputs) -> bool:
+    return bool(inp.pad.valid and inp.pad.visible and inp.t - inp.pad.t_last < FRESH_DETECTION_S)
+
+
+def camera_height_above_pad(inp: SupervisorInputs, cfg: SupervisorConfig) -> float:
+    """Camera-to-pad depth h for a level vehicle, from the estimates."""
+    pad_z = inp.pad.position_at(inp.t)[2] if inp.pad.valid else 0.0
+    return float(inp.x[2] + cfg.camera_p_BC[2] - pad_z)
+
+
+def _set_mode(mem: SupervisorMemory, t: float, mode: str, why: str) -> None:
+    if mode != mem.mode:
+        mem.mode, mem.mode_since = mode, t
+        mem.log = mem.log + ((round(t, 3), mode, why),)
+
+
+def _request(mem: SupervisorMemory, t: float, kind: str, keep_flying: bool = False,
+             **kwargs) -> None:
+    """Ask the planner for a new reference; `keep_flying`: the current one stays valid."""
+    mem.request = PlanRequest(seq=mem.request.seq + 1, kind=kind, time=t, **kwargs)
+    mem.awaiting = True
+    mem.plan_ok = mem.plan_ok and keep_flying
+
+
+def _plan_arrived(mem: SupervisorMemory, inp: SupervisorInputs):
+    """None while waiting; True / False when the newest request was answered."""
+    if not mem.awaiting or inp.plan.seq != mem.request.seq:
+        return None
+    mem.awaiting = False
+    if inp.plan.success:
+        mem.plan_ok, mem.plan_t, mem.plan_duration = True, inp.plan.t, inp.plan.duration
+    return bool(inp.plan.success)
+
+
+def _goto(mem, inp, kind, target_xyz, speed=0.5):
+    yaw = quat_to_yaw(inp.x[6:10])
+    _request(mem, inp.t, kind, target=(float(target_xyz[0]), float(target_xyz[1]),
+                                       float(target_xyz[2]), yaw), speed=speed)
+
+
+def _reference_done(mem, inp) -> bool:
+    return mem.plan_ok and inp.t >= mem.plan_t + mem.plan_duration + ARRIVAL_SLACK_S
+
+
+def _abort(mem, inp, cfg, why):
+    p = inp.x[0:3]
+    _request(mem, inp.t, KIND_LANDING, target=(float(p[0]), float(p[1]), 0.0,
+                                                quat_to_yaw(inp.x[6:10])))
+    _set_mode(mem, inp.t, "abort_land", why)
+
+
+def _plan_landing(mem, inp, why):
+    _request(mem, inp.t, KIND_LANDING)
+    _set_mode(mem, inp.t, "plan_landing", why)
+
+
+def _recenter(mem, inp, cfg, why):
+    mem.infeasible_since = None
+    pad = inp.pad.position_at(inp.t)
+    # A moving pad: aim where it will be when the vehicle gets there (the goto's duration).
+    eta = segment_duration(float(np.linalg.norm(pad[0:2] - inp.x[0:2])), RECENTER_SPEED)
+    pad = inp.pad.position_at(inp.t + eta)
+    altitude = max(float(inp.x[2]), pad[2] + cfg.search_altitude)
+    _goto(mem, inp, GOTO, [pad[0], pad[1], altitude], RECENTER_SPEED)
+    _set_mode(mem, inp.t, "recenter", why)
+
+
+def _retry_or_abort(mem, inp, cfg, next_step, why):
+    mem.retries += 1
+    if mem.retries > cfg.max_retries:
+        _abort(mem, inp, cfg, f"{why}; {cfg.max_retries} retries used")
+    else:
+        next_step(mem, inp, cfg, why)
+
+
+def _climb(mem, inp, cfg, why):
+    p = inp.x[0:3]
+    _goto(mem, inp, GOTO, [p[0], p[1], p[2] + cfg.climb_height])
+    _set_mode(mem, inp.t, "regain_view", why)
+
+
+def _check_touchdown(mem, inp, cfg, dt, terminal: str) -> bool:
+    height = float(inp.x[2] - (inp.pad.position_at(inp.t)[2] if inp.pad.valid and
+                               terminal == "landed" else 0.0))
+    mem.touchdown_timer, touched = touchdown_step(
+        mem.touchdown_timer, dt, float(inp.x[5]), inp.tau_command, height, cfg.touchdown,
+        landed_flag=bool(inp.vehicle.landed and inp.vehicle.armed and mem.mode != "takeoff"))
+    if touched:
+        mem.armed = False
+        _set_mode(mem, inp.t, terminal, "touchdown: motors off")
+    return touched
+
+
+def supervisor_step(mem: SupervisorMemory, inp: SupervisorInputs, cfg: SupervisorConfig,
+                    dt: float) -> SupervisorMemory:
+    """One step of the mission; returns the new memory (the argument is not modified)."""
+    mem = dataclasses.replace(mem)
+    t = inp.t
+    if pad_in_view(inp):
+        mem.last_pad_time = inp.pad.t_last
+    arrived = _plan_arrived(mem, inp)
+    mode = mem.mode
+    if mode in ("landed", "aborted"):
+        return mem
+    if mode == "idle":
+        if t >= cfg.start_delay and inp.source == SOURCE_PRIMARY:
+            mem.armed = True
+            p = inp.x[0:3]
+            _goto(mem, inp, KIND_TAKEOFF, [p[0], p[1], cfg.takeoff_height], cfg.takeoff_speed)
+            _set_mode(mem, t, "takeoff", "estimator ready")
+        return mem
+    # The state source overrides the flow: a dead estimate is never flown on.
+    if inp.source == SOURCE_INERTIAL and mode not in ("fallback_descend",):
+        _set_mode(mem, t, "fallback_descend", "no state estimate: level, descend slowly")
+        return mem
+    if mode == "fallback_descend":
+        _check_touchdown(mem, inp, cfg, dt, "aborted")
+        return mem
+    if inp.source == SOURCE_PAD_RELATIVE and mode not in ("fallback_pad_relative", "abort_land"):
+        _set_mode(mem, t, "fallback_pad_relative", "VIO unhealthy: flying on the pad-relative pose")
+        _request(mem, t, KIND_LANDING)
+        return mem
+    if t > cfg.time_limit and mode not in ("abort_land",):
+        _abort(mem, inp, cfg, "time limit")
+        return mem
+
+    if mode == "takeoff":
+        if arrived is False:
+            _abort(mem, inp, cfg, f"take-off plan failed: {inp.plan.message}")
+        elif _reference_done(mem, inp):
+            _request(mem, t, KIND_SEARCH, reverse=False)
+            _set_mode(mem, t, "search", "at altitude")
+    elif mode == "search":
+        checking = mem.request.kind == KIND_LANDING
+        if checking and arrived is True:
+            mem.retries = 0
+            mem.landing_started = t
+            _set_mode(mem, t, "landing", "pad detected, landing plan feasible")
+        elif checking and arrived is False and mem.infeasible_since is None:
+            mem.infeasible_since = t      # keep searching: the pad may come into the FOV box
+        elif pad_in_view(inp) and not mem.awaiting:
+            if mem.infeasible_since is not None and t - mem.infeasible_since > RECENTER_AFTER_S:
+                _recenter(mem, inp, cfg, "FOV check infeasible while searching")
+            elif t - mem.last_check >= RECHECK_S:
+                mem.last_check = t
+                _request(mem, t, KIND_LANDING, keep_flying=True)
+        elif (mem.infeasible_since is not None and not mem.awaiting
+              and t - mem.last_pad_time > RECENTER_AFTER_S):
+            _recenter(mem, inp, cfg, "pad seen but infeasible, now out of view")
+        elif mem.plan_ok and not mem.awaiting and t >= mem.plan_t + mem.plan_duration:
+            mem.search_passes += 1
+            if mem.search_passes > cfg.search_repeats:
+                _abort(mem, inp, cfg, "search finished without a pad")
+            else:
+                _request(mem, t, KIND_SEARCH, reverse=bool(mem.search_passes % 2))
+                _set_mode(mem, t, "search", "search again")
+    elif mode == "plan_landing" and not mem.plan_ok:
+        if arrived is False:   # the plan came back without a reference
+            _retry_or_abort(mem, inp, cfg, _recenter, f"no landing plan: {inp.plan.message}")
+    elif mode in ("plan_landing", "landing", "fallback_pad_relative"):
+        if mode == "plan_landing":
+            _set_mode(mem, t, "landing", "landing plan")
+            if mem.landing_started is None:
+                mem.landing_started = t
+        elif mode == "fallback_pad_relative" and inp.source == SOURCE_PRIMARY:
+            _set_mode(mem, t, "landing", "VIO healthy again")
+        height = camera_height_above_pad(inp, cfg)
+        if arrived is False:
+            if not inp.plan.feasible and mode == "landing" and height > PAD_LOST_MIN_HEIGHT:
+                # The pad left the FOV box (a moving pad turned back, a gust): the plan being
+                # flown no longer leads to it. Recentre above it and plan again.
+                _retry_or_abort(mem, inp, cfg, _recenter,
+                                f"regeneration infeasible: {inp.plan.message}")
+                return mem
+            mem.plan_t = t        # a solver failure: fly on, try again later
+        if _check_touchdown(mem, inp, cfg, dt, "landed"):
+            return mem
+        lost = t - mem.last_pad_time > cfg.pad_lost_timeout
+        if lost and height > PAD_LOST_MIN_HEIGHT and mode != "fallback_pad_relative":
+            _retry_or_abort(mem, inp, cfg, _climb, "pad lost")
+            return mem
+        t_dur = thesis_duration(height, float(inp.x[5]), cfg.s_base, cfg.mu)
+        due = t - mem.plan_t >= cfg.regen_fraction * mem.plan_duration
+        if inp.pad.valid and np.linalg.norm(inp.pad.v_W[0:2]) > MOVING_PAD_SPEED:
+            # A moving pad's constant-velocity prediction holds for a short while only (it
+            # turns at the ends of its path): replan often.
+            due = due or t - mem.plan_t >= MOVING_PAD_REPLAN_S
+        if not mem.awaiting and due and t_dur > cfg.regen_min_tdur and not lost:
+            # Regenerate with the newest pad estimate, flying the current plan meanwhile.
+            _request(mem, t, KIND_LANDING, keep_flying=True)
+    elif mode in ("recenter", "regain_view"):
+        if arrived is False:
+            _abort(mem, inp, cfg, f"{mode} plan failed: {inp.plan.message}")
+        elif pad_in_view(inp) and (mode == "regain_view" or _reference_done(mem, inp)):
+            _plan_landing(mem, inp, "pad in view again" if mode == "regain_view" else "recentred")
+        elif _reference_done(mem, inp) and t - mem.last_pad_time > cfg.pad_lost_timeout + 2.0:
+            _abort(mem, inp, cfg, f"{mode}: pad not found again")
+    elif mode == "abort_land":
+        _check_touchdown(mem, inp, cfg, dt, "aborted")
+    return mem

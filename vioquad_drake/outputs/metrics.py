@@ -1,0 +1,153 @@
+"""summary.json from a run's logs (DESIGN.md, "summary.json"): every key, null where a part
+does not apply. Geometry metrics use the true state and the true pad, never detections."""
+
+import numpy as np
+
+from vioquad_drake.core.port_types import KIND_LANDING, MODES, kind_code, mode_code
+from vioquad_drake.core.rate_model import quat_to_rotation
+
+SUMMARY_KEYS = (
+    "scenario", "seed", "sim_time_s", "wall_time_s", "realtime_factor", "landed",
+    "landing_error_m", "touchdown_speed_mps", "time_to_land_s", "pad_in_view_fraction",
+    "pad_pixel_dist_mean_px", "pad_pixel_dist_max_px", "pad_estimate_error_m", "vio_ate_rmse_m",
+    "planner_solves", "planner_solve_ms_median", "controller_solve_ms_median",
+    "controller_solve_ms_p99", "modes")
+
+
+def _interp_rows(t_query, t, data):
+    t_query = np.atleast_1d(t_query)
+    if len(t) == 0:
+        return np.full((len(t_query), data.shape[1] if data.ndim == 2 else 1), np.nan)
+    return np.stack([np.interp(t_query, t, data[:, i]) for i in range(data.shape[1])], axis=1)
+
+
+def mode_changes(t, modes) -> list:
+    out = []
+    previous = None
+    for ti, m in zip(t, modes[:, 0].astype(int)):
+        if m != previous:
+            out.append([round(float(ti), 3), MODES[m]])
+            previous = m
+    return out
+
+
+def first_time(t, mask):
+    idx = np.flatnonzero(mask)
+    return (float(t[idx[0]]), int(idx[0])) if len(idx) else (None, None)
+
+
+def touchdown(arrays, takeoff_time):
+    """(time, index) of the first gear contact after the vehicle left the ground."""
+    t, contact = arrays["gear_contact"]
+    if takeoff_time is None or len(t) == 0:
+        return None, None
+    airborne = (t > takeoff_time) & (contact[:, 0] < 0.5)
+    t_air, i_air = first_time(t, airborne)
+    if t_air is None:
+        return None, None
+    return first_time(t, (t > t_air) & (contact[:, 0] > 0.5))
+
+
+def pad_image_track(arrays, camera_model, t_start, t_end):
+    """The true pad centre in the down image over the camera frames of [t_start, t_end]:
+    (times (n,), pixels (n, 2), depth (n,)), or None."""
+    if t_start is None or "true_state_at_frames" not in arrays:
+        return None
+    t, X = arrays["true_state_at_frames"]
+    sel = (t >= t_start) & (t <= t_end)
+    if not np.any(sel):
+        return None
+    pad_t, pad = arrays["true_pad_state"]
+    pad_p = _interp_rows(t[sel], pad_t, pad[:, 0:3])
+    R = quat_to_rotation(X[sel, 6:10] / np.linalg.norm(X[sel, 6:10], axis=1, keepdims=True))
+    uv, depth = camera_model.project_many(pad_p, X[sel, 0:3], R)
+    return t[sel], uv, depth
+
+
+def landing_window(arrays, sim_time: float):
+    """(first landing plan, cut-off or end): the landing phase of DESIGN.md."""
+    t_ref, ref = arrays["reference"]
+    start, _ = (first_time(t_ref, ref[:, 0].astype(int) == kind_code(KIND_LANDING))
+                if len(t_ref) else (None, None))
+    t_mode, modes = arrays["mode"]
+    cutoff, _ = (first_time(t_mode, np.isin(modes[:, 0].astype(int),
+                                            [mode_code("landed"), mode_code("aborted")]))
+                 if len(t_mode) else (None, None))
+    return start, (cutoff if cutoff is not None else sim_time)
+
+
+def image_metrics(arrays, camera_model, t_start, t_end):
+    """(in-view fraction, mean and max pixel distance to the principal point)."""
+    track = pad_image_track(arrays, camera_model, t_start, t_end)
+    if track is None:
+        return None, None, None
+    _, uv, depth = track
+    in_view = camera_model.in_image(uv, depth)
+    front = depth > 0
+    dist = camera_model.pixel_distance_to_principal_point(uv[front])
+    return (float(np.mean(in_view)),
+            float(np.mean(dist)) if len(dist) else None,
+            float(np.max(dist)) if len(dist) else None)
+
+
+def lands_on_pad(scenario) -> bool:
+    """Pad metrics apply unless a scripted mission lands in place (hover.yaml)."""
+    return not (scenario.mission.kind == "scripted" and scenario.mission.land_on == "here")
+
+
+def compute_summary(arrays, scenario, camera_model, wall_time_s: float, extra: dict) -> dict:
+    summary = {k: None for k in SUMMARY_KEYS}
+    t_mode, modes = arrays["mode"]
+    t_state, X = arrays["true_state"]
+    sim_time = float(t_state[-1]) if len(t_state) else 0.0
+    summary.update(scenario=scenario.name, seed=scenario.seed, sim_time_s=sim_time,
+                   wall_time_s=wall_time_s,
+                   realtime_factor=sim_time / wall_time_s if wall_time_s > 0 else None,
+                   modes=mode_changes(t_mode, modes) if len(t_mode) else [])
+    mode_idx = modes[:, 0].astype(int) if len(t_mode) else np.zeros(0, dtype=int)
+    takeoff_time, _ = first_time(t_mode, mode_idx == mode_code("takeoff"))
+    landed_mode, _ = first_time(t_mode, mode_idx == mode_code("landed"))
+    t_touch, i_touch = touchdown(arrays, takeoff_time)
+    if t_touch is not None:
+        pad_t, pad = arrays["true_pad_state"]
+        i_before = max(i_touch - 1, 0)
+        t_c, _ = arrays["gear_contact"]
+        p_body = _interp_rows(t_touch, t_state, X[:, 0:3])[0]
+        p_pad = _interp_rows(t_touch, pad_t, pad[:, 0:3])[0]
+        # The last airborne sample: the speed at which the gear met the surface.
+        v_body = _interp_rows(t_c[i_before], t_state, X[:, 3:6])[0]
+        v_pad = _interp_rows(t_c[i_before], pad_t, pad[:, 3:6])[0]
+        if lands_on_pad(scenario):
+            summary["landing_error_m"] = float(np.linalg.norm(p_body[:2] - p_pad[:2]))
+        summary["touchdown_speed_mps"] = float(np.linalg.norm(v_body - v_pad))
+        summary["time_to_land_s"] = float(t_touch - takeoff_time)
+    t_contact, contact = arrays["gear_contact"]
+    summary["landed"] = bool(landed_mode is not None and t_touch is not None
+                             and len(contact) and contact[-1, 0] > 0.5)
+    landing_start, landing_end = landing_window(arrays, sim_time)
+    if lands_on_pad(scenario):
+        (summary["pad_in_view_fraction"], summary["pad_pixel_dist_mean_px"],
+         summary["pad_pixel_dist_max_px"]) = image_metrics(arrays, camera_model, landing_start,
+                                                           landing_end)
+    if "state_estimate" in arrays and scenario.estimator.kind != "ground_truth":
+        t_e, E = arrays["state_estimate"]
+        truth = _interp_rows(t_e, t_state, X[:, 0:3])
+        err = np.linalg.norm(E[:, 0:3] - truth, axis=1)
+        err = err[np.isfinite(err)]
+        summary["vio_ate_rmse_m"] = float(np.sqrt(np.mean(err ** 2))) if len(err) else None
+    step_ms = np.asarray(extra.get("controller_step_s", []), dtype=float) * 1e3
+    if len(step_ms):
+        summary["controller_solve_ms_median"] = float(np.median(step_ms))
+        summary["controller_solve_ms_p99"] = float(np.percentile(step_ms, 99))
+    t_plan = extra.get("last_landing_plan_t")
+    if t_plan is not None and "pad_estimate" in arrays and len(arrays["pad_estimate"][0]):
+        t_p, P = arrays["pad_estimate"]
+        estimate = _interp_rows(t_plan, t_p, P[:, 0:3])[0]
+        pad_t, pad = arrays["true_pad_state"]
+        truth = _interp_rows(t_plan, pad_t, pad[:, 0:3])[0]
+        if np.all(np.isfinite(estimate)):
+            summary["pad_estimate_error_m"] = float(np.linalg.norm(estimate - truth))
+    for key in ("planner_solves", "planner_solve_ms_median"):
+        if extra.get(key) is not None:
+            summary[key] = extra[key]
+    return summary

@@ -1,0 +1,171 @@
+"""`FovMinSnapPlanner`: the planner as a Drake LeafSystem over `landing_planner` and
+`search_trajectory`.
+
+Inputs `state_estimate` (13), `pad_estimate` (abstract PadEstimate), `request` (abstract
+PlanRequest). Outputs `reference` (abstract Reference) and `plan_status` (abstract PlanStatus).
+A periodic unrestricted update plans once each time the request's `seq` changes:
+
+- "landing": `plan_landing` from the estimated position and velocity, the current reference's
+  acceleration (and yaw rate) at that time when it has one (continuity of the commanded
+  thrust), else zero, and the estimated yaw; to the pad estimate predicted to now.
+- "search": the lawnmower from the estimated position, at the estimated yaw.
+- "hold": hover at the estimated position and yaw.
+
+A failed plan leaves the previous reference in place; `plan_status` says what happened.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from vioquad_drake.core.port_types import (GOTO, GRAVITY, KIND_HOLD, KIND_LANDING, KIND_SEARCH,
+                                      KIND_TAKEOFF, STATE_SIZE, PadEstimate, PlanRequest,
+                                      PlanStatus)
+from vioquad_drake.planning.landing_planner import plan_landing, warm_up
+from vioquad_drake.core.references import (HoverReference, boundary_value_reference,
+                                      segment_duration)
+from vioquad_drake.planning.search_trajectory import plan_search
+from vioquad_drake.core.state_conversion import quat_to_yaw
+
+
+def start_derivatives(reference, t: float):
+    """(acceleration (3,), yaw rate) of `reference` at t for a replan's start: the flat outputs
+    of a flat reference (clamped before its start, extended past its end), else zero."""
+    flat = getattr(reference, "flat_outputs_extended", None)
+    if flat is None or reference.duration <= 0:
+        return np.zeros(3), 0.0
+    _, _, acc, _, _, yaw_rate = flat(np.array([t]))
+    if not (np.all(np.isfinite(acc)) and np.isfinite(yaw_rate[0])):
+        return np.zeros(3), 0.0
+    return acc[0].copy(), float(yaw_rate[0])
+
+
+class FovMinSnapPlanner(LeafSystem):
+    """The FOV-constrained min-snap planner (see the module docstring)."""
+
+    def __init__(self, planner_config, search_config, camera, rest_height: float,
+                 period_sec: float = 0.02, initial_position=(0.0, 0.0, 0.0),
+                 gravity: float = GRAVITY):
+        super().__init__()
+        self._planner, self._search = planner_config, search_config
+        self._camera, self._rest_height, self._gravity = camera, float(rest_height), gravity
+        warm_up(planner_config)
+        self.solve_ms: list = []          # build + solve of every plan (search and landing)
+        self.landing_plans: list = []     # the LandingPlan of every landing request
+        self._state_in = self.DeclareVectorInputPort("state_estimate", STATE_SIZE)
+        self._pad_in = self.DeclareAbstractInputPort("pad_estimate",
+                                                     AbstractValue.Make(PadEstimate()))
+        self._request_in = self.DeclareAbstractInputPort("request",
+                                                         AbstractValue.Make(PlanRequest()))
+        initial = HoverReference(np.asarray(initial_position, dtype=float))
+        self._reference = self.DeclareAbstractState(AbstractValue.Make(initial))
+        self._status = self.DeclareAbstractState(AbstractValue.Make(PlanStatus()))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_sec=period_sec, offset_sec=0.0,
+                                                    update=self._update)
+        self.DeclareAbstractOutputPort(
+            "reference", lambda: AbstractValue.Make(initial),
+            lambda c, out: out.set_value(c.get_abstract_state(self._reference).get_value()),
+            prerequisites_of_calc={self.abstract_state_ticket(self._reference)})
+        self.DeclareAbstractOutputPort(
+            "plan_status", lambda: AbstractValue.Make(PlanStatus()),
+            lambda c, out: out.set_value(c.get_abstract_state(self._status).get_value()),
+            prerequisites_of_calc={self.abstract_state_ticket(self._status)})
+
+    def summary_fields(self) -> dict:
+        """Collected by run_outputs into summary.json."""
+        landed_plans = [p.t0 for p in self.landing_plans if p.success]
+        return {"last_landing_plan_t": landed_plans[-1] if landed_plans else None,
+                "planner_solves": len(self.solve_ms),
+                "planner_solve_ms_median": (float(np.median(self.solve_ms))
+                                            if self.solve_ms else None)}
+
+    def _update(self, context, state):
+        request = self._request_in.Eval(context)
+        status = context.get_abstract_state(self._status).get_value()
+        if request.seq == 0 or request.seq == status.seq:
+            return
+        t = context.get_time()
+        current = context.get_abstract_state(self._reference).get_value()
+        reference, new_status = self.plan(t, request, self._state_in.Eval(context),
+                                          self._pad_in.Eval(context), current)
+        if reference is not None:
+            state.get_mutable_abstract_state(self._reference).set_value(reference)
+        state.get_mutable_abstract_state(self._status).set_value(new_status)
+
+    def plan(self, t, request, x, pad, current):
+        """(new reference or None, PlanStatus): the planning step without a Context. Never
+        raises: a failure is a status with the reason."""
+        try:
+            return self._plan(t, request, x, pad, current)
+        except Exception as e:  # noqa: BLE001 - the control loop must go on
+            return None, PlanStatus(seq=request.seq, t=float(t), kind=request.kind,
+                                    message=f"planner error: {type(e).__name__}: {e}")
+
+    def _goto(self, t, request, r, v, yaw, current, base):
+        """Rest-to-rest septic from the current state (velocity, acceleration) to a target."""
+        if request.target is None or len(request.target) != 4:
+            return None, PlanStatus(message="goto needs a target (x, y, z, yaw)", **base)
+        target = np.asarray(request.target, dtype=float)
+        a0, _ = start_derivatives(current, t)
+        start = np.stack([r, v, a0, np.zeros(3)])
+        end = np.zeros((4, 3))
+        end[0] = target[0:3]
+        distance = float(np.linalg.norm(target[0:3] - r))
+        # Long enough to bleed off the current speed as well as to cover the distance.
+        T = max(segment_duration(distance, max(request.speed, 0.05)),
+                2.0 * float(np.linalg.norm(v)) / self._planner.a_max + 1.0)
+        kind = KIND_TAKEOFF if request.kind == KIND_TAKEOFF else KIND_HOLD
+        reference = boundary_value_reference(t, T, start, end, yaw, float(target[3]), kind)
+        return reference, PlanStatus(success=True, feasible=True, message=request.kind,
+                                     duration=T, **base)
+
+    def _plan(self, t, request, x, pad, current):
+        x = np.asarray(x, dtype=float)
+        base = dict(seq=request.seq, t=float(t), kind=request.kind)
+        if not np.all(np.isfinite(x)) or np.linalg.norm(x[6:10]) < 1e-6:
+            return None, PlanStatus(message="state estimate not finite: kept the reference",
+                                    **base)
+        r, v = x[0:3], x[3:6]
+        yaw = quat_to_yaw(x[6:10] / np.linalg.norm(x[6:10]))
+        if request.kind == KIND_HOLD:
+            return (HoverReference(r, yaw, float(t)),
+                    PlanStatus(success=True, feasible=True, message="hold", **base))
+        if request.kind == KIND_SEARCH:
+            plan = plan_search(t, r, self._search, self._planner, yaw=yaw,
+                               reverse=request.reverse, gravity=self._gravity)
+            self.solve_ms.append(plan.build_ms)
+            return plan.reference, PlanStatus(success=plan.success, feasible=plan.success,
+                                              message=plan.message, solve_ms=plan.build_ms,
+                                              duration=plan.duration, **base)
+        if request.kind in (KIND_TAKEOFF, GOTO):
+            return self._goto(t, request, r, v, yaw, current, base)
+        if request.kind != KIND_LANDING:
+            return None, PlanStatus(message=f"unknown request kind {request.kind!r}", **base)
+        a0, yaw_rate0 = start_derivatives(current, t)
+        config = self._planner
+        if request.target is not None:
+            # Landing in place: the target is the ground below, there is no pad to keep in view.
+            target = np.asarray(request.target, dtype=float)
+            pad_position, pad_yaw, pad_velocity = target[0:3], float(target[3]), np.zeros(3)
+            config = dataclasses.replace(config, fov=False)
+        elif not pad.valid:
+            return None, PlanStatus(message="no pad estimate: kept the reference", **base)
+        else:
+            pad_position, pad_yaw, pad_velocity = pad.position_at(t), pad.yaw(), pad.v_W
+        start = time.perf_counter()
+        plan = plan_landing(t, r, v, a0, yaw, pad_position, pad_yaw, pad_velocity,
+                            config, self._camera, self._rest_height,
+                            duration=request.duration, yaw_rate0=yaw_rate0,
+                            gravity=self._gravity)
+        self.solve_ms.append((time.perf_counter() - start) * 1e3)
+        if request.target is None:   # plans onto the pad (not aborts in place)
+            self.landing_plans.append(plan)
+        return plan.reference, PlanStatus(
+            success=plan.success, feasible=plan.feasible, message=plan.message,
+            solve_ms=plan.build_ms + plan.solve_ms, max_fov_violation_px=plan.max_fov_violation_px,
+            duration=plan.duration, t_dur=plan.t_dur, **base)

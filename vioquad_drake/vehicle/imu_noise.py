@@ -1,0 +1,107 @@
+"""The IMU's noise: white noise by density and bias random walks, sampled at the IMU rate,
+over Drake's (noise-free) `Accelerometer` and `Gyroscope`.
+
+The continuous-time model of Kalibr / EuRoC, discretised at dt = 1 / rate:
+    y_k = x(t_k) + b_k + sigma_w / sqrt(dt) n_k,       b_k = b_{k-1} + sigma_b sqrt(dt) m_k,
+with n_k, m_k standard normal. The normal samples come from a Drake `RandomSource` (input
+`noise`, 12), so the diagram's `SetRandomContext(context, RandomGenerator(seed))` (called by
+`vioquad sim` with the scenario seed) makes the noise reproducible. A scenario's
+`faults.imu_bias_step` adds a constant to the bias from its time on.
+Layout of `imu` and `imu_bias`: [accel (3, m/s^2), gyro (3, rad/s)], body axes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from vioquad_drake.core.port_types import GRAVITY, IMU_SIZE
+
+NOISE_SIZE = 12      # white (accel 3, gyro 3), then walk (accel 3, gyro 3)
+STATE_SIZE = 13      # imu (6), bias incl. step (6), sample time (1)
+
+
+def white_noise_std(density: float, rate_hz: float) -> float:
+    """Standard deviation of one sample of white noise of the given density."""
+    return density * math.sqrt(rate_hz)
+
+
+def walk_step_std(random_walk: float, rate_hz: float) -> float:
+    """Standard deviation of one sample period's bias increment."""
+    return random_walk / math.sqrt(rate_hz)
+
+
+def bias_step(step_config, t: float) -> np.ndarray:
+    """The fault's bias offset [accel, gyro] at time t (zeros before it or when off)."""
+    if step_config is None or step_config.time < 0 or t < step_config.time:
+        return np.zeros(IMU_SIZE)
+    return np.concatenate([step_config.accel, step_config.gyro]).astype(float)
+
+
+def noise_scales(config) -> tuple:
+    """(white std (6), walk step std (6)) per sample for an `ImuConfig`."""
+    white = np.repeat([white_noise_std(config.accel_noise_density, config.rate_hz),
+                       white_noise_std(config.gyro_noise_density, config.rate_hz)], 3)
+    if config.bias_walk:
+        walk = np.repeat([walk_step_std(config.accel_random_walk, config.rate_hz),
+                          walk_step_std(config.gyro_random_walk, config.rate_hz)], 3)
+    else:
+        walk = np.zeros(IMU_SIZE)
+    return white, walk
+
+
+def noisy_sample(true_imu, walk_bias, noise, white_std, walk_std, offset):
+    """One sample: (measurement (6), new walk bias (6))."""
+    noise = np.asarray(noise, dtype=float)
+    new_bias = np.asarray(walk_bias, dtype=float) + walk_std * noise[IMU_SIZE:]
+    return np.asarray(true_imu) + new_bias + offset + white_std * noise[:IMU_SIZE], new_bias
+
+
+class ImuNoise(LeafSystem):
+    """Inputs `accel` (3), `gyro` (3) (true specific force and rate, body axes), `noise` (12);
+    outputs `imu` (6), `imu_bias` (6: the bias in the current sample, fault step included) and
+    `imu_time` (1: the current sample's time, -1 before the first)."""
+
+    def __init__(self, config, bias_step_config=None):
+        super().__init__()
+        self._white, self._walk = noise_scales(config)
+        self._step = bias_step_config
+        self._accel = self.DeclareVectorInputPort("accel", 3)
+        self._gyro = self.DeclareVectorInputPort("gyro", 3)
+        self._noise = self.DeclareVectorInputPort("noise", NOISE_SIZE)
+        b0 = np.concatenate([config.accel_bias_initial, config.gyro_bias_initial]).astype(float)
+        # Before the first sample: at rest, level, with the initial bias.
+        initial = np.concatenate([np.array([0.0, 0.0, GRAVITY, 0.0, 0.0, 0.0]) + b0, b0, [-1.0]])
+        self.DeclareDiscreteState(BasicVector(initial))
+        # An unrestricted update, like the cameras' image holds: it runs before the plant's
+        # step at the same instant, so every sensor sample at t sees the plant state of t.
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_sec=1.0 / config.rate_hz,
+                                                    offset_sec=0.0, update=self._update)
+        self.DeclareVectorOutputPort("imu", IMU_SIZE, self._calc_imu,
+                                     prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort("imu_bias", IMU_SIZE, self._calc_bias,
+                                     prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort("imu_time", 1, self._calc_time,
+                                     prerequisites_of_calc={self.xd_ticket()})
+
+    def _update(self, context, state):
+        t = context.get_time()
+        x = context.get_discrete_state_vector().CopyToVector()
+        offset = bias_step(self._step, t)
+        walk_bias = x[6:12] - bias_step(self._step, x[12])   # the state holds walk + step
+        true_imu = np.concatenate([self._accel.Eval(context), self._gyro.Eval(context)])
+        y, walk_bias = noisy_sample(true_imu, walk_bias, self._noise.Eval(context),
+                                    self._white, self._walk, offset)
+        state.get_mutable_discrete_state().get_mutable_vector(0).SetFromVector(
+            np.concatenate([y, walk_bias + offset, [t]]))
+
+    def _calc_imu(self, context, output):
+        output.SetFromVector(context.get_discrete_state_vector().value()[0:6])
+
+    def _calc_bias(self, context, output):
+        output.SetFromVector(context.get_discrete_state_vector().value()[6:12])
+
+    def _calc_time(self, context, output):
+        output.SetFromVector(context.get_discrete_state_vector().value()[12:13])

@@ -1,0 +1,213 @@
+"""The simulated vehicle's sensors, wired inside `SimVehicle`: the down camera, the forward
+stereo pair and the IMU (`add_sensors`, passed to SimVehicle by diagram_builder).
+
+Cameras are Drake `RgbdSensor`s on the body, rendered by one `RenderEngineVtk` with the
+world's lights; only the colour image is rendered (a `ZeroOrderHold` samples it at the
+camera's fps from `capture_offset`; depth and label images are never evaluated, nothing goes
+to LCM). A camera whose CameraConfig has `output_delay` > 0 is an `RgbdSensorAsync` instead
+(rendered on a worker thread; its image appears output_delay after capture); VTK's EGL
+contexts crash when two such workers render at once, so at most one camera may be async.
+
+Exported ports (SimVehicle):
+- `down_image`, `stereo_left_image`, `stereo_right_image`: `ImageRgba8U`;
+- `down_image_time`, `stereo_left_image_time`, `stereo_right_image_time` (1): the capture time
+  of the image now on the port, s (before the first frame: -1, and the image is empty, 0 x 0);
+- `imu` (6): [specific force a_B, omega_B] with noise, `imu_time` (1): its sample time,
+  `imu_bias` (6): the true bias in that sample (truth, for logs and EuRoC ground truth).
+A disabled sensor has no ports. `vehicle.camera_models` maps "down", "stereo_left",
+"stereo_right" to the `CameraModel` of each enabled camera.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+from pydrake.common import RandomDistribution
+from pydrake.common.schema import Transform
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import (ColorRenderCamera, LightParameter, MakeRenderEngineVtk,
+                              RenderCameraCore, RenderEngineVtkParams, Rgba)
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.primitives import RandomSource, ZeroOrderHold
+from pydrake.systems.sensors import (Accelerometer, Gyroscope, ImageRgba8U, RgbdSensor,
+                                     RgbdSensorAsync)
+
+from vioquad_drake.core.camera_model import CameraModel
+from vioquad_drake.vehicle.image_faults import FaultyFrameSampler, faults_active
+from vioquad_drake.vehicle.imu_noise import NOISE_SIZE, ImuNoise
+from vioquad_drake.config.loader import ScenarioError
+
+SKY = Rgba(0.78, 0.86, 0.95, 1.0)
+
+
+def render_engine_params() -> RenderEngineVtkParams:
+    """The world's lighting, fixed in the world so that shading does not change with the view
+    (brightness constancy for the VIO's tracker): two oblique lights from opposite sides, so
+    that the ground and every wall and box face are lit (each light costs ~5 ms per stereo
+    frame; a camera headlight alone is cheaper but leaves the ground black in the forward
+    cameras)."""
+    lights = [LightParameter(type="directional", frame="world", direction=[sx, sy, -0.6],
+                             intensity=1.0) for sx, sy in ((0.8, 0.5), (-0.8, -0.5))]
+    return RenderEngineVtkParams(default_clear_color=[SKY.r(), SKY.g(), SKY.b()], lights=lights)
+
+
+def right_camera_config(left, baseline: float):
+    """The stereo pair's right camera: the left one moved `baseline` along its optical +x."""
+    right = copy.deepcopy(left)
+    right.name = (left.name.replace("left", "right") if "left" in left.name
+                  else left.name + "_right")
+    X_PB = left.X_PB.GetDeterministicValue()
+    X_BC = left.X_BC.GetDeterministicValue()
+    right.X_PB = Transform(X_PB @ X_BC @ RigidTransform([baseline, 0.0, 0.0]) @ X_BC.inverse())
+    return right
+
+
+def enabled_cameras(scenario) -> dict:
+    """port prefix -> CameraConfig for the cameras the scenario turns on."""
+    sc = scenario.sensors
+    cameras = {}
+    if sc.down_camera_enabled:
+        cameras["down"] = sc.down_camera
+    if sc.stereo.enabled:
+        cameras["stereo_left"] = sc.stereo.camera
+        cameras["stereo_right"] = right_camera_config(sc.stereo.camera, sc.stereo.baseline)
+    return cameras
+
+
+class CaptureTime(LeafSystem):
+    """RgbdSensorAsync's image_time (NaN before its first frame) as -1 before the first frame,
+    like the synchronous cameras'."""
+
+    def __init__(self):
+        super().__init__()
+        self._in = self.DeclareVectorInputPort("image_time", 1)
+        self.DeclareVectorOutputPort("capture_time", 1, self._calc)
+
+    def _calc(self, context, output):
+        t = float(self._in.Eval(context)[0])
+        output.SetFromVector([t if np.isfinite(t) else -1.0])
+
+
+class FrameClock(LeafSystem):
+    """The capture time of a sampled camera: the time of its last periodic sample."""
+
+    def __init__(self, period: float, offset: float):
+        super().__init__()
+        self.DeclareDiscreteState(BasicVector([-1.0]))
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=period, offset_sec=offset,
+            update=lambda context, state: state.set_value([context.get_time()]))
+        self.DeclareVectorOutputPort("image_time", 1, lambda context, out: out.SetFromVector(
+            context.get_discrete_state_vector().value()), prerequisites_of_calc={self.xd_ticket()})
+
+
+def _check_camera(key: str, config):
+    if not config.rgb:
+        raise ScenarioError(f"key '{key}.rgb': the vehicle's cameras render colour (rgb: true)")
+    if config.depth or config.label:
+        raise ScenarioError(f"key '{key}': depth and label images are not rendered "
+                            "(set depth: false, label: false)")
+    if config.fps <= 0:
+        raise ScenarioError(f"key '{key}.fps': expected > 0, got {config.fps}")
+    if config.output_delay < 0 or config.output_delay >= 1.0 / config.fps:
+        raise ScenarioError(f"key '{key}.output_delay': expected 0 (synchronous) or in "
+                            f"(0, 1/fps), got {config.output_delay}")
+
+
+CAMERA_INDEX = {"down": 0, "stereo_left": 1, "stereo_right": 2}
+
+
+def _add_camera(builder, vehicle, prefix: str, config, async_renderer: str | None,
+                faults=None, seed: int = 0):
+    scene_graph = vehicle.scene_graph
+    frame_id = vehicle.plant.GetBodyFrameIdOrThrow(vehicle.body.index())
+    X_PB = config.X_PB.GetDeterministicValue()
+    color, depth = config.MakeCameras()
+    if async_renderer is not None:
+        core = color.core()
+        color = ColorRenderCamera(RenderCameraCore(
+            async_renderer, core.intrinsics(), core.clipping(), core.sensor_pose_in_camera_body()),
+            False)
+        sensor = builder.AddNamedSystem(f"{prefix}_camera", RgbdSensorAsync(
+            scene_graph, frame_id, X_PB, config.fps, config.capture_offset, config.output_delay,
+            color, None, False))
+        builder.Connect(scene_graph.get_query_output_port(), sensor.get_input_port())
+        builder.ExportOutput(sensor.GetOutputPort("color_image"), f"{prefix}_image")
+        capture = builder.AddNamedSystem(f"{prefix}_capture_time", CaptureTime())
+        builder.Connect(sensor.GetOutputPort("image_time"), capture.get_input_port())
+        builder.ExportOutput(capture.get_output_port(), f"{prefix}_image_time")
+        return
+    sensor = builder.AddNamedSystem(f"{prefix}_camera", RgbdSensor(frame_id, X_PB, color, depth))
+    builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+    period = 1.0 / config.fps
+    if faults is not None and faults_active(faults):
+        sampler = builder.AddNamedSystem(f"{prefix}_frames", FaultyFrameSampler(
+            period, config.capture_offset, faults, seed, CAMERA_INDEX[prefix]))
+        builder.Connect(sensor.color_image_output_port(), sampler.get_input_port())
+        builder.ExportOutput(sampler.GetOutputPort("image"), f"{prefix}_image")
+        builder.ExportOutput(sampler.GetOutputPort("image_time"), f"{prefix}_image_time")
+        return
+    # Before the first capture the port holds an empty (0 x 0) image, as RgbdSensorAsync's.
+    hold = builder.AddNamedSystem(f"{prefix}_frames", ZeroOrderHold(
+        period, AbstractValue.Make(ImageRgba8U()), offset_sec=config.capture_offset))
+    builder.Connect(sensor.color_image_output_port(), hold.get_input_port())
+    clock = builder.AddNamedSystem(f"{prefix}_clock", FrameClock(period, config.capture_offset))
+    builder.ExportOutput(hold.get_output_port(), f"{prefix}_image")
+    builder.ExportOutput(clock.get_output_port(), f"{prefix}_image_time")
+
+
+def add_cameras(builder, vehicle, scenario) -> dict:
+    cameras = enabled_cameras(scenario)
+    keys = {"down": "sensors.down_camera", "stereo_left": "sensors.stereo.camera",
+            "stereo_right": "sensors.stereo.camera"}
+    for prefix, config in cameras.items():
+        _check_camera(keys[prefix], config)
+    asynchronous = [p for p, c in cameras.items() if c.output_delay > 0]
+    if len(asynchronous) > 1:
+        raise ScenarioError(f"key '{keys[asynchronous[1]]}.output_delay': only one camera may "
+                            "render asynchronously (VTK's EGL contexts crash with two workers); "
+                            f"asynchronous now: {asynchronous}")
+    scene_graph = vehicle.scene_graph
+    for prefix, config in cameras.items():
+        renderer = None
+        if prefix in asynchronous:
+            renderer = f"{config.renderer_name}_{prefix}_async"
+        for name in [config.renderer_name] if renderer is None else [renderer]:
+            if not scene_graph.HasRenderer(name):
+                scene_graph.AddRenderer(name, MakeRenderEngineVtk(render_engine_params()))
+        if renderer is not None and faults_active(scenario.faults):
+            raise ScenarioError(f"key '{keys[prefix]}.output_delay': camera faults need "
+                                "synchronous cameras (output_delay 0)")
+        _add_camera(builder, vehicle, prefix, config, renderer, scenario.faults, scenario.seed)
+    return {prefix: CameraModel.from_camera_config(config) for prefix, config in cameras.items()}
+
+
+def add_imu(builder, vehicle, scenario):
+    config = scenario.sensors.imu
+    plant, body = vehicle.plant, vehicle.body
+    gravity = plant.gravity_field().gravity_vector()
+    accel = builder.AddNamedSystem("accelerometer", Accelerometer(body, RigidTransform(), gravity))
+    gyro = builder.AddNamedSystem("gyroscope", Gyroscope(body, RigidTransform()))
+    for sensor in (accel, gyro):
+        builder.Connect(plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
+        builder.Connect(plant.get_body_spatial_velocities_output_port(),
+                        sensor.get_body_velocities_input_port())
+    builder.Connect(plant.get_body_spatial_accelerations_output_port(),
+                    accel.get_body_accelerations_input_port())
+    random = builder.AddNamedSystem("imu_random", RandomSource(
+        RandomDistribution.kGaussian, NOISE_SIZE, 1.0 / config.rate_hz))
+    noise = builder.AddNamedSystem("imu_noise", ImuNoise(config, scenario.faults.imu_bias_step))
+    builder.Connect(accel.get_measurement_output_port(), noise.GetInputPort("accel"))
+    builder.Connect(gyro.get_measurement_output_port(), noise.GetInputPort("gyro"))
+    builder.Connect(random.get_output_port(), noise.GetInputPort("noise"))
+    for name in ("imu", "imu_time", "imu_bias"):
+        builder.ExportOutput(noise.GetOutputPort(name), name)
+
+
+def add_sensors(builder, vehicle, scenario):
+    """SimVehicle's sensor hook: cameras and IMU as the scenario enables them."""
+    vehicle.camera_models = add_cameras(builder, vehicle, scenario)
+    if scenario.sensors.imu.enabled:
+        add_imu(builder, vehicle, scenario)
