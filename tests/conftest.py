@@ -1,10 +1,4 @@
-import sys
-from pathlib import Path
-
 import pytest
-
-# Test helpers (closed_loop.py, ...) live beside the tests.
-sys.path.insert(0, str(Path(__file__).parent))
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +23,7 @@ def vio_flight(tmp_path_factory):
     """diagrams/vio_flight.yaml flown once per session on GtsamVio (30 s, rendered stereo and
     the noisy IMU) and recorded as EuRoC: see tests/vio_flight_fixture.py. Set
     VIOQUAD_VIO_FLIGHT=DIR to keep (and reuse) the rendering in DIR between sessions."""
-    from vio_flight_fixture import vio_flight_recording
+    from tests.vio_flight_fixture import vio_flight_recording
     return vio_flight_recording(tmp_path_factory)
 
 
@@ -38,7 +32,7 @@ def offline(vio_flight, tmp_path_factory):
     """`vioquad vio` over the recorded flight, replaying the online run's set-up."""
     import json
 
-    from vio_flight_fixture import replay_args
+    from tests.vio_flight_fixture import replay_args
     from vioquad_drake.cli import main
     from vioquad_drake.estimation.vio.trajectory_metrics import read_tum
     tmp = tmp_path_factory.mktemp("vio_offline")

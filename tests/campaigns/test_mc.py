@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
-import campaign_fakes
+from tests import campaign_fakes
 from vioquad_drake.campaigns.campaign import (Randomisation, aggregate, flight_checks, judge, plan_runs,
                                     randomise, run_streams, wilson_interval)
 from vioquad_drake.campaigns.executors import CampaignProgress

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
-from pad_scenes import camera_over_pad, make_scenario, yaw_error
+from tests.pad_scenes import camera_over_pad, make_scenario, yaw_error
 from vioquad_drake.vehicle.pose_renderer import PoseRenderer
 from vioquad_drake.estimation.pad.tag_detection import (TagDetection, decimation_for_distance, gate_border,
                                          gate_ids, make_backend, to_gray)

@@ -6,7 +6,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from px4_peer_harness import hover_scenario
+from tests.px4_peer_harness import hover_scenario
 from vioquad_drake.core.port_types import GRAVITY
 from vioquad_drake.hardware.mavlink_link import Telemetry
 from vioquad_drake.hardware.mavlink_vehicle import LatchConfig, _FCU, _GEAR, _IMU, _TRUTH, latch_telemetry

@@ -10,7 +10,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from px4_peer_harness import (Px4Params, arm, hover_scenario, link_and_peer, set_mode,
+from tests.px4_peer_harness import (Px4Params, arm, hover_scenario, link_and_peer, set_mode,
                               stream_setpoints, wait_command, wait_for)
 from vioquad_drake.core.port_types import GRAVITY
 from vioquad_drake.hardware.mavlink_link import local_port, mavlink

@@ -4,7 +4,7 @@
 import numpy as np
 import pytest
 
-from vio_synthetic import TexturedRoom, pixel_rays, scenario_stereo
+from tests.vio_synthetic import TexturedRoom, pixel_rays, scenario_stereo
 from vioquad_drake.estimation.vio.stereo_front_end import (FrontEndParams, StereoFrontEnd, StereoRig,
                                         two_point_ransac)
 

@@ -9,7 +9,7 @@ import pytest
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform, RotationMatrix
 
-from pampc_harness import (CAMERA, TAU_MAX, default_landing_reference, pad_estimate,
+from tests.pampc_harness import (CAMERA, TAU_MAX, default_landing_reference, pad_estimate,
                            pampc_config)
 from vioquad_drake.control.pampc_problem import (DEPTH_FLOOR, NU, NX, HorizonData, PampcProblem,
                                          discrete_jacobian_masks, horizon_data, initial_guess,

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-import campaign_fakes
+from tests import campaign_fakes
 from vioquad_drake.cli import build_parser, main
 from vioquad_drake.commands import sweep as sweep_cmd
 from vioquad_drake.core.paths import DIAGRAMS_DIR

@@ -5,7 +5,7 @@ import pytest
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 
-from pampc_harness import (CAMERA, LANDING_START, TAU_MAX, default_landing_reference,
+from tests.pampc_harness import (CAMERA, LANDING_START, TAU_MAX, default_landing_reference,
                            fly_rate_model, model_state, pad_estimate, pampc_config,
                            pixel_distances)
 from vioquad_drake.core.port_types import (GRAVITY, KIND_HOLD, KIND_LANDING, KIND_TAKEOFF,

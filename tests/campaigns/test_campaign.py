@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-import campaign_fakes
+from tests import campaign_fakes
 from vioquad_drake.campaigns.campaign import (RESULTS_JSONL, Randomisation, ResultStore, aggregate,
                                     metrics_table, pending_specs, plan_runs, runs_table,
                                     table_view)
@@ -120,9 +120,9 @@ def ray_instance():
         # Ray 2.61's GCS, raylet and workers listen on every interface (not configurable), and
         # tests bind only to 127.0.0.1: the Ray tests run on request.
         pytest.skip("Ray's servers listen on all interfaces; set VIOQUAD_TEST_RAY=1 to run")
-    # Workers must import campaign_fakes: they inherit the environment of ray.init.
+    # Workers must import tests.campaign_fakes: they inherit the environment of ray.init.
     old = os.environ.get("PYTHONPATH")
-    os.environ["PYTHONPATH"] = os.pathsep.join(filter(None, [str(Path(__file__).parent), old]))
+    os.environ["PYTHONPATH"] = os.pathsep.join(filter(None, [str(Path(__file__).parents[2]), old]))
     try:
         assert init_ray(num_cpus=2)
     finally:

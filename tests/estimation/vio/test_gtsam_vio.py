@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from vio_flight_fixture import replay_args
-from vio_synthetic import TexturedRoom, lawnmower_flight, write_euroc
+from tests.vio_flight_fixture import replay_args
+from tests.vio_synthetic import TexturedRoom, lawnmower_flight, write_euroc
 from vioquad_drake.cli import main
 from vioquad_drake.estimation.vio.euroc_dataset import EurocDataset, EurocError
 from vioquad_drake.core.port_types import GRAVITY, VioStatus

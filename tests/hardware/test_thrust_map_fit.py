@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-from ulog_synthetic import write_ulog
+from tests.ulog_synthetic import write_ulog
 from vioquad_drake.core.port_types import GRAVITY
 from vioquad_drake.core.paths import REPO_ROOT
 from vioquad_drake.hardware.thrust_map import ThrustMap

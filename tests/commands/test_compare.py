@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from synthetic_runs import search_scenario, synthetic_arrays, write_run_dir
+from tests.synthetic_runs import search_scenario, synthetic_arrays, write_run_dir
 from vioquad_drake.cli import main
 from vioquad_drake.outputs.thesis_figures import IMAGE_PLANE_PNG, PIXEL_DISTANCE_PNG
 

@@ -4,7 +4,7 @@ closed form (synthetic_runs.py)."""
 import numpy as np
 import pytest
 
-from synthetic_runs import (CX, CY, F, expected_track, search_scenario, synthetic_arrays,
+from tests.synthetic_runs import (CX, CY, F, expected_track, search_scenario, synthetic_arrays,
                             write_run_dir)
 from vioquad_drake.core.camera_model import CameraModel
 from vioquad_drake.config.scenario import Scenario

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from closed_loop import fly_reference
+from tests.closed_loop import fly_reference
 from vioquad_drake.control.geometric_controller import GeometricController, GeometricGains, geometric_control
 from vioquad_drake.core.port_types import GRAVITY
 from vioquad_drake.core.references import FigureEightReference, HoverReference

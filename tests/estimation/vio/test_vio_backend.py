@@ -6,7 +6,7 @@ import gtsam
 import numpy as np
 import pytest
 
-from vio_synthetic import (ProjectingFrontEnd, lawnmower_flight, room_landmarks, run_estimator,
+from tests.vio_synthetic import (ProjectingFrontEnd, lawnmower_flight, room_landmarks, run_estimator,
                            scenario_stereo, truth_at)
 from vioquad_drake.core.port_types import GRAVITY
 from vioquad_drake.core.rate_model import quat_to_rotation
