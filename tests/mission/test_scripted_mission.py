@@ -139,10 +139,10 @@ def test_lands_on_the_known_pad_in_closed_loop():
     simulator = Simulator(built.diagram)
     simulator.AdvanceTo(16.0)
     context = simulator.get_context()
-    vehicle = built.wiring.vehicle
+    vehicle = built.systems["vehicle"]
     vc = vehicle.GetMyContextFromRoot(context)
     x = vehicle.GetOutputPort("true_state").Eval(vc)
-    mode = MODES[int(built.wiring.mode.Eval(built.wiring.systems["mission"]
+    mode = MODES[int(built.ports["mode"].Eval(built.systems["mission"]
                                             .GetMyContextFromRoot(context))[0])]
     assert mode == "landed"
     assert np.linalg.norm(x[0:2] - [4.0, 4.0]) < 0.02

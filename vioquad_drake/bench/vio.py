@@ -26,7 +26,7 @@ def measure(duration: float, scenario_path=DIAGRAMS_DIR / "vio_flight.yaml"):
     simulator.Initialize()
     start = time.perf_counter()
     simulator.AdvanceTo(duration)
-    return built.wiring.systems["vio"].last_estimator, time.perf_counter() - start
+    return built.systems["vio"].last_estimator, time.perf_counter() - start
 
 
 def run(results: dict, args):

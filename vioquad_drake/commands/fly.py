@@ -168,11 +168,11 @@ def advance(simulator, built, link, scenario, progress: bool):
     the mission's end (and PX4's disarm), or a lost link. Returns (t, wall s, lags)."""
     from vioquad_drake.core.port_types import MODES
     mc = scenario.vehicle.mavlink
-    core = built.wiring.systems["mavlink"]
+    core = built.systems["mavlink"]
     context = simulator.get_mutable_context()
     bar = Progress(scenario.duration, progress)
     terminal = {MODES.index("landed"), MODES.index("aborted")}
-    mode_port, ended_at, t, lags, printed, warned = built.wiring.mode, None, 0.0, [], 0, -1e9
+    mode_port, ended_at, t, lags, printed, warned = built.ports["mode"], None, 0.0, [], 0, -1e9
     wall_start = time.perf_counter()
     while t < scenario.duration - 1e-9:
         if mc.lockstep:
@@ -233,7 +233,7 @@ def fly(scenario, out: Path, spawn_peer: bool = False, meshcat=None, progress: b
         connect(link, scenario)
         with link_session(link):
             built = build_diagram(scenario, meshcat=meshcat)
-        core = built.wiring.systems["mavlink"]
+        core = built.systems["mavlink"]
         preflight(link, mc, mc.lockstep)
         simulator = Simulator(built.diagram)
         simulator.set_target_realtime_rate(0.0 if mc.lockstep else 1.0)

@@ -101,7 +101,7 @@ def simulate(scenario, out: Path, meshcat=None, html: Path | None = None,
     simulator.Initialize()
     bar = Progress(scenario.duration, progress)
     terminal = {MODES.index("landed"), MODES.index("aborted")}
-    mode_port = built.wiring.mode
+    mode_port = built.ports["mode"]
     ended_at = None
     wall_start = time.perf_counter()
     t = 0.0
@@ -117,8 +117,8 @@ def simulate(scenario, out: Path, meshcat=None, html: Path | None = None,
             if ended_at is not None and t >= ended_at + SETTLE_AFTER_END_S:
                 break
     wall = time.perf_counter() - wall_start
-    if "euroc" in built.wiring.systems:
-        built.wiring.systems["euroc"].finish()
+    if "euroc" in built.systems:
+        built.systems["euroc"].finish()
     bar.update(t, force=True)
     bar.done()
     if built.overlay is not None:

@@ -12,10 +12,10 @@ from vioquad_drake.outputs.thesis_figures import write_figures as write_thesis_f
 def run_extras(built) -> dict:
     """Figures the components measured themselves (solve times, plan counts, ...)."""
     extra = {}
-    controller = built.wiring.systems.get("controller")
+    controller = built.systems.get("controller")
     if controller is not None and hasattr(controller, "step_times"):
         extra["controller_step_s"] = list(controller.step_times)
-    for system in built.wiring.systems.values():
+    for system in built.systems.values():
         report = getattr(system, "summary_fields", None)
         if callable(report):
             extra.update(report())
@@ -28,13 +28,13 @@ def write_outputs(built, context, scenario, out: Path, wall_time_s: float, html=
     extra = run_extras(built)
     arrays = built.log.save_npz(context, out / "log.npz",
                                 extra={"controller_step_s": extra.get("controller_step_s", [])})
-    summary = compute_summary(arrays, scenario, built.wiring.down_camera, wall_time_s, extra)
+    summary = compute_summary(arrays, scenario, built.down_camera, wall_time_s, extra)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     (out / "scenario.yaml").write_text(dump_scenario(scenario))
     plot_flight(arrays, out / "flight.png", title=scenario.name)
     # Figures 5.4 and 5.5 of the thesis, for runs with a landing phase on the pad.
-    write_thesis_figures(arrays, built.wiring.down_camera, scenario, out)
-    for system in built.wiring.systems.values():
+    write_thesis_figures(arrays, built.down_camera, scenario, out)
+    for system in built.systems.values():
         writer = getattr(system, "write_figures", None)
         if callable(writer):
             writer(arrays, out)

@@ -139,9 +139,13 @@ def _pick(table: dict, key: str, value: str):
 
 @dataclasses.dataclass
 class BuiltDiagram:
+    """A built scenario diagram and the handles a run needs: its systems by role, the ports
+    it logs by name, the log, the down camera's model and the Meshcat systems."""
     diagram: object
-    wiring: Wiring
+    systems: dict
+    ports: dict
     log: FlightLog
+    down_camera: Optional[CameraModel] = None
     overlay: object = None
     visualizer: object = None
 
@@ -210,5 +214,7 @@ def build_diagram(scenario, meshcat=None, extras=()) -> BuiltDiagram:
         hook(w)
     diagram = builder.Build()
     diagram.set_name(f"vioquad_{scenario.name}")
-    return BuiltDiagram(diagram=diagram, wiring=w, log=log, overlay=overlay,
-                        visualizer=visualizer)
+    systems = dict(w.systems, vehicle=w.vehicle)
+    ports = dict(ports, mode=w.mode, reference=w.reference)
+    return BuiltDiagram(diagram=diagram, systems=systems, ports=ports, log=log,
+                        down_camera=w.down_camera, overlay=overlay, visualizer=visualizer)
