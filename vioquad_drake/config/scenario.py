@@ -31,7 +31,9 @@ def _vec(*values):
 
 @dataclasses.dataclass
 class RotorConfig:
-    max_thrust: float = field(7.0, min=0.1, doc="per rotor, N (iris: 5.84e-6 * 1100^2)")
+    """The four rotors of the simulated vehicle (their positions come from the model)."""
+    max_thrust: float = field(7.0, min=0.1, doc="thrust limit of each rotor, N (iris: 5.84e-6 "
+                                                "* 1100^2); sets tau_max")
     moment_ratio: float = field(0.016, min=0.0, doc="reaction torque / thrust, m")
     spin: list[float] = field(default_factory=_vec(-1.0, -1.0, 1.0, 1.0), length=4,
                               doc="sign of each rotor's reaction torque about +z (CCW = -1)")
@@ -41,12 +43,15 @@ class RotorConfig:
 @dataclasses.dataclass
 class RateControllerConfig:
     """PX4-like body-rate PID; gains act on angular acceleration (rad/s^2 per rad/s)."""
-    rate_hz: float = field(500.0, min=50.0, max=2000.0)
-    kp: list[float] = field(default_factory=_vec(18.0, 18.0, 8.0), length=3, min=0.0)
-    ki: list[float] = field(default_factory=_vec(6.0, 6.0, 2.0), length=3, min=0.0)
-    kd: list[float] = field(default_factory=_vec(0.05, 0.05, 0.0), length=3, min=0.0)
+    rate_hz: float = field(500.0, min=50.0, max=2000.0, doc="loop rate of the PID and mixer, Hz")
+    kp: list[float] = field(default_factory=_vec(18.0, 18.0, 8.0), length=3, min=0.0,
+                            doc="proportional gain per body axis (x, y, z), 1/s")
+    ki: list[float] = field(default_factory=_vec(6.0, 6.0, 2.0), length=3, min=0.0,
+                            doc="integral gain per body axis, 1/s^2")
+    kd: list[float] = field(default_factory=_vec(0.05, 0.05, 0.0), length=3, min=0.0,
+                            doc="derivative gain per body axis, on the filtered measured rate")
     integrator_limit: float = field(1.0, min=0.0, doc="|integral of rate error|, rad")
-    derivative_cutoff_hz: float = field(40.0, min=1.0)
+    derivative_cutoff_hz: float = field(40.0, min=1.0, doc="low-pass of the rate derivative, Hz")
 
 
 @dataclasses.dataclass
@@ -54,7 +59,8 @@ class WindConfig:
     constant: list[float] = field(default_factory=_vec(0.0, 0.0, 0.0), length=3,
                                   doc="steady force on the body in W, N")
     gust_std: float = field(0.0, min=0.0, doc="RMS of the gust force per horizontal axis, N")
-    gust_bandwidth_hz: float = field(0.5, min=0.01, max=20.0)
+    gust_bandwidth_hz: float = field(0.5, min=0.01, max=20.0,
+                                     doc="corner of the gusts' first-order spectrum, Hz")
 
 
 @dataclasses.dataclass
@@ -63,8 +69,9 @@ class HardwareCamerasConfig:
     down_source: str = field("", doc="cv2.VideoCapture source: device index, file or GStreamer "
                                      "pipeline (contains '!'); empty: no down camera")
     down_camchain: str = field("", doc="Kalibr camchain YAML of the down camera (cam0)")
-    stereo_left_source: str = ""
-    stereo_right_source: str = ""
+    stereo_left_source: str = field("", doc="source of the left stereo camera, as down_source; "
+                                            "empty: no stereo pair")
+    stereo_right_source: str = field("", doc="source of the right stereo camera")
     stereo_camchain: str = field("", doc="Kalibr camchain YAML of the stereo pair (cam0, cam1)")
     realsense: bool = field(False, doc="RealSense D435i IR pair + IMU (needs pyrealsense2)")
 
@@ -74,26 +81,31 @@ class HardwareCamerasConfig:
 
 @dataclasses.dataclass
 class MavlinkConfig:
-    url: str = "udpin:127.0.0.1:14540"
-    source_system: int = field(1, min=1, max=255)
+    url: str = field("udpin:127.0.0.1:14540", doc="pymavlink connection (udpin:HOST:PORT, "
+                     "/dev/ttyTHS0,921600, ...); `vioquad fly --mavlink` overrides it")
+    source_system: int = field(1, min=1, max=255, doc="our MAVLink system id")
     source_component: int = field(191, min=1, max=255, doc="MAV_COMP_ID_ONBOARD_COMPUTER")
-    target_system: int = field(1, min=1, max=255)
+    target_system: int = field(1, min=1, max=255, doc="the autopilot's system id; others ignored")
     thrust_map: list[float] = field(
         default_factory=_vec(0.0, 0.05, -0.0015, 0.00004), length=4,
         doc="PX4 thrust in [0, 1] = c0 + c1 tau + c2 tau^2 + c3 tau^3 (tau in m/s^2)")
-    setpoint_rate_hz: float = field(50.0, min=20.0, max=500.0)
-    odometry_rate_hz: float = field(30.0, min=1.0, max=200.0)
-    setpoint_timeout_s: float = field(0.2, min=0.01)
-    link_timeout_s: float = field(3.0, min=0.1)
+    setpoint_rate_hz: float = field(50.0, min=20.0, max=500.0,
+                                    doc="SET_ATTITUDE_TARGET (body rates + thrust) rate, Hz")
+    odometry_rate_hz: float = field(30.0, min=1.0, max=200.0,
+                                    doc="our state estimate to PX4 as ODOMETRY, Hz")
+    setpoint_timeout_s: float = field(0.2, min=0.01, doc="a control older than this is not "
+                                      "sent (PX4's offboard-loss failsafe acts), s")
+    link_timeout_s: float = field(3.0, min=0.1, doc="no heartbeat this long: link lost, s")
     low_battery_v: float = field(0.0, min=0.0, doc="LAND below this voltage (0: off)")
     command_timeout_s: float = field(0.5, min=0.01, doc="resend a COMMAND_LONG without ACK after")
-    command_retries: int = field(3, min=0, max=20)
+    command_retries: int = field(3, min=0, max=20, doc="resends of an unacknowledged command")
     command_retry_interval_s: float = field(1.0, min=0.0, doc="after a rejection, ask again after")
-    timesync_rate_hz: float = field(5.0, min=0.1, max=100.0)
+    timesync_rate_hz: float = field(5.0, min=0.1, max=100.0,
+                                    doc="TIMESYNC requests (latency, clock offset), Hz")
     offboard_min_stream_s: float = field(1.0, min=0.0, doc="stream this long before OFFBOARD")
     preflight_stream_s: float = field(1.2, min=0.0, doc="vioquad fly streams idle setpoints first")
     motors_off_land_timeout_s: float = field(3.0, min=0.1, doc="not landed by then: NAV_LAND")
-    motors_off_max_height: float = field(0.15, min=0.0, doc="motors off asked higher: NAV_LAND")
+    motors_off_max_height: float = field(0.15, min=0.0, doc="motors off asked higher: NAV_LAND, m")
     heartbeat_wait_s: float = field(10.0, min=0.1, doc="vioquad fly waits this long for PX4")
     fcu_origin: list[float] = field(default_factory=list,
                                     doc="PX4's local origin in W; []: the vehicle at rest at "
@@ -101,22 +113,27 @@ class MavlinkConfig:
     sitl: bool = field(False, doc="the peer is a simulator: truth from HIL_STATE_QUATERNION, "
                                   "cameras rendered from it")
     lockstep: bool = field(False, doc="SITL: the peer's simulated clock drives the diagram")
-    cameras: HardwareCamerasConfig = dataclasses.field(default_factory=HardwareCamerasConfig)
+    cameras: HardwareCamerasConfig = field(default_factory=HardwareCamerasConfig,
+                                           doc="cameras and calibrations on hardware")
 
 
 @dataclasses.dataclass
 class VehicleConfig:
-    kind: str = field("sim", choices=("sim", "mavlink"))
-    model: str = "package://vioquad_models/quadrotor.sdf"
+    kind: str = field("sim", choices=("sim", "mavlink"),
+                      doc="sim: the simulated vehicle; mavlink: PX4 (vioquad fly only)")
+    model: str = field("package://vioquad_models/quadrotor.sdf",
+                       doc="the vehicle's SDF (package vioquad_models is models/)")
     time_step: float = field(0.002, min=1e-4, max=0.01, doc="MultibodyPlant discrete step, s")
     initial_position: list[float] = field(
         default_factory=_vec(0.0, 0.0), doc="x, y on the ground (z from the gear); or x, y, z")
-    initial_yaw: float = 0.0
-    initial_velocity: list[float] = field(default_factory=_vec(0.0, 0.0, 0.0), length=3)
-    rotors: RotorConfig = dataclasses.field(default_factory=RotorConfig)
-    rate_controller: RateControllerConfig = dataclasses.field(default_factory=RateControllerConfig)
-    wind: WindConfig = dataclasses.field(default_factory=WindConfig)
-    mavlink: MavlinkConfig = dataclasses.field(default_factory=MavlinkConfig)
+    initial_yaw: float = field(0.0, doc="start yaw in W (also the VIO's initial yaw), rad")
+    initial_velocity: list[float] = field(default_factory=_vec(0.0, 0.0, 0.0), length=3,
+                                          doc="not read: every run starts at rest")
+    rotors: RotorConfig = field(default_factory=RotorConfig, doc="rotor limits and motor lag")
+    rate_controller: RateControllerConfig = field(default_factory=RateControllerConfig,
+                                                  doc="the simulated body-rate loop")
+    wind: WindConfig = field(default_factory=WindConfig, doc="wind on the simulated body")
+    mavlink: MavlinkConfig = field(default_factory=MavlinkConfig, doc="the link to PX4")
 
 
 # ---- sensors --------------------------------------------------------------------------------
@@ -146,20 +163,22 @@ def default_stereo_camera() -> CameraConfig:
 
 @dataclasses.dataclass
 class StereoConfig:
-    enabled: bool = True
-    camera: CameraConfig = dataclasses.field(default_factory=default_stereo_camera)
-    baseline: float = field(0.11, min=0.01, max=1.0)
+    enabled: bool = field(True, doc="the forward stereo pair (the VIO needs it)")
+    camera: CameraConfig = field(default_factory=default_stereo_camera,
+                                 doc="the left camera; the right one is `baseline` along its +x")
+    baseline: float = field(0.11, min=0.01, max=1.0, doc="between the optical centres, m")
 
 
 @dataclasses.dataclass
 class ImuConfig:
-    enabled: bool = True
-    rate_hz: float = field(200.0, min=10.0, max=2000.0)
+    enabled: bool = field(True, doc="the simulated IMU (the VIO needs it)")
+    rate_hz: float = field(200.0, min=10.0, max=2000.0,
+                           doc="sample rate; the VIO and the state-source switch run at it, Hz")
     gyro_noise_density: float = field(1.7e-4, min=0.0, doc="rad/s/sqrt(Hz)")
     accel_noise_density: float = field(2.0e-3, min=0.0, doc="m/s^2/sqrt(Hz)")
-    gyro_random_walk: float = field(1.9e-5, min=0.0, doc="rad/s^2/sqrt(Hz)")
-    accel_random_walk: float = field(3.0e-3, min=0.0, doc="m/s^3/sqrt(Hz)")
-    bias_walk: bool = True
+    gyro_random_walk: float = field(1.9e-5, min=0.0, doc="gyro bias random walk, rad/s^2/sqrt(Hz)")
+    accel_random_walk: float = field(3.0e-3, min=0.0, doc="accel bias random walk, m/s^3/sqrt(Hz)")
+    bias_walk: bool = field(True, doc="biases random-walk (false: constant at the initial ones)")
     accel_bias_initial: list[float] = field(default_factory=_vec(0.0, 0.0, 0.0), length=3,
                                             doc="turn-on accelerometer bias, m/s^2")
     gyro_bias_initial: list[float] = field(default_factory=_vec(0.0, 0.0, 0.0), length=3,
@@ -168,46 +187,53 @@ class ImuConfig:
 
 @dataclasses.dataclass
 class SensorsConfig:
-    down_camera_enabled: bool = True
-    down_camera: CameraConfig = dataclasses.field(default_factory=default_down_camera)
-    stereo: StereoConfig = dataclasses.field(default_factory=StereoConfig)
-    imu: ImuConfig = dataclasses.field(default_factory=ImuConfig)
+    down_camera_enabled: bool = field(True, doc="the down camera (search_and_land needs it)")
+    down_camera: CameraConfig = field(default_factory=default_down_camera,
+                                      doc="looking down, image up = body forward")
+    stereo: StereoConfig = field(default_factory=StereoConfig, doc="the forward stereo pair")
+    imu: ImuConfig = field(default_factory=ImuConfig, doc="the IMU at the body origin")
 
 
 # ---- world and pad ----------------------------------------------------------------------------
 
 @dataclasses.dataclass
 class PadMotionConfig:
-    kind: str = field("still", choices=("still", "line", "circle"))
-    speed: float = field(0.3, min=0.0, max=5.0)
+    kind: str = field("still", choices=("still", "line", "circle"),
+                      doc="still, back and forth on a line, or round a circle")
+    speed: float = field(0.3, min=0.0, max=5.0, doc="cruise speed along the path, m/s")
     extent: float = field(1.0, min=0.0, doc="half-length of the line or radius of the circle, m")
     heading: float = field(0.0, doc="direction of the line in W (circle: start angle), rad")
     turn_accel: float = field(0.5, min=0.01, max=20.0,
                               doc="line: deceleration at the ends; circle: the start, m/s^2")
-    platform_height: float = field(0.10, min=0.01, max=1.0, doc="a moving pad rides a platform")
+    platform_height: float = field(0.10, min=0.01, max=1.0,
+                                   doc="height of a moving pad's platform, m")
 
 
 @dataclasses.dataclass
 class PadConfig:
-    position: list[float] = field(default_factory=_vec(4.0, 4.0, 0.0), length=3)
-    yaw: float = 1.2
-    size: float = field(1.0, min=0.05, max=10.0)
-    layout: str = "models/landing_pad/pad_layout.yaml"
-    motion: PadMotionConfig = dataclasses.field(default_factory=PadMotionConfig)
+    position: list[float] = field(default_factory=_vec(4.0, 4.0, 0.0), length=3,
+                                  doc="centre of the pad (moving: of its path) in W, m")
+    yaw: float = field(1.2, doc="yaw of the pad frame A in W, rad")
+    size: float = field(1.0, min=0.05, max=10.0, doc="side of the square pad, m")
+    layout: str = field("package://vioquad_models/landing_pad/pad_layout.yaml",
+                        doc="the pad's tags (ids, sizes, places) and texture")
+    motion: PadMotionConfig = field(default_factory=PadMotionConfig, doc="a moving pad's path")
 
 
 @dataclasses.dataclass
 class WorldConfig:
-    textured: bool = True
-    obstacles: bool = True
+    textured: bool = field(True, doc="textured ground and walls (false: a plain ground)")
+    obstacles: bool = field(True, doc="boxes and poles around the flight area")
 
 
 @dataclasses.dataclass
 class SearchConfig:
-    x_range: list[float] = field(default_factory=_vec(0.0, 4.0), length=2)
-    y_lines: list[float] = field(default_factory=_vec(0.0, 1.0, 2.0, 3.0, 4.0))
-    altitude: float = field(1.5, min=0.3, max=20.0)
-    speed: float = field(1.0, min=0.1, max=5.0)
+    x_range: list[float] = field(default_factory=_vec(0.0, 4.0), length=2,
+                                 doc="x extent of the lawnmower's lines in W, m")
+    y_lines: list[float] = field(default_factory=_vec(0.0, 1.0, 2.0, 3.0, 4.0),
+                                 doc="y of each line, flown in order, alternating direction, m")
+    altitude: float = field(1.5, min=0.3, max=20.0, doc="search height in W, m")
+    speed: float = field(1.0, min=0.1, max=5.0, doc="cruise speed along the lines, m/s")
     repeats: int = field(1, min=0, max=10, doc="extra passes before abort if no pad is found")
 
 
@@ -215,45 +241,53 @@ class SearchConfig:
 
 @dataclasses.dataclass
 class PlannerConfig:
-    order: int = field(7, min=5, max=12, doc="polynomial order n")
-    segments: int = field(8, min=1, max=40, doc="m")
-    fov: bool = True
-    fov_method: str = field("guaranteed", choices=("guaranteed", "thesis"))
-    alpha_x: float = field(0.5925, min=0.05, max=1.5, doc="half-angle across the image height")
-    alpha_y: float = field(0.70, min=0.05, max=1.5, doc="half-angle across the image width")
-    fov_samples: int = field(40, min=4, max=400)
+    order: int = field(7, min=5, max=12, doc="polynomial order n of each segment")
+    segments: int = field(8, min=1, max=40, doc="segments m of a landing plan")
+    fov: bool = field(True, doc="FOV constraints in the landing plan")
+    fov_method: str = field("guaranteed", choices=("guaranteed", "thesis"),
+                            doc="guaranteed: convex inner cones; thesis: (4.15)-(4.16)")
+    alpha_x: float = field(0.5925, min=0.05, max=1.5,
+                           doc="FOV half-angle across the image height, rad")
+    alpha_y: float = field(0.70, min=0.05, max=1.5,
+                           doc="FOV half-angle across the image width, rad")
+    fov_samples: int = field(40, min=4, max=400, doc="guaranteed: FOV sample times per plan")
     fov_calibrate: bool = field(True, doc="guaranteed: per-sample budgets from the exact "
                                 "projection of the previous iterate (false: the strict 1-norm "
                                 "cone at min alpha)")
-    s_base: float = field(0.43, min=0.01)
-    mu: float = 0.45
-    t_min: float = field(1.0, min=0.1)
-    v_max: float = field(1.5, min=0.1)
-    a_max: float = field(3.0, min=0.1)
-    v_land: float = field(0.3, min=0.05, max=2.0)
-    end_height_margin: float = field(0.05, min=0.0, max=1.0, doc="plan ends h_r + this above pad")
+    s_base: float = field(0.43, min=0.01, doc="time allocation s_avg = s_base exp(-mu v_z), m/s")
+    mu: float = field(0.45, doc="time allocation: the vertical speed's weight, s/m")
+    t_min: float = field(1.0, min=0.1, doc="shortest landing plan, s")
+    v_max: float = field(1.5, min=0.1, doc="a plan lasts at least lateral distance / v_max, m/s")
+    a_max: float = field(3.0, min=0.1, doc="and at least |v_xy| / a_max, m/s^2")
+    v_land: float = field(0.3, min=0.05, max=2.0, doc="descent speed at and after the end, m/s")
+    end_height_margin: float = field(0.05, min=0.0, max=1.0,
+                                     doc="plan ends h_r + this above the pad, m")
     max_climb: float = field(2.5, min=0.0, doc="a landing plan climbing more than this above "
                              "its start is refused (the mission recentres instead), m")
-    regen_fraction: float = field(0.6, min=0.1, max=1.0)
-    regen_min_tdur: float = field(0.6, min=0.0)
+    regen_fraction: float = field(0.6, min=0.1, max=1.0,
+                                  doc="replan after this fraction of the plan's duration")
+    regen_min_tdur: float = field(0.6, min=0.0,
+                                  doc="replan only while the thesis's t_dur exceeds this, s")
 
 
 @dataclasses.dataclass
 class PampcConfig:
-    horizon: int = field(20, min=2, max=200)
-    dt: float = field(0.1, min=0.005, max=1.0)
-    rate_hz: float = field(50.0, min=1.0, max=1000.0)
-    iterations: int = field(3, min=1, max=50)
-    w_position: float = field(500.0, min=0.0)
-    w_quaternion: float = field(100.0, min=0.0)
-    w_velocity: float = field(5.0, min=0.0)
-    w_perception: float = field(100.0, min=0.0)
-    w_tau: float = field(1.0, min=0.0)
-    w_omega_xy: float = field(15.0, min=0.0)
-    w_omega_z: float = field(1.0, min=0.0)
-    tau_min: float = field(2.0, min=0.0)
-    omega_xy_max: float = field(3.0, min=0.1)
-    omega_z_max: float = field(1.0, min=0.1)
+    """Weights are per squared residual, scaled by exp(-i/N) along the horizon."""
+    horizon: int = field(20, min=2, max=200, doc="N, steps of the prediction horizon")
+    dt: float = field(0.1, min=0.005, max=1.0, doc="step of the horizon, s")
+    rate_hz: float = field(50.0, min=1.0, max=1000.0, doc="control rate, Hz")
+    iterations: int = field(3, min=1, max=50, doc="real-time iterations per control step")
+    w_position: float = field(500.0, min=0.0, doc="on the position error")
+    w_quaternion: float = field(100.0, min=0.0, doc="on the attitude (quaternion) error")
+    w_velocity: float = field(5.0, min=0.0, doc="on the velocity error")
+    w_perception: float = field(100.0, min=0.0, doc="on the pad centre's normalised image "
+                                "offset; landing with the pad seen only (mpc: 0)")
+    w_tau: float = field(1.0, min=0.0, doc="on tau - tau_d")
+    w_omega_xy: float = field(15.0, min=0.0, doc="on the roll and pitch rate errors")
+    w_omega_z: float = field(1.0, min=0.0, doc="on the yaw rate error")
+    tau_min: float = field(2.0, min=0.0, doc="least thrust (the most: tau_max), m/s^2")
+    omega_xy_max: float = field(3.0, min=0.1, doc="|roll and pitch rate| bound, rad/s")
+    omega_z_max: float = field(1.0, min=0.1, doc="|yaw rate| bound, rad/s")
     disturbance_time_constant: float = field(
         0.0, min=0.0, max=10.0, doc="s; > 0: estimate a constant acceleration disturbance "
                                     "(wind) and predict with it (offset-free MPC); 0: off")
@@ -261,58 +295,69 @@ class PampcConfig:
 
 @dataclasses.dataclass
 class GeometricConfig:
-    rate_hz: float = field(100.0, min=10.0, max=1000.0)
-    kp: list[float] = field(default_factory=_vec(10.0, 10.0, 12.0), length=3, min=0.0)
-    kv: list[float] = field(default_factory=_vec(6.0, 6.0, 7.0), length=3, min=0.0)
-    ki: list[float] = field(default_factory=_vec(1.0, 1.0, 2.0), length=3, min=0.0)
-    k_attitude: list[float] = field(default_factory=_vec(9.0, 9.0, 4.0), length=3, min=0.0)
+    rate_hz: float = field(100.0, min=10.0, max=1000.0, doc="control rate, Hz")
+    kp: list[float] = field(default_factory=_vec(10.0, 10.0, 12.0), length=3, min=0.0,
+                            doc="position gain per W axis, 1/s^2")
+    kv: list[float] = field(default_factory=_vec(6.0, 6.0, 7.0), length=3, min=0.0,
+                            doc="velocity gain per W axis, 1/s")
+    ki: list[float] = field(default_factory=_vec(1.0, 1.0, 2.0), length=3, min=0.0,
+                            doc="position-integral gain per W axis, 1/s^3")
+    k_attitude: list[float] = field(default_factory=_vec(9.0, 9.0, 4.0), length=3, min=0.0,
+                                    doc="attitude error to body rate per body axis, 1/s")
     integrator_limit: float = field(1.0, min=0.0, doc="|integral of position error|, m s")
     integrator_radius: float = field(0.1, min=0.0, doc="integrate only within this error, m")
-    max_tilt: float = field(0.8, min=0.05, max=1.5)
-    tau_min: float = field(2.0, min=0.0)
-    omega_xy_max: float = field(3.0, min=0.1)
-    omega_z_max: float = field(1.0, min=0.1)
+    max_tilt: float = field(0.8, min=0.05, max=1.5, doc="largest commanded tilt, rad")
+    tau_min: float = field(2.0, min=0.0, doc="least thrust (the most: tau_max), m/s^2")
+    omega_xy_max: float = field(3.0, min=0.1, doc="|roll and pitch rate| bound, rad/s")
+    omega_z_max: float = field(1.0, min=0.1, doc="|yaw rate| bound, rad/s")
 
 
 @dataclasses.dataclass
 class ControllerConfig:
-    kind: str = field("pampc", choices=("pampc", "mpc", "geometric"))
-    pampc: PampcConfig = dataclasses.field(default_factory=PampcConfig)
-    geometric: GeometricConfig = dataclasses.field(default_factory=GeometricConfig)
+    kind: str = field("pampc", choices=("pampc", "mpc", "geometric"),
+                      doc="pampc; mpc (pampc without perception); geometric (SE(3) tracking)")
+    pampc: PampcConfig = field(default_factory=PampcConfig, doc="PAMPC and MPC")
+    geometric: GeometricConfig = field(default_factory=GeometricConfig,
+                                       doc="the geometric baseline")
 
 
 # ---- estimation -------------------------------------------------------------------------------
 
 @dataclasses.dataclass
 class VioConfig:
-    max_features: int = field(200, min=10, max=2000)
-    grid: list[int] = field(default_factory=lambda: [8, 6], length=2)
-    min_distance_px: float = field(12.0, min=1.0)
-    keyframe_parallax_px: float = field(12.0, min=0.0)
-    keyframe_max_interval_s: float = field(0.3, min=0.01)
-    smoother_lag_s: float = field(2.0, min=0.1, max=60.0)
-    pixel_sigma: float = field(1.0, min=0.01)
-    ransac_threshold_px: float = field(1.0, min=0.1)
-    init_duration_s: float = field(0.5, min=0.05, doc="IMU at rest before the first keyframe")
+    max_features: int = field(200, min=10, max=2000, doc="corners tracked at most")
+    grid: list[int] = field(default_factory=lambda: [8, 6], length=2,
+                            doc="buckets for new corners: cells across, down")
+    min_distance_px: float = field(12.0, min=1.0, doc="least distance between corners, px")
+    keyframe_parallax_px: float = field(12.0, min=0.0, doc="parallax that makes a keyframe, px")
+    keyframe_max_interval_s: float = field(0.3, min=0.01, doc="a keyframe at least this often, s")
+    smoother_lag_s: float = field(2.0, min=0.1, max=60.0, doc="fixed-lag smoother's window, s")
+    pixel_sigma: float = field(1.0, min=0.01, doc="stereo factors' pixel noise, px")
+    ransac_threshold_px: float = field(1.0, min=0.1, doc="2-point RANSAC inlier threshold, px")
+    init_duration_s: float = field(0.5, min=0.05, doc="IMU at rest before the first keyframe, s")
     imu_noise_scale: float = field(1.0, min=0.1, max=100.0,
                                    doc="inflates the IMU noise densities the smoother assumes")
 
 
 @dataclasses.dataclass
 class EstimatorConfig:
-    kind: str = field("ground_truth", choices=("vio", "ground_truth", "fcu"))
-    vio: VioConfig = dataclasses.field(default_factory=VioConfig)
+    kind: str = field("ground_truth", choices=("vio", "ground_truth", "fcu"),
+                      doc="vio: GtsamVio; ground_truth: sim's true_state; fcu: PX4's estimate")
+    vio: VioConfig = field(default_factory=VioConfig, doc="GtsamVio's settings")
 
 
 @dataclasses.dataclass
 class PadEstimatorConfig:
-    backend: str = field("apriltag3", choices=("apriltag3", "opencv"))
-    filter: str = field("exponential", choices=("exponential", "kalman", "none"))
+    backend: str = field("apriltag3", choices=("apriltag3", "opencv"),
+                         doc="AprilTag 3 (pupil-apriltags) or OpenCV's aruco detector")
+    filter: str = field("exponential", choices=("exponential", "kalman", "none"),
+                        doc="smoothing, constant-velocity Kalman, or the newest fit")
     smoothing_alpha: float = field(0.01, min=0.0, max=1.0, doc="a of s = a x + (1 - a) s at 30 Hz")
-    max_normal_angle: float = field(math.pi / 8, min=0.0, max=math.pi / 2)
-    max_reprojection_px: float = field(3.0, min=0.1)
+    max_normal_angle: float = field(math.pi / 8, min=0.0, max=math.pi / 2,
+                                    doc="reject a pad normal this far from world up, rad")
+    max_reprojection_px: float = field(3.0, min=0.1, doc="reject a worse PnP fit (RMS), px")
     kalman_accel_std: float = field(0.5, min=0.0, doc="m/s^2, constant-velocity process noise")
-    threads: int = field(2, min=1, max=16)
+    threads: int = field(2, min=1, max=16, doc="AprilTag detector threads")
     smoothing_max_gap: float = field(0.5, min=0.0, max=10.0,
                                      doc="s: the longest gap between detections the rate-aware "
                                          "smoothing weight counts")
@@ -338,70 +383,81 @@ class PadEstimatorConfig:
 
 @dataclasses.dataclass
 class MissionConfig:
-    kind: str = field("scripted", choices=("scripted", "search_and_land"))
-    takeoff_height: float = field(1.5, min=0.2, max=20.0)
-    takeoff_speed: float = field(0.5, min=0.05, max=3.0)
+    kind: str = field("scripted", choices=("scripted", "search_and_land"),
+                      doc="scripted: hover, waypoints, land; search_and_land: the thesis's")
+    takeoff_height: float = field(1.5, min=0.2, max=20.0, doc="take-off to this z in W, m")
+    takeoff_speed: float = field(0.5, min=0.05, max=3.0, doc="climb speed, m/s")
     takeoff_delay: float = field(1.0, min=0.0, max=60.0,
                                  doc="rest on the ground, disarmed, before take-off, s (the "
                                      "VIO initialises at rest); both mission kinds")
-    hover_time: float = field(2.0, min=0.0)
+    hover_time: float = field(2.0, min=0.0, doc="scripted: hover after take-off, s")
     waypoints: list[list[float]] = field(default_factory=list, doc="scripted: x, y, z each")
-    cruise_speed: float = field(0.7, min=0.05, max=5.0)
+    cruise_speed: float = field(0.7, min=0.05, max=5.0, doc="scripted: between waypoints, m/s")
     land_on: str = field("pad", choices=("pad", "here"), doc="scripted: the known pad or in place")
-    time_limit: float = field(120.0, min=1.0)
-    pad_lost_timeout: float = field(1.0, min=0.05)
-    max_retries: int = field(2, min=0, max=10)
-    climb_height: float = field(0.5, min=0.0, max=10.0)
-    fallback_descent_speed: float = field(0.2, min=0.05, max=1.0)
+    time_limit: float = field(120.0, min=1.0, doc="search_and_land: abort, land in place after, s")
+    pad_lost_timeout: float = field(1.0, min=0.05, doc="pad unseen this long: climb, retry, s")
+    max_retries: int = field(2, min=0, max=10, doc="climbs and recentrings before abort")
+    climb_height: float = field(0.5, min=0.0, max=10.0, doc="climb to regain the view, m")
+    fallback_descent_speed: float = field(0.2, min=0.05, max=1.0,
+                                          doc="blind descent with no position, m/s")
 
 
 @dataclasses.dataclass
 class OcclusionInterval:
-    start: float = field(0.0, min=0.0)
-    end: float = field(0.0, min=0.0)
+    start: float = field(0.0, min=0.0, doc="capture time from which the pad is hidden, s")
+    end: float = field(0.0, min=0.0, doc="until this capture time, s")
 
 
 @dataclasses.dataclass
 class ImuBiasStep:
-    time: float = field(-1.0, doc="< 0: off")
-    accel: list[float] = field(default_factory=_vec(0.0, 0.0, 0.0), length=3)
-    gyro: list[float] = field(default_factory=_vec(0.0, 0.0, 0.0), length=3)
+    time: float = field(-1.0, doc="when the biases step, s; < 0: off")
+    accel: list[float] = field(default_factory=_vec(0.0, 0.0, 0.0), length=3,
+                               doc="added accelerometer bias, m/s^2")
+    gyro: list[float] = field(default_factory=_vec(0.0, 0.0, 0.0), length=3,
+                              doc="added gyro bias, rad/s")
 
 
 @dataclasses.dataclass
 class FaultsConfig:
-    dropped_frame_fraction: float = field(0.0, min=0.0, max=1.0)
-    tag_occlusions: list[OcclusionInterval] = dataclasses.field(default_factory=list)
-    motion_blur_px: float = field(0.0, min=0.0, max=50.0)
-    image_noise_std: float = field(0.0, min=0.0, max=100.0)
-    imu_bias_step: ImuBiasStep = dataclasses.field(default_factory=ImuBiasStep)
+    dropped_frame_fraction: float = field(0.0, min=0.0, max=1.0,
+                                          doc="camera frames lost (each camera, at random)")
+    tag_occlusions: list[OcclusionInterval] = field(
+        default_factory=list, doc="intervals in which the down camera sees nothing")
+    motion_blur_px: float = field(0.0, min=0.0, max=50.0,
+                                  doc="line blur in a random direction per frame, px")
+    image_noise_std: float = field(0.0, min=0.0, max=100.0,
+                                   doc="Gaussian pixel noise, grey levels (0-255)")
+    imu_bias_step: ImuBiasStep = field(default_factory=ImuBiasStep, doc="a step in IMU biases")
 
 
 @dataclasses.dataclass
 class VisualizationConfig:
-    publish_hz: float = field(30.0, min=1.0, max=240.0)
-    trail_hz: float = field(10.0, min=0.5, max=100.0)
-    log_hz: float = field(100.0, min=1.0, max=1000.0)
+    publish_hz: float = field(30.0, min=1.0, max=240.0, doc="Meshcat and replay frames, Hz")
+    trail_hz: float = field(10.0, min=0.5, max=100.0, doc="overlay trails and plans, Hz")
+    log_hz: float = field(100.0, min=1.0, max=1000.0, doc="log.npz sample rate, Hz")
 
 
 @dataclasses.dataclass
 class Scenario:
-    name: str = "unnamed"
-    description: str = ""
-    seed: int = field(0, min=0)
-    duration: float = field(60.0, min=0.01, max=3600.0)
-    vehicle: VehicleConfig = dataclasses.field(default_factory=VehicleConfig)
-    sensors: SensorsConfig = dataclasses.field(default_factory=SensorsConfig)
-    world: WorldConfig = dataclasses.field(default_factory=WorldConfig)
-    pad: PadConfig = dataclasses.field(default_factory=PadConfig)
-    search: SearchConfig = dataclasses.field(default_factory=SearchConfig)
-    planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
-    controller: ControllerConfig = dataclasses.field(default_factory=ControllerConfig)
-    estimator: EstimatorConfig = dataclasses.field(default_factory=EstimatorConfig)
-    pad_estimator: PadEstimatorConfig = dataclasses.field(default_factory=PadEstimatorConfig)
-    mission: MissionConfig = dataclasses.field(default_factory=MissionConfig)
-    faults: FaultsConfig = dataclasses.field(default_factory=FaultsConfig)
-    visualization: VisualizationConfig = dataclasses.field(default_factory=VisualizationConfig)
+    name: str = field("unnamed", doc="the run's name (unnamed: the file's stem)")
+    description: str = field("", doc="free text")
+    seed: int = field(0, min=0, doc="seeds noise, wind and faults")
+    duration: float = field(60.0, min=0.01, max=3600.0,
+                            doc="simulated time at most, s (a run ends 2 s after landing)")
+    vehicle: VehicleConfig = field(default_factory=VehicleConfig, doc="the vehicle")
+    sensors: SensorsConfig = field(default_factory=SensorsConfig, doc="cameras and IMU (sim)")
+    world: WorldConfig = field(default_factory=WorldConfig, doc="the world around the pad")
+    pad: PadConfig = field(default_factory=PadConfig, doc="the landing pad")
+    search: SearchConfig = field(default_factory=SearchConfig, doc="the lawnmower search")
+    planner: PlannerConfig = field(default_factory=PlannerConfig, doc="FovMinSnapPlanner")
+    controller: ControllerConfig = field(default_factory=ControllerConfig, doc="the controller")
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig, doc="the state estimate")
+    pad_estimator: PadEstimatorConfig = field(default_factory=PadEstimatorConfig,
+                                              doc="LandingPadEstimator")
+    mission: MissionConfig = field(default_factory=MissionConfig, doc="what the vehicle does")
+    faults: FaultsConfig = field(default_factory=FaultsConfig, doc="simulated faults")
+    visualization: VisualizationConfig = field(default_factory=VisualizationConfig,
+                                               doc="Meshcat and logging rates")
 
     def validate(self):
         """Checks across fields; a ValueError names the key."""
