@@ -19,6 +19,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.sensors import CameraConfig
 
 from vioquad_drake.config.loader import ScenarioError, field, load_typed
+from vioquad_drake.core.paths import ScenarioNotFound, find_scenario
 
 __all__ = ["Scenario", "load_scenario", "ScenarioError", "dump_scenario"]
 
@@ -481,7 +482,12 @@ class Scenario:
 
 
 def load_scenario(path, overrides=()) -> Scenario:
-    """Read and check a scenario file; `overrides` are `key=value` strings."""
+    """Read and check a scenario file, or the packaged scenario of that name (`find_scenario`);
+    `overrides` are `key=value` strings."""
+    try:
+        path = find_scenario(path)
+    except ScenarioNotFound as e:
+        raise ScenarioError(str(e)) from None
     scenario = load_typed(Scenario, path=path, overrides=overrides)
     if scenario.name == "unnamed":
         scenario.name = Path(path).stem
