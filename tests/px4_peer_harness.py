@@ -2,17 +2,14 @@
 on 127.0.0.1 with ports the kernel picks (udpin on port 0), the peer in a thread."""
 
 import contextlib
-import sys
 import time
 from pathlib import Path
 
 from vioquad_drake.hardware.mavlink_link import MavlinkLink, local_port, mavlink
-from vioquad_drake.core.paths import DIAGRAMS_DIR, REPO_ROOT
+from vioquad_drake.core.paths import DIAGRAMS_DIR
 from vioquad_drake.config.scenario import load_scenario
-
-sys.path.insert(0, str(REPO_ROOT / "tools"))
-from fake_px4 import FakePx4  # noqa: E402
-from px4_commander import Px4Params  # noqa: E402
+from vioquad_drake._data.tools.fake_px4 import FakePx4
+from vioquad_drake._data.tools.px4_commander import Px4Params
 
 LOOPBACK_ANY_PORT = "udpin:127.0.0.1:0"
 

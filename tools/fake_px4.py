@@ -3,6 +3,7 @@
 `vioquad fly` and the tests fly against where no PX4 SITL can run.
 
     python tools/fake_px4.py SCENARIO [--url udpout:127.0.0.1:14540] [--lockstep] [--duration S]
+    python -m vioquad_drake._data.tools.fake_px4 SCENARIO ...   (the installed copy)
 
 Like PX4 SITL it sends from its own port to the offboard API port (udpout to the interface's
 udpin). It heartbeats with PX4's custom_mode, answers COMMAND_LONGs with COMMAND_ACKs, applies
@@ -27,18 +28,16 @@ import select
 import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from vioquad_drake.hardware import frames_ned  # noqa: E402
-from vioquad_drake.control.geometric_controller import GeometricGains  # noqa: E402
-from vioquad_drake.core.port_types import GRAVITY_W  # noqa: E402
-from vioquad_drake.hardware.mavlink_link import mavlink, open_connection  # noqa: E402
-from vioquad_drake.core.rate_model import quat_to_rotation  # noqa: E402
-from vioquad_drake.hardware.thrust_map import ThrustMap  # noqa: E402
-from px4_commander import Commander, Px4Params  # noqa: E402
+from vioquad_drake.hardware import frames_ned
+from vioquad_drake.control.geometric_controller import GeometricGains
+from vioquad_drake.core.port_types import GRAVITY_W
+from vioquad_drake.hardware.mavlink_link import mavlink, open_connection
+from vioquad_drake.core.rate_model import quat_to_rotation
+from vioquad_drake.hardware.thrust_map import ThrustMap
+from vioquad_drake._data.tools.px4_commander import Commander, Px4Params
 
 R = mavlink
 STREAMS = {   # message id -> default rate (Hz), about PX4's onboard profile
@@ -359,7 +358,8 @@ def _noisy_imu(builder, vehicle, scenario):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("scenario", help="scenario YAML (vehicle, world and thrust map)")
+    parser.add_argument("scenario", help="scenario YAML (vehicle, world and thrust map), or a "
+                        "packaged scenario's name")
     parser.add_argument("--url", default="udpout:127.0.0.1:14540")
     parser.add_argument("--lockstep", action="store_true")
     parser.add_argument("--sync", type=float, default=0.01, help="lockstep period, s")

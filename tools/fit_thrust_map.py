@@ -22,9 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from vioquad_drake.core.port_types import GRAVITY  # noqa: E402
-from vioquad_drake.hardware.thrust_map import fit_thrust_map  # noqa: E402
+from vioquad_drake.core.port_types import GRAVITY
+from vioquad_drake.hardware.thrust_map import fit_thrust_map
 
 GRAVITY_NED = np.array([0.0, 0.0, GRAVITY])
 

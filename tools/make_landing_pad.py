@@ -20,8 +20,8 @@ import cv2
 import numpy as np
 import yaml
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from vioquad_drake.core.pad_layout import CELLS, layout_to_dict, multiscale_layout  # noqa: E402
+from vioquad_drake.core.pad_layout import CELLS, layout_to_dict, multiscale_layout
+from vioquad_drake.core.paths import MODELS_DIR
 
 
 def marker_cells(tag_id: int) -> np.ndarray:
@@ -111,8 +111,7 @@ def write_pdf(path: Path, layout):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    root = Path(__file__).resolve().parents[1]
-    parser.add_argument("--out", default=str(root / "models" / "landing_pad"))
+    parser.add_argument("--out", default=str(MODELS_DIR / "landing_pad"))
     parser.add_argument("--size", type=float, default=1.0, help="pad edge, m")
     parser.add_argument("--texels", type=int, default=4000, help="texture width and height")
     args = parser.parse_args(argv)

@@ -10,6 +10,8 @@ import argparse
 import math
 from pathlib import Path
 
+from vioquad_drake.core.paths import MODELS_DIR
+
 ARM_LENGTH = 0.25      # m, centre to rotor axis (iris: about 0.25)
 MASS = 1.5             # kg
 INERTIA = (0.029125, 0.029125, 0.055225)   # kg m^2, iris (PX4 gazebo model)
@@ -108,8 +110,7 @@ def quadrotor_sdf() -> str:
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path,
-                        default=Path(__file__).resolve().parents[1] / "models" / "quadrotor.sdf")
+    parser.add_argument("--out", type=Path, default=MODELS_DIR / "quadrotor.sdf")
     args = parser.parse_args()
     args.out.write_text(quadrotor_sdf())
     print(f"wrote {args.out}")

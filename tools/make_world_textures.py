@@ -23,6 +23,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from vioquad_drake.core.paths import MODELS_DIR
+
 QUAD = 2.0                     # m per texture tile
 WALL_LO, WALL_HI, WALL_H = -5.0, 9.0, 6.0
 GROUND_Z = -0.003              # the visual ground sits under the pad (z = 0) to avoid z-fighting
@@ -226,8 +228,7 @@ def write_sdfs(out: Path):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    root = Path(__file__).resolve().parents[1]
-    parser.add_argument("--out", default=str(root / "models" / "world"))
+    parser.add_argument("--out", default=str(MODELS_DIR / "world"))
     parser.add_argument("--seed", type=int, default=7)
     parser.add_argument("--tile-px", type=int, default=1024, help="texels per 2 m tile")
     args = parser.parse_args(argv)

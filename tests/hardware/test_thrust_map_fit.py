@@ -3,7 +3,6 @@ coefficients from synthetic PX4 ULogs and a MAVLink tlog of a simulated flight."
 
 import os
 import struct
-import sys
 
 import numpy as np
 import pytest
@@ -11,11 +10,8 @@ import yaml
 
 from tests.ulog_synthetic import write_ulog
 from vioquad_drake.core.port_types import GRAVITY
-from vioquad_drake.core.paths import REPO_ROOT
 from vioquad_drake.hardware.thrust_map import ThrustMap
-
-sys.path.insert(0, str(REPO_ROOT / "tools"))
-import fit_thrust_map  # noqa: E402
+from vioquad_drake._data.tools import fit_thrust_map
 
 TRUE_MAP = np.array([0.02, 0.045, -0.0009, 0.00003])   # increasing on [0, 40]
 RATE = 200.0

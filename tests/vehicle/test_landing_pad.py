@@ -14,7 +14,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 
 from vioquad_drake.core.pad_layout import (CELLS, PUPIL_FROM_OPENCV, load_pad_layout,
                                       multiscale_layout)
-from vioquad_drake.core.paths import MODELS_DIR, REPO_ROOT
+from vioquad_drake.core.paths import MODELS_DIR, TOOLS_DIR
 from vioquad_drake.vehicle.render_rig import RenderRig
 from vioquad_drake.config.scenario import Scenario
 from vioquad_drake.vehicle.world import pad_pose
@@ -44,7 +44,7 @@ def test_layout_keeps_a_white_cell_around_every_tag_inside_the_pad():
 
 
 def test_committed_pad_is_the_tools_output(tmp_path):
-    subprocess.run([sys.executable, str(REPO_ROOT / "tools" / "make_landing_pad.py"),
+    subprocess.run([sys.executable, str(TOOLS_DIR / "make_landing_pad.py"),
                     "--out", str(tmp_path)], check=True, capture_output=True)
     for name in ("pad_layout.yaml", "pad.obj", "pad.mtl"):
         assert (tmp_path / name).read_text() == (PAD_DIR / name).read_text(), name

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from vioquad_drake.core.paths import MODELS_DIR, REPO_ROOT
+from vioquad_drake.core.paths import MODELS_DIR, TOOLS_DIR
 from vioquad_drake.vehicle.render_rig import RenderRig
 from vioquad_drake.config.scenario import Scenario
 from vioquad_drake.vehicle.world import pad_pose
@@ -82,7 +82,7 @@ def test_an_untextured_world_would_fail_the_check():
 
 
 def test_committed_world_assets_are_the_tools_output(tmp_path):
-    subprocess.run([sys.executable, str(REPO_ROOT / "tools" / "make_world_textures.py"),
+    subprocess.run([sys.executable, str(TOOLS_DIR / "make_world_textures.py"),
                     "--out", str(tmp_path)], check=True, capture_output=True)
     for name in ("world.sdf", "obstacles.sdf", "ground.obj", "walls.obj", "obstacles.obj"):
         assert (tmp_path / name).read_text() == (MODELS_DIR / "world" / name).read_text(), name
