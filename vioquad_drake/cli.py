@@ -7,6 +7,7 @@ A bad scenario or argument prints one `error: ...` line and exits with 2.
 
 import argparse
 import importlib
+import importlib.metadata
 import sys
 
 # name -> (module, one-line help). A command is listed here once its module exists.
@@ -26,6 +27,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="vioquad", description="Vision-based quadcopter landing on Drake: simulate, "
         "plan, estimate, benchmark and fly.")
+    parser.add_argument("--version", action="version",
+                        version=f"%(prog)s {importlib.metadata.version('vioquad_drake')}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name, (module_name, help_text) in COMMANDS.items():

@@ -26,7 +26,8 @@ MAX_SETTLE_S = 8.0          # after the mission ends, wait at most this long for
 
 
 def add_arguments(parser: argparse.ArgumentParser):
-    parser.add_argument("scenario", help="scenario YAML with vehicle.kind: mavlink")
+    parser.add_argument("scenario", help="scenario YAML or packaged scenario's name, with "
+                        "vehicle.kind: mavlink")
     parser.add_argument("--mavlink", metavar="URL", help="connection, e.g. udpin:0.0.0.0:14540 "
                         "or /dev/ttyTHS0,921600 (default: the scenario's vehicle.mavlink.url)")
     parser.add_argument("--out", default="out/fly", help="output directory (default: out/fly)")

@@ -56,7 +56,7 @@ def add_campaign_arguments(parser: argparse.ArgumentParser, default_out: str):
 
 def add_arguments(parser: argparse.ArgumentParser):
     parser.add_argument("scenario", nargs="?", default=str(DEFAULT_SCENARIO),
-                        help="scenario YAML (default: diagrams/sim_landing.yaml)")
+                        help="scenario YAML or packaged scenario's name (default: sim_landing)")
     add_campaign_arguments(parser, "out/mc")
 
 

@@ -30,8 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser):
                         help="FOV constraint method (default: the scenario's, guaranteed)")
     parser.add_argument("--out", default="plan.csv", help="CSV to write (default plan.csv)")
     parser.add_argument("--scenario", default=str(DEFAULT_SCENARIO),
-                        help="scenario YAML for camera, planner and vehicle "
-                             "(default diagrams/sim_landing.yaml)")
+                        help="scenario (YAML or packaged name) for camera, planner and "
+                             "vehicle (default sim_landing)")
 
 
 def parse_numbers(flag: str, text: str, counts, expected: str):

@@ -19,7 +19,7 @@ SETTLE_AFTER_END_S = 2.0
 
 def add_arguments(parser: argparse.ArgumentParser):
     parser.add_argument("scenario", nargs="?", default=str(DEFAULT_SCENARIO),
-                        help="scenario YAML (default: diagrams/sim_landing.yaml)")
+                        help="scenario YAML or packaged scenario's name (default: sim_landing)")
     parser.add_argument("--out", default="out", help="output directory (default: out)")
     parser.add_argument("--duration", type=float, help="simulated seconds (default: scenario's)")
     parser.add_argument("--seed", type=int, help="seed for noise, wind and faults")

@@ -20,7 +20,7 @@ from vioquad_drake.commands.mc import (add_campaign_arguments, campaign_config, 
 
 
 def add_arguments(parser: argparse.ArgumentParser):
-    parser.add_argument("scenario", help="scenario YAML")
+    parser.add_argument("scenario", help="scenario YAML or packaged scenario's name")
     parser.add_argument("--param", action="append", default=[], metavar="KEY=V1,V2,...",
                         help="a swept scenario key and its values (repeatable: the grid is "
                              "their cartesian product)")

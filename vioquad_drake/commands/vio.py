@@ -25,7 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser):
     parser.add_argument("dataset",
                         help="EuRoC ASL folder (containing mav0/, or cam0/, cam1/, imu0/)")
     parser.add_argument("--out", default="traj.txt", help="TUM trajectory (default: traj.txt)")
-    parser.add_argument("--scenario", help="take estimator.vio from this scenario YAML")
+    parser.add_argument("--scenario", help="take estimator.vio from this scenario (YAML or "
+                        "packaged name)")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE", help="override a scenario key, e.g. "
                         "estimator.vio.smoother_lag_s=3")
