@@ -32,7 +32,7 @@ def fly_reference(reference, make_controller, t_end, scenario=None, start_state=
     context = vehicle.GetMyMutableContextFromRoot(simulator.get_mutable_context())
     if start_state is None:
         x0, _ = reference.sample(reference.t0)
-        from vioquad_drake.core.state_conversion import quat_to_yaw
+        from vioquad_drake.core.rotations import quat_to_yaw
         start_state = dict(position=x0[0:3], velocity=x0[3:6], yaw=quat_to_yaw(x0[6:10]))
     vehicle.set_body_state(context, **start_state)
     vehicle.set_rotor_thrusts(context, np.full(4, vehicle.params.hover_rotor_thrust))

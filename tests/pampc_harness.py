@@ -16,7 +16,7 @@ from vioquad_drake.core.port_types import PadEstimate
 from vioquad_drake.planning.landing_planner import plan_landing
 from vioquad_drake.vehicle.quadrotor_rate_model import QuadrotorRateModel
 from vioquad_drake.config.scenario import Scenario
-from vioquad_drake.core.state_conversion import yaw_to_quat
+from vioquad_drake.core.rotations import yaw_to_quat
 from vioquad_drake.vehicle.world import pad_pose
 
 SCENARIO = Scenario()
@@ -97,7 +97,7 @@ def fly_rate_model(controller, reference, x0, duration, pad=None, control_bias=N
 
 def pixel_distances(states, pad_position=PAD_POSITION) -> np.ndarray:
     """Distance (px) of the pad centre's projection to the principal point along a path."""
-    from vioquad_drake.core.rate_model import quat_to_rotation
+    from vioquad_drake.core.rotations import quat_to_rotation
     q = states[:, 6:10] / np.linalg.norm(states[:, 6:10], axis=1, keepdims=True)
     uv, depth = CAMERA.project_many(pad_position, states[:, 0:3], quat_to_rotation(q))
     return CAMERA.pixel_distance_to_principal_point(uv)

@@ -27,7 +27,7 @@ class VioFlight:
     @property
     def start_pose(self):
         """(position, yaw) the online VIO started from: its output before initialising."""
-        from vioquad_drake.core.state_conversion import quat_to_yaw
+        from vioquad_drake.core.rotations import quat_to_yaw
         x = self.log["state_estimate"][0]
         return x[0:3], quat_to_yaw(x[6:10])
 

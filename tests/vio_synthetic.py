@@ -16,7 +16,7 @@ from scipy.ndimage import gaussian_filter
 from vioquad_drake.core.flatness import flat_to_state
 from vioquad_drake.core.port_types import KIND_SEARCH
 from vioquad_drake.core.references import rest_to_rest_reference, segment_duration
-from vioquad_drake.core.rate_model import quat_to_rotation
+from vioquad_drake.core.rotations import quat_to_rotation
 
 
 def _texture(rng, size=1024):

@@ -35,7 +35,7 @@ from vioquad_drake.hardware import frames_ned
 from vioquad_drake.control.geometric_controller import GeometricGains
 from vioquad_drake.core.port_types import GRAVITY_W
 from vioquad_drake.hardware.mavlink_link import mavlink, open_connection
-from vioquad_drake.core.rate_model import quat_to_rotation
+from vioquad_drake.core.rotations import quat_to_rotation
 from vioquad_drake.hardware.thrust_map import ThrustMap
 from vioquad_drake._data.tools.px4_commander import Commander, Px4Params
 

@@ -20,7 +20,7 @@ from vioquad_drake.core.port_types import GRAVITY
 from vioquad_drake.hardware.mavlink_link import mavlink
 from vioquad_drake.hardware.px4_modes import MAIN_AUTO, MAIN_OFFBOARD, SUB_AUTO_LAND, SUB_AUTO_LOITER, \
     custom_mode_of, encode, mode_name
-from vioquad_drake.core.state_conversion import quat_to_yaw, yaw_to_quat
+from vioquad_drake.core.rotations import quat_to_yaw, yaw_to_quat
 
 R = mavlink
 FORCE_DISARM = 21196

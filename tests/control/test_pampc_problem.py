@@ -18,7 +18,8 @@ from vioquad_drake.control.pampc_problem import (DEPTH_FLOOR, NU, NX, HorizonDat
                                          update_disturbance)
 from vioquad_drake.control.pampc_rti import RtiSolver
 from vioquad_drake.control.pampc_reference_nlp import solve_reference_nlp
-from vioquad_drake.core.rate_model import quat_multiply, rk4_step
+from vioquad_drake.core.rate_model import rk4_step
+from vioquad_drake.core.rotations import quat_multiply
 
 
 def random_states(rng, n):

@@ -11,7 +11,8 @@ from pydrake.math import RollPitchYaw, RotationMatrix
 from vioquad_drake.core.camera_model import CameraModel
 from vioquad_drake.core.flatness import flat_to_state
 from vioquad_drake.planning.landing_planner import plan_landing
-from vioquad_drake.core.rate_model import quat_to_rotation, rate_model_dynamics
+from vioquad_drake.core.rate_model import rate_model_dynamics
+from vioquad_drake.core.rotations import quat_to_rotation
 from vioquad_drake.config.scenario import Scenario
 from vioquad_drake.planning.search_trajectory import plan_search
 
@@ -108,25 +109,3 @@ def test_closed_form_cases():
     s = flat_to_state([[0, 0, 0]], [[0, 0, 0]], [[0, 0, 0]], [[0, 1.5, 0]], [0.0], [0.0])
     np.testing.assert_allclose(s.omega, [[-1.5 / G, 0, 0]], atol=1e-12)
 
-
-def test_rotation_to_quat_matches_drake_on_every_branch():
-    """Shepperd's four branches, including rotations by pi about each axis."""
-    from pydrake.common.eigen_geometry import AngleAxis
-    from pydrake.math import RotationMatrix
-
-    from vioquad_drake.core.flatness import rotation_to_quat
-    rng = np.random.default_rng(5)
-    axes = [np.eye(3)[i] for i in range(3)] + list(rng.normal(size=(20, 3)))
-    angles = [np.pi, np.pi - 1e-7, 2.5, 0.3, 1e-9]
-    mats, expected = [], []
-    for axis in axes:
-        for angle in angles:
-            R = RotationMatrix(AngleAxis(angle, axis / np.linalg.norm(axis)))
-            mats.append(R.matrix())
-            q = R.ToQuaternion().wxyz()
-            expected.append(q if q[0] >= 0 else -q)
-    q = rotation_to_quat(np.array(mats))
-    # Same rotation (q and -q are one rotation when w = 0) and unit norm.
-    np.testing.assert_allclose(np.abs(np.sum(q * np.array(expected), axis=1)), 1.0, atol=1e-12)
-    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
-    assert np.all(q[:, 0] >= 0)

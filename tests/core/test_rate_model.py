@@ -9,8 +9,8 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from vioquad_drake.core.port_types import GRAVITY
-from vioquad_drake.core.rate_model import (quat_multiply, quat_to_rotation, rate_model_dynamics,
-                                           rate_model_jacobians, rk4_step)
+from vioquad_drake.core.rate_model import rate_model_dynamics, rate_model_jacobians, rk4_step
+from vioquad_drake.core.rotations import quat_multiply
 from vioquad_drake.vehicle.quadrotor_rate_model import QuadrotorRateModel
 
 
@@ -29,14 +29,6 @@ def simulate_model(x0, u, t_end, accuracy=1e-10):
     simulator.get_mutable_integrator().set_target_accuracy(accuracy)
     simulator.AdvanceTo(t_end)
     return model.get_output_port().Eval(model.GetMyContextFromRoot(simulator.get_context()))
-
-
-def test_rotation_matches_drake():
-    rng = np.random.default_rng(0)
-    for _ in range(20):
-        q = random_quaternion(rng)
-        R_drake = RotationMatrix(Quaternion(q)).matrix()
-        np.testing.assert_allclose(quat_to_rotation(q), R_drake, atol=1e-12)
 
 
 def test_hover_is_an_equilibrium():
@@ -98,10 +90,6 @@ def test_lambda_matches_hamilton_product():
     x = np.concatenate([np.zeros(6), q])
     qdot = rate_model_dynamics(x, np.concatenate([[5.0], w]))[6:10]
     np.testing.assert_allclose(qdot, 0.5 * quat_multiply(q, np.concatenate([[0.0], w])))
-    # and q (x) p composes rotations like Drake: R(q p) = R(q) R(p).
-    p = random_quaternion(rng)
-    np.testing.assert_allclose(quat_to_rotation(quat_multiply(q, p)),
-                               quat_to_rotation(q) @ quat_to_rotation(p), atol=1e-12)
 
 
 def test_jacobians_match_finite_differences():

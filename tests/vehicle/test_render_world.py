@@ -8,7 +8,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from vioquad_drake.core.paths import DIAGRAMS_DIR
 from vioquad_drake.config.scenario import load_scenario
-from vioquad_drake.core.state_conversion import yaw_to_quat
+from vioquad_drake.core.rotations import yaw_to_quat
 
 
 def test_render_world_is_posed_from_the_state_with_the_down_camera_mount():

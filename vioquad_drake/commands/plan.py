@@ -67,7 +67,7 @@ def model_rest_height(scenario) -> float:
 def plan_table(plan, camera, pad_position, pad_velocity=(0.0, 0.0, 0.0)):
     """(N, len(CSV_COLUMNS)) samples of a successful plan at 100 Hz from its start."""
     import numpy as np
-    from vioquad_drake.core.rate_model import quat_to_rotation
+    from vioquad_drake.core.rotations import quat_to_rotation
     ref = plan.reference
     n = int(np.floor(ref.duration * SAMPLE_RATE_HZ + 1e-9)) + 1
     t = ref.t0 + np.arange(n) / SAMPLE_RATE_HZ

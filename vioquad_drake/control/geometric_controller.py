@@ -17,9 +17,8 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from vioquad_drake.core.flatness import attitude_from_thrust
 from vioquad_drake.core.port_types import (CONTROL_SIZE, GRAVITY, GRAVITY_W, STATE_SIZE,
                                       hover_control)
-from vioquad_drake.core.rate_model import quat_to_rotation
 from vioquad_drake.core.references import HoverReference
-from vioquad_drake.core.state_conversion import quat_to_yaw
+from vioquad_drake.core.rotations import quat_to_rotation, quat_to_yaw
 
 
 @dataclasses.dataclass

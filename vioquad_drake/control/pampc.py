@@ -27,8 +27,8 @@ from vioquad_drake.core.port_types import (CONTROL_SIZE, GRAVITY, KIND_LANDING, 
 from vioquad_drake.control.pampc_problem import (NU, NX, PampcProblem, horizon_data, initial_guess,
                                          shift_solution, update_disturbance)
 from vioquad_drake.control.pampc_rti import RtiSolver
-from vioquad_drake.core.rate_model import quat_to_rotation
 from vioquad_drake.core.references import HoverReference
+from vioquad_drake.core.rotations import quat_to_rotation
 
 MAX_DISTURBANCE = 3.0    # m/s^2, the most the disturbance observer may attribute to wind
 

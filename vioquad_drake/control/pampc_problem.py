@@ -21,8 +21,9 @@ import dataclasses
 import numpy as np
 
 from vioquad_drake.core.port_types import CONTROL_SIZE, GRAVITY, MODEL_STATE_SIZE
-from vioquad_drake.core.rate_model import (quat_to_rotation, rate_model_dynamics,
-                                      rate_model_jacobians, rk4_step)
+from vioquad_drake.core.rate_model import rate_model_dynamics, rate_model_jacobians, rk4_step
+from vioquad_drake.core.rotations import (aligned_reference_quaternions, continuous_quaternions,
+                                         quat_to_rotation)
 
 NX = MODEL_STATE_SIZE
 NU = CONTROL_SIZE
@@ -247,20 +248,6 @@ def perception_residual(x, pad_W, R_BC, p_BC, jacobian: bool = True):
 
 
 # ---- cost ----------------------------------------------------------------------------------
-
-def aligned_reference_quaternions(q, q_ref) -> np.ndarray:
-    """q_ref with each row's sign flipped to the side of q (q and -q are one rotation)."""
-    sign = np.where(np.sum(q * q_ref, axis=-1) < 0.0, -1.0, 1.0)
-    return q_ref * sign[..., None]
-
-
-def continuous_quaternions(q) -> np.ndarray:
-    """A sequence (n, 4) with signs flipped so that neighbours lie on the same side: the
-    flatness output keeps w >= 0, which jumps where the yaw passes pi."""
-    q = np.asarray(q, dtype=float)
-    flips = np.where(np.sum(q[1:] * q[:-1], axis=-1) < 0.0, -1.0, 1.0)
-    return q * np.concatenate([[1.0], np.cumprod(flips)])[:, None]
-
 
 def stage_costs(problem: PampcProblem, x, u, data: HorizonData) -> np.ndarray:
     """Cost of each node i = 0..N (N+1,), inputs included for i < N."""

@@ -15,6 +15,7 @@ import dataclasses
 import numpy as np
 
 from vioquad_drake.core.port_types import GRAVITY
+from vioquad_drake.core.rotations import rotation_to_quat
 
 _EPS = 1e-9
 
@@ -33,33 +34,6 @@ class FlatState:
 
     def control(self) -> np.ndarray:
         return np.hstack([self.tau[:, None], self.omega])
-
-
-def rotation_to_quat(R) -> np.ndarray:
-    """(n, 3, 3) -> (n, 4) [w, x, y, z] with w >= 0 (Shepperd's method: the largest of the four
-    squared components picks the stable branch), vectorised in numpy: scipy's Rotation per
-    call cost more than the rest of a reference sample."""
-    R = np.asarray(R, dtype=float).reshape(-1, 3, 3)
-    m00, m11, m22 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]
-    trace = m00 + m11 + m22
-    squares = np.stack([1 + trace, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22,
-                        1 - m00 - m11 + m22], axis=1)
-    branch = np.argmax(squares, axis=1)
-    q = np.empty((len(R), 4))
-    s = 2.0 * np.sqrt(np.maximum(squares[np.arange(len(R)), branch], 1e-300))
-    d21, d02, d10 = R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]
-    s01, s02, s12 = R[:, 0, 1] + R[:, 1, 0], R[:, 0, 2] + R[:, 2, 0], R[:, 1, 2] + R[:, 2, 1]
-    columns = {0: (s / 4, d21 / s, d02 / s, d10 / s),
-               1: (d21 / s, s / 4, s01 / s, s02 / s),
-               2: (d02 / s, s01 / s, s / 4, s12 / s),
-               3: (d10 / s, s02 / s, s12 / s, s / 4)}
-    for b, values in columns.items():
-        rows = branch == b
-        if np.any(rows):
-            q[rows] = np.stack([v[rows] for v in values], axis=1)
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    q[q[:, 0] < 0] *= -1
-    return q
 
 
 def attitude_from_thrust(z_b, yaw):

@@ -14,6 +14,8 @@ from typing import Tuple
 import numpy as np
 from pydrake.math import RigidTransform
 
+from vioquad_drake.core.rotations import quat_to_rotation
+
 GRAVITY = 9.81
 GRAVITY_W = np.array([0.0, 0.0, -GRAVITY])
 
@@ -89,7 +91,6 @@ class Reference(abc.ABC):
 
     def acceleration_many(self, times) -> np.ndarray:
         """Desired acceleration (n, 3), from the thrust direction of the sample."""
-        from vioquad_drake.core.rate_model import quat_to_rotation
         x, u = self.sample_many(times)
         return GRAVITY_W + quat_to_rotation(x[:, 6:10])[:, :, 2] * u[:, :1]
 

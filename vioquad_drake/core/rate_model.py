@@ -12,36 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from vioquad_drake.core.port_types import GRAVITY, MODEL_STATE_SIZE, CONTROL_SIZE
-
-
-def quat_to_rotation(q) -> np.ndarray:
-    """R(q) for unit quaternions [w, x, y, z] (..., 4) -> (..., 3, 3), body to world."""
-    q = np.asarray(q, dtype=float)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    R = np.empty(q.shape[:-1] + (3, 3))
-    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    R[..., 0, 1] = 2 * (x * y - w * z)
-    R[..., 0, 2] = 2 * (x * z + w * y)
-    R[..., 1, 0] = 2 * (x * y + w * z)
-    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    R[..., 1, 2] = 2 * (y * z - w * x)
-    R[..., 2, 0] = 2 * (x * z - w * y)
-    R[..., 2, 1] = 2 * (y * z + w * x)
-    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return R
-
-
-def quat_multiply(p, q) -> np.ndarray:
-    """Hamilton product p (x) q, vectorised over leading dimensions (written out by component:
-    it sits in the MPC's innermost loop, where np.cross's overhead dominated)."""
-    p = np.asarray(p, dtype=float)
-    q = np.asarray(q, dtype=float)
-    pw, px, py, pz = p[..., 0], p[..., 1], p[..., 2], p[..., 3]
-    qw, qx, qy, qz = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.stack([pw * qw - px * qx - py * qy - pz * qz,
-                     pw * qx + px * qw + py * qz - pz * qy,
-                     pw * qy - px * qz + py * qw + pz * qx,
-                     pw * qz + px * qy - py * qx + pz * qw], axis=-1)
+from vioquad_drake.core.rotations import quat_multiply
 
 
 def quat_omega_matrix(q) -> np.ndarray:

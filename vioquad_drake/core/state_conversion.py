@@ -5,7 +5,7 @@ Drake: [q_WB (w, x, y, z), p_W, omega_W (in W), v_W].  Ours: [r_W, v_W, q_WB, om
 
 import numpy as np
 
-from vioquad_drake.core.rate_model import quat_to_rotation
+from vioquad_drake.core.rotations import quat_to_rotation
 
 
 def drake_to_state(x_drake) -> np.ndarray:
@@ -29,13 +29,3 @@ def state_to_drake(state) -> np.ndarray:
     out[7:10] = quat_to_rotation(q) @ state[10:13]
     out[10:13] = state[3:6]
     return out
-
-
-def yaw_to_quat(yaw: float) -> np.ndarray:
-    return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
-
-
-def quat_to_yaw(q) -> float:
-    """Z-Y-X yaw of q_WB [w, x, y, z]."""
-    w, x, y, z = q
-    return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))

@@ -19,8 +19,8 @@ around a home point (PX4 `MapProjection`), so that the peer and the interface ag
 import dataclasses
 
 import numpy as np
-from pydrake.common.eigen_geometry import Quaternion
-from pydrake.math import RotationMatrix
+
+from vioquad_drake.core.rotations import quat_from_rotation_matrix, rotation_matrix
 
 R_NW = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 R_BF = np.diag([1.0, -1.0, -1.0])
@@ -45,27 +45,13 @@ def frd_to_flu(v) -> np.ndarray:
     return np.asarray(v, dtype=float) @ R_BF.T
 
 
-def _quat_to_matrix(q) -> np.ndarray:
-    q = np.asarray(q, dtype=float)
-    norm = np.linalg.norm(q)
-    if not np.isfinite(norm) or norm < 1e-9:
-        raise ValueError(f"quaternion {q} has no attitude (norm {norm})")
-    return RotationMatrix(Quaternion(q / norm)).matrix()
-
-
-def _matrix_to_quat(R) -> np.ndarray:
-    q = RotationMatrix(R).ToQuaternion()
-    out = np.array([q.w(), q.x(), q.y(), q.z()])
-    return out if out[0] >= 0 else -out     # one sign, w >= 0
-
-
 def quat_enu_flu_to_ned_frd(q_WB) -> np.ndarray:
     """q_WB (ENU <- FLU) -> q_NF (NED <- FRD), [w, x, y, z]."""
-    return _matrix_to_quat(R_NW @ _quat_to_matrix(q_WB) @ R_BF)
+    return quat_from_rotation_matrix(R_NW @ rotation_matrix(q_WB).matrix() @ R_BF)
 
 
 def quat_ned_frd_to_enu_flu(q_NF) -> np.ndarray:
-    return _matrix_to_quat(R_NW @ _quat_to_matrix(q_NF) @ R_BF)
+    return quat_from_rotation_matrix(R_NW @ rotation_matrix(q_NF).matrix() @ R_BF)
 
 
 @dataclasses.dataclass
@@ -78,7 +64,7 @@ class NedState:
 
     def velocity_body(self) -> np.ndarray:
         """The velocity in FRD body axes (ODOMETRY with child_frame_id BODY_FRD)."""
-        return _quat_to_matrix(self.quaternion).T @ self.velocity
+        return rotation_matrix(self.quaternion).matrix().T @ self.velocity
 
 
 def state_to_ned(state) -> NedState:
@@ -101,7 +87,7 @@ def ned_to_state(position, velocity, q_NF, rates_frd) -> np.ndarray:
 
 def body_velocity_frd_to_ned(q_NF, v_F) -> np.ndarray:
     """A velocity in FRD body axes -> NED (PX4's ODOMETRY reports velocity in BODY_FRD)."""
-    return _quat_to_matrix(q_NF) @ np.asarray(v_F, dtype=float)
+    return rotation_matrix(q_NF).matrix() @ np.asarray(v_F, dtype=float)
 
 
 # ---- global positions (HIL_STATE_QUATERNION) -------------------------------------------------

@@ -9,8 +9,7 @@ from pydrake.systems.framework import LeafSystem
 
 from vioquad_drake.core.flatness import attitude_from_thrust
 from vioquad_drake.core.port_types import CONTROL_SIZE, GRAVITY, STATE_SIZE, mode_code
-from vioquad_drake.core.rate_model import quat_to_rotation
-from vioquad_drake.core.state_conversion import quat_to_yaw
+from vioquad_drake.core.rotations import quat_to_rotation, quat_to_yaw
 
 K_VZ = 2.0        # 1/s, vertical speed loop
 K_ATTITUDE = 6.0  # 1/s, levelling

@@ -19,7 +19,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from vioquad_drake.core.port_types import GRAVITY_W, IMU_SIZE, STATE_SIZE, PadEstimate, PadRelative
-from vioquad_drake.core.rate_model import quat_multiply, quat_to_rotation
+from vioquad_drake.core.rotations import quat_multiply, quat_to_rotation
 from vioquad_drake.mission.supervisor_logic import (SOURCE_INERTIAL, SOURCE_NOT_READY, SOURCE_PAD_RELATIVE,
                                             SOURCE_PRIMARY)
 

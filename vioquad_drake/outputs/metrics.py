@@ -4,7 +4,7 @@ does not apply. Geometry metrics use the true state and the true pad, never dete
 import numpy as np
 
 from vioquad_drake.core.port_types import KIND_LANDING, MODES, kind_code, mode_code
-from vioquad_drake.core.rate_model import quat_to_rotation
+from vioquad_drake.core.rotations import quat_to_rotation
 
 SUMMARY_KEYS = (
     "scenario", "seed", "sim_time_s", "wall_time_s", "realtime_factor", "landed",

@@ -30,7 +30,7 @@ from vioquad_drake.planning.landing_planner import plan_landing, warm_up
 from vioquad_drake.core.references import (HoverReference, boundary_value_reference,
                                       segment_duration)
 from vioquad_drake.planning.search_trajectory import plan_search
-from vioquad_drake.core.state_conversion import quat_to_yaw
+from vioquad_drake.core.rotations import quat_to_yaw
 
 
 def start_derivatives(reference, t: float):

@@ -9,7 +9,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from vioquad_drake.core.port_types import CONTROL_SIZE, VEHICLE_COMMAND_SIZE
-from vioquad_drake.core.rate_model import quat_to_rotation
+from vioquad_drake.core.rotations import quat_to_rotation
 
 
 def allocation_matrix(rotor_xy, moment_ratio: float, spin) -> np.ndarray:

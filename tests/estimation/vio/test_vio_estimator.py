@@ -4,7 +4,7 @@ from the IMU alone at rest, before the take-off, accurate through it."""
 import numpy as np
 import pytest
 
-from vioquad_drake.core.rate_model import quat_to_rotation
+from vioquad_drake.core.rotations import quat_to_rotation
 from vioquad_drake.estimation.vio.trajectory_metrics import read_tum
 
 slow = pytest.mark.slow

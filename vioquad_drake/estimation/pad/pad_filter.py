@@ -22,26 +22,13 @@ import abc
 import copy
 import math
 
-import cv2
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
+from vioquad_drake.core.rotations import nearest_rotation, rot_exp, rot_log
+
 FILTERS = ("exponential", "kalman", "none")
 SMOOTHING_REFERENCE_HZ = 30.0     # the rate at which smoothing_alpha is given (DESIGN.md)
-
-
-def rot_log(R: np.ndarray) -> np.ndarray:
-    return cv2.Rodrigues(np.asarray(R, dtype=float))[0].reshape(3)
-
-
-def rot_exp(w) -> np.ndarray:
-    return cv2.Rodrigues(np.asarray(w, dtype=float).reshape(3, 1))[0]
-
-
-def _project_rotation(R: np.ndarray) -> np.ndarray:
-    u, _, vt = np.linalg.svd(R)
-    R = u @ vt
-    return R if np.linalg.det(R) > 0 else u @ np.diag([1.0, 1.0, -1.0]) @ vt
 
 
 class PadFilter(abc.ABC):
@@ -77,7 +64,7 @@ class PadFilter(abc.ABC):
         """Fold in a measurement captured at t; False if it is older than the estimate."""
 
     def estimate(self):
-        X = RigidTransform(RotationMatrix(_project_rotation(self.R)), self.p.copy())
+        X = RigidTransform(RotationMatrix(nearest_rotation(self.R)), self.p.copy())
         return X, self.v.copy(), self.cov.copy(), self.t
 
 

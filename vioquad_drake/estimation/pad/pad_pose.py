@@ -21,6 +21,8 @@ import cv2
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
+from vioquad_drake.core.rotations import skew, so3_left_jacobian
+
 
 @dataclasses.dataclass
 class PadPoseFit:
@@ -35,22 +37,6 @@ class PadPoseFit:
     @property
     def n_points(self) -> int:
         return 4 * len(self.tag_ids)
-
-
-def skew(v) -> np.ndarray:
-    x, y, z = v
-    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-
-
-def so3_left_jacobian(phi) -> np.ndarray:
-    """J_l(phi): exp(phi + d) = exp(J_l(phi) d) exp(phi) to first order."""
-    phi = np.asarray(phi, dtype=float).reshape(3)
-    theta = float(np.linalg.norm(phi))
-    S = skew(phi)
-    if theta < 1e-8:
-        return np.eye(3) + 0.5 * S
-    return (np.eye(3) + (1.0 - math.cos(theta)) / theta**2 * S
-            + (theta - math.sin(theta)) / theta**3 * S @ S)
 
 
 def _transform(rvec, tvec) -> RigidTransform:

@@ -20,10 +20,10 @@ import math
 import time
 
 import numpy as np
-from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform, RotationMatrix
 
 from vioquad_drake.core.port_types import PadEstimate, PadRelative
+from vioquad_drake.core.rotations import rotation_matrix, unit_quaternion
 from vioquad_drake.estimation.pad.tag_detection import (decimation_for_distance, gate_border, gate_ids,
                                          make_backend, to_gray)
 from vioquad_drake.estimation.pad.pad_filter import make_filter
@@ -79,14 +79,12 @@ class StateHistory:
         t0, t1 = times[k - 1], times[k]
         s = 0.0 if t1 <= t0 else (t - t0) / (t1 - t0)
         p = (1.0 - s) * states[k - 1, 0:3] + s * states[k, 0:3]
-        q0 = Quaternion(states[k - 1, 6:10] / np.linalg.norm(states[k - 1, 6:10]))
-        q1 = Quaternion(states[k, 6:10] / np.linalg.norm(states[k, 6:10]))
+        q0, q1 = unit_quaternion(states[k - 1, 6:10]), unit_quaternion(states[k, 6:10])
         return RigidTransform(RotationMatrix(q0.slerp(s, q1)), p)
 
 
 def _pose(x) -> RigidTransform:
-    q = np.asarray(x[6:10], dtype=float)
-    return RigidTransform(RotationMatrix(Quaternion(q / np.linalg.norm(q))), x[0:3])
+    return RigidTransform(rotation_matrix(x[6:10]), x[0:3])
 
 
 @dataclasses.dataclass

@@ -201,8 +201,7 @@ class EurocDataset:
         gt = self.ground_truth
         if gt is None:
             return None
-        from vioquad_drake.core.flatness import rotation_to_quat
-        from vioquad_drake.core.rate_model import quat_to_rotation
+        from vioquad_drake.core.rotations import quat_to_rotation, rotation_to_quat
         R_RS = quat_to_rotation(gt.quaternion)
         T_SB = np.linalg.inv(gt.T_BS)
         R_RB = R_RS @ T_SB[:3, :3]

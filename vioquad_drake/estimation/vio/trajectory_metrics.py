@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from vioquad_drake.core.rate_model import quat_to_rotation
+from vioquad_drake.core.rotations import quat_to_rotation, rotation_yaw
 
 
 def write_tum(path, t, p, q_wxyz):
@@ -52,11 +52,6 @@ def umeyama(src, dst, with_scale=False):
     return R, mu_d - s * R @ mu_s, s
 
 
-def yaw_of(R) -> np.ndarray:
-    R = np.asarray(R)
-    return np.arctan2(R[..., 1, 0], R[..., 0, 0])
-
-
 def evaluate(t_est, p_est, q_est, t_gt, p_gt, q_gt, rpe_delta_s=1.0) -> dict:
     """Errors of an estimate against ground truth at the estimate's times.
 
@@ -76,7 +71,7 @@ def evaluate(t_est, p_est, q_est, t_gt, p_gt, q_gt, rpe_delta_s=1.0) -> dict:
     err_aligned = np.linalg.norm(aligned - p_true, axis=1)
     err = np.linalg.norm(p - p_true, axis=1)
     distance = float(np.sum(np.linalg.norm(np.diff(p_true, axis=0), axis=1)))
-    dyaw = np.angle(np.exp(1j * (yaw_of(R) - yaw_of(R_true))))
+    dyaw = np.angle(np.exp(1j * (rotation_yaw(R) - rotation_yaw(R_true))))
     out = dict(poses=int(len(t)), duration_s=float(t[-1] - t[0]), distance_m=distance,
                ate_rmse_m=float(np.sqrt(np.mean(err_aligned ** 2))),
                ate_rmse_unaligned_m=float(np.sqrt(np.mean(err ** 2))),

@@ -25,7 +25,7 @@ import gtsam
 import numpy as np
 
 from vioquad_drake.core.port_types import GRAVITY, VioStatus
-from vioquad_drake.core.flatness import rotation_to_quat
+from vioquad_drake.core.rotations import rotation_to_quat, skew
 from vioquad_drake.estimation.vio.vio_backend import BackendParams, VioBackend
 from vioquad_drake.estimation.vio.stereo_front_end import FrontEndParams, StereoFrontEnd, StereoRig, to_gray
 
@@ -62,10 +62,6 @@ class VioParams:
         return cls(frontend=FrontEndParams.from_config(vio_config),
                    backend=BackendParams(**backend),
                    init=InitParams(duration_s=vio_config.init_duration_s), vision=vision)
-
-
-def _skew(w):
-    return np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
 
 
 def gravity_aligned_rotation(f_B, yaw: float) -> np.ndarray:
@@ -296,7 +292,7 @@ class VioEstimator:
         R_WI, p_WI, v_WI, omega_I = nav
         R_WB = R_WI @ R_IB
         p_WB = p_WI + R_WI @ p_IB
-        v_WB = v_WI + R_WI @ (_skew(omega_I) @ p_IB)
+        v_WB = v_WI + R_WI @ (skew(omega_I) @ p_IB)
         out = np.concatenate([p_WB, v_WB, rotation_to_quat(R_WB)[0], R_IB.T @ omega_I])
         if not np.all(np.isfinite(out)):            # never hand out NaN: hold the last one
             self.nonfinite_outputs += 1
