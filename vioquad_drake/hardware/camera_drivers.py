@@ -22,6 +22,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
 from vioquad_drake.config.loader import ScenarioError
+from vioquad_drake.hardware.drake_image import to_drake_image
 
 
 def has_gstreamer() -> bool:
@@ -87,13 +88,6 @@ class FrameGrabber:
         self._running = False
         self._thread.join(timeout=1.0)
         self.capture.release()
-
-
-def to_drake_image(bgr) -> ImageRgba8U:
-    rgba = cv2.cvtColor(bgr, cv2.COLOR_GRAY2RGBA if bgr.ndim == 2 else cv2.COLOR_BGR2RGBA)
-    image = ImageRgba8U(rgba.shape[1], rgba.shape[0])
-    image.mutable_data[:] = rgba
-    return image
 
 
 class _CameraSystem(LeafSystem):
