@@ -3,7 +3,8 @@
 # state from stereo + IMU (no ground truth is fed back); the vehicle takes off after the VIO
 # has initialised at rest, flies the lawnmower search, detects the AprilTag pad, plans the
 # FOV-constrained min-snap landing (guaranteed method), regenerates it on the way down, tracks
-# it with PAMPC and disarms at touchdown. Every value not given here is DESIGN.md's default.
+# it with PAMPC and disarms at touchdown. A key not given here keeps its default
+# (docs/SCENARIO_REFERENCE.md).
 name: sim_landing
 description: search and land on VIO with the FOV-constrained planner and PAMPC (the thesis's stack)
 duration: 90.0

@@ -3,7 +3,7 @@ import pytest
 
 @pytest.fixture(scope="module")
 def scenario():
-    """The default scenario (DESIGN.md's values)."""
+    """The default scenario (the thesis's values)."""
     from vioquad_drake.config.scenario import Scenario
     return Scenario()
 
@@ -15,7 +15,7 @@ def camera(scenario):
     return CameraModel.from_camera_config(scenario.sensors.down_camera)
 
 
-# ---- VIO (issue 7): the one rendered flight of the VIO tests ---------------------------------
+# ---- VIO: the one rendered flight of the VIO tests ------------------------------------------
 
 
 @pytest.fixture(scope="session")

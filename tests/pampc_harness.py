@@ -21,7 +21,7 @@ from vioquad_drake.vehicle.world import pad_pose
 
 SCENARIO = Scenario()
 CAMERA = CameraModel.from_camera_config(SCENARIO.sensors.down_camera)
-PAD_POSITION = np.array(SCENARIO.pad.position, dtype=float)     # DESIGN.md: (4, 4, 0)
+PAD_POSITION = np.array(SCENARIO.pad.position, dtype=float)     # (4, 4, 0)
 PAD_YAW = float(SCENARIO.pad.yaw)                                 # 1.2 rad
 # The iris of DECISIONS.md: 4 rotors x 7.0 N / 1.5 kg; h_r = 0.10 m from the gear geometry.
 TAU_MAX = 4 * SCENARIO.vehicle.rotors.max_thrust / 1.5
@@ -44,7 +44,7 @@ def _planned(start: tuple, v0: tuple, yaw0: float):
 
 
 def default_landing_reference(start=LANDING_START, v0=(0.0, 0.0, 0.0), yaw0=0.0):
-    """The planner's landing plan (DESIGN.md defaults, FOV constraints on) from `start`
+    """The planner's landing plan (default settings, FOV constraints on) from `start`
     (hovering unless v0) to the landing end above the pad, starting at t = 0."""
     return _planned(tuple(np.asarray(start, dtype=float)), tuple(v0), float(yaw0))
 

@@ -11,7 +11,7 @@ visibly repeats (Drake's VTK renderer clamps texture coordinates, it does not ti
 
 Writes OUT/{ground,walls,obstacles}.png, .obj, .mtl and OUT/world.sdf (ground, walls: the
 `world.textured` part) and OUT/obstacles.sdf (boxes and pillars with collision: the
-`world.obstacles` part). The flight area is x, y in [0, 4] m (DESIGN.md's search) with the
+`world.obstacles` part). The flight area is x, y in [0, 4] m (the default search) with the
 pad near (4, 4); walls stand at x, y = -5 and 9 m, 6 m high, and the obstacles keep at least
 2 m clear of [0, 4] x [0, 4].
 """

@@ -1,4 +1,4 @@
-"""`vioquad`: one entry point, a subcommand per task (DESIGN.md, "Command line").
+"""`vioquad`: one entry point, a subcommand per task (docs/DESIGN.md, "Command line").
 
 Each subcommand lives in `vioquad_drake/commands/<name>.py` with `add_arguments(parser)` and
 `run(args) -> int`; heavy imports stay inside `run` so that `vioquad --help` is quick.

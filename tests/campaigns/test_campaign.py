@@ -1,4 +1,4 @@
-"""Campaign machinery (issue 10): backends, failures, resume, and local vs Ray on the same
+"""Campaign machinery: backends, failures, resume, and local vs Ray on the same
 seeds. Cheap injected run functions (campaign_fakes.py) except one real short landing flown
 once on each backend."""
 

@@ -1,4 +1,4 @@
-"""`vioquad mc` (issue 8 item 5): randomisation inside its ranges and reproducible per run,
+"""`vioquad mc`: randomisation inside its ranges and reproducible per run,
 the success rule, the flight checks, aggregates, the progress bar and the command itself
 (with a cheap injected run function; the real runs are in test_campaign.py)."""
 

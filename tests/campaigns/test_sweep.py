@@ -1,4 +1,4 @@
-"""`vioquad sweep` (issue 10): the grid, its table and plots on a tiny grid (cheap runs)."""
+"""`vioquad sweep`: the grid, its table and plots on a tiny grid (cheap runs)."""
 
 import json
 

@@ -1,4 +1,4 @@
-"""`vioquad plan`: plan.csv with DESIGN.md's columns at 100 Hz, the printed figures, and one-line
+"""`vioquad plan`: plan.csv with its columns at 100 Hz, the printed figures, and one-line
 errors (exit 2) for bad input."""
 
 import csv

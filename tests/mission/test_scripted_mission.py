@@ -69,7 +69,7 @@ def test_transitions_through_a_scripted_flight():
     assert h.mode == "landing" and h.reference.kind == "landing"
     landing = h.reference
     end = landing.sample(landing.t_end)[0]
-    # Landing end of DESIGN.md: above the pad by h_r + 0.05, descending at v_land.
+    # The landing end: above the pad by h_r + 0.05, descending at v_land.
     np.testing.assert_allclose(end[0:3], [4.0, 4.0, 0.1 + 0.05], atol=1e-9)
     np.testing.assert_allclose(end[3:6], [0, 0, -0.3], atol=1e-9)
     # Descending, thrust at hover: no touchdown.

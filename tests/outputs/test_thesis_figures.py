@@ -64,7 +64,7 @@ def test_fov_box_matches_the_half_angles(camera):
     # alpha = atan(half-size / f) puts the box on the image's edge pixels' outer border.
     box = fov_box_px(k, alpha_x=np.arctan(k.height / 2 / k.fy), alpha_y=np.arctan(k.width / 2 / k.fx))
     np.testing.assert_allclose(box, (CX - 320, CX + 320, CY - 240, CY + 240))
-    u0, u1, v0, v1 = fov_box_px(k, 0.5925, 0.70)       # DESIGN.md's defaults
+    u0, u1, v0, v1 = fov_box_px(k, 0.5925, 0.70)       # the scenario's defaults
     assert u1 - u0 == pytest.approx(2 * F * np.tan(0.70))
     assert v1 - v0 == pytest.approx(2 * F * np.tan(0.5925))
 

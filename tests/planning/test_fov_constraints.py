@@ -90,7 +90,7 @@ def test_reported_violation_matches_the_projection(results, camera, method):
 
 
 def test_thesis_constraints_as_printed_do_not_bind_moving_away(results):
-    """DESIGN.md's measured weakness: (4.15)-(4.16) only bound the tilt, so on these starts the
+    """The measured weakness: (4.15)-(4.16) only bound the tilt, so on these starts the
     thesis plan is the unconstrained one and loses the pad just as it does."""
     for name in STARTS:
         free, thesis = results[name, "none"], results[name, "thesis"]

@@ -132,7 +132,7 @@ def test_moving_pad_end_and_past_the_end(scenario, camera):
     ref, cfg = p.reference, scenario.planner
     end = PAD + v_pad * p.duration + [0.0, 0.0, REST_HEIGHT + cfg.end_height_margin]
     np.testing.assert_allclose(ref.position_many([ref.t_end])[0], end, atol=1e-9)
-    # Past the end: descend at v_land plus the pad's velocity (DESIGN.md "Reference").
+    # Past the end: descend at v_land plus the pad's velocity (docs/DESIGN.md, "Abstract values").
     pos, vel, acc, *_ = ref.flat_outputs_extended(np.array([ref.t_end + 0.5]))
     np.testing.assert_allclose(vel[0], v_pad + [0, 0, -cfg.v_land], atol=1e-12)
     np.testing.assert_allclose(pos[0], end + 0.5 * (v_pad + [0, 0, -cfg.v_land]), atol=1e-9)

@@ -1,5 +1,5 @@
 """The rendered cameras against the pinhole model: tag corners where the camera model projects
-them (pins the pixel convention), stereo disparity fx b / Z, mounts and rates of DESIGN.md."""
+them (pins the pixel convention), stereo disparity fx b / Z, mounts and rates of docs/DESIGN.md."""
 
 import math
 

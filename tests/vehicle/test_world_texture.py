@@ -1,5 +1,5 @@
 """The world gives the stereo pair texture everywhere it looks: >= 150 Shi-Tomasi corners in
-every stereo image along the search lawnmower of DESIGN.md (from the take-off at the origin,
+every stereo image along the default search lawnmower (from the take-off at the origin,
 lines at y = 0..4 along x in [0, 4], z = 1.5 m) and during a landing descent onto the pad;
 the committed assets are what tools/make_world_textures.py writes."""
 

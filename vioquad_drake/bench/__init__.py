@@ -1,5 +1,5 @@
 """Benchmark parts of `vioquad bench`. Each module in PARTS has `run(results, args)` that adds
-its figures to the results dict (the layout of bench.json in DESIGN.md) and prints a line per
+its figures to the results dict (the layout of bench.json in docs/DESIGN.md) and prints a line per
 figure. Parts never assert: they measure."""
 
 PARTS = [

@@ -1,4 +1,4 @@
-"""Campaign throughput (issue 10): runs per minute of `vioquad mc` on the local process pool
+"""Campaign throughput: runs per minute of `vioquad mc` on the local process pool
 and on a local Ray instance (2 workers each, the same runs), Ray's start-up, and the per-run
 dispatch overhead of each backend measured with runs that do nothing. The runs are
 diagrams/hover.yaml (13.75 s simulated, no rendering). The machine is shared: the load

@@ -1,7 +1,7 @@
 """Pampc's cost per step at N = 20, K = 3, measured inside a running diagram: the planner's
 default landing plan (1.5 m above the pad, 0.5 m off it) flown by Pampc around
 QuadrotorRateModel, once with the perception term (PAMPC) and once without (MPC). Reports the
-step (`controller_step_ms`, DESIGN.md's bench.json key, PAMPC), the RTI iteration and the
+step (`controller_step_ms`, bench.json's key, PAMPC), the RTI iteration and the
 shares of the Jacobians and of building the QP in it; then, for states taken along the flown path, the
 same NLP solved to convergence by SNOPT through Drake's MathematicalProgram (IPOPT once, unless
 --quick), its solve time and the ratio to the RTI step, and the RTI's cost gap to it."""

@@ -1,5 +1,5 @@
-"""Landing-plan build + solve time (DESIGN.md "Benchmarks": `planner_ms`), per FOV method and
-number of segments, on the start DESIGN.md measures the weakness of (4.15)-(4.16) on: 1.5 m up,
+"""Landing-plan build + solve time (bench.json's `planner_ms`), per FOV method and
+number of segments, on the start that shows the weakness of (4.15)-(4.16): 1.5 m up,
 0.3 m off the pad on both axes, moving away at 1 m/s (a search line passing the pad), pad yaw
 1.2 rad. Each figure is the wall time of the whole `plan_landing` call (matrices, Drake
 MathematicalProgram, every OSQP solve with its setup, the exact FOV check, the Drake

@@ -1,7 +1,7 @@
 """GtsamVio's cost per stereo frame, measured inside the running diagram: diagrams/vio_flight.yaml
 (rest, take-off, the waypoint search on VIO with rendered stereo and the noisy IMU) simulated
 for 10 s (--quick) or 25 s. Reports the front end per frame, the back end per keyframe and
-their sum per frame (`vio_frame_ms`, DESIGN.md's bench.json key), median and p95."""
+their sum per frame (`vio_frame_ms`, bench.json's key), median and p95."""
 
 import time
 

@@ -1,5 +1,5 @@
 """Campaigns of randomised runs (`vioquad mc`, `vioquad sweep`): what each run is, whether it
-succeeded, and the aggregates and tables over many (issues 8 and 10).
+succeeded, and the aggregates and tables over many.
 
 A run is a `RunSpec`: the scenario file plus `key=value` overrides (the randomised start, pad
 pose, wind and sensor-noise seed, then any sweep cell and `--set` values). The overrides are the
@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-# Success of a run (issue 8): disarmed on the pad, accurate, soft, upright, in time.
+# Success of a run: disarmed on the pad, accurate, soft, upright, in time.
 MAX_LANDING_ERROR_M = 0.10
 MAX_TOUCHDOWN_SPEED_MPS = 0.5
 MAX_TILT_DEG = 45.0
@@ -191,7 +191,7 @@ def run_metrics(summary: dict, arrays: dict, scenario) -> dict:
 
 
 def judge(m: dict) -> tuple:
-    """(success, reasons) of a run's metrics by issue 8's criteria."""
+    """(success, reasons) of a run's metrics by the criteria above."""
     reasons = []
     if not m.get("landed"):
         reasons.append("not landed")

@@ -1,5 +1,5 @@
 """One landing plan: the FOV-constrained min-snap QP from a start state to the pad, sampled at
-100 Hz into a CSV (DESIGN.md "plan.csv": position and derivatives of the body origin, q_WB, body
+100 Hz into a CSV (docs/DESIGN.md's columns: position and derivatives of the body origin, q_WB, body
 rates and thrust from differential flatness, and the pad centre projected into the down camera
 at the planned pose). The duration comes from the time-allocation heuristic unless --duration
 is given; the camera, the planner settings and the vehicle's rest height from --scenario.

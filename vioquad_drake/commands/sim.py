@@ -1,6 +1,6 @@
 """Build a scenario's diagram and simulate it with Drake's Simulator.
 
-Writes DIR/summary.json (every DESIGN.md key), DIR/log.npz (time series of true state,
+Writes DIR/summary.json (every key of docs/DESIGN.md), DIR/log.npz (time series of true state,
 estimate, control, reference and mode), DIR/flight.png, DIR/scenario.yaml (the scenario as
 flown, overrides applied) and, with --html, a self-contained Meshcat replay. Progress goes to
 stderr. The run stops at --duration, or 2 s after the mission ends (landed or aborted).

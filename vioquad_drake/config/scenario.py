@@ -1,6 +1,6 @@
 """The scenario: every choice of a run, as dataclasses read with Drake's `yaml_load_typed`.
 
-Defaults are DESIGN.md's (the thesis's own values where it has them). Angles are radians,
+Defaults are the thesis's own values where it has them. Angles are radians,
 except inside Drake's own schema types (`CameraConfig` poses take `!Rpy {deg: ...}`).
 Each component owns one section; `load_scenario` checks keys, types and ranges and raises
 `ScenarioError` with one line naming the file, the key and what was expected.

@@ -1,7 +1,7 @@
 """The PAMPC nonlinear program (4.20)-(4.21) as pure, vectorised functions.
 
 Multiple shooting over N RK4 steps of the rate model (2.1): nodes x_0..x_N (10 each) and inputs
-u_0..u_{N-1} (4 each). The cost is a weighted least-squares sum (DESIGN.md, PAMPC row):
+u_0..u_{N-1} (4 each). The cost is a weighted least-squares sum (weights: controller.pampc):
 
   sum_{i=0}^{N} e^{-i/N} [ 500 |r - r_d|^2 + 5 |v - v_d|^2 + 100 |q - s_i q_d|^2 + w_s |s(x)|^2 ]
   + sum_{i=0}^{N-1} e^{-i/N} (u - u_d)^T diag(1, 15, 15, 1) (u - u_d)

@@ -13,7 +13,7 @@ import dataclasses
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
-# The down camera's mount of DESIGN.md: image up = body forward, optical axis = body -z.
+# The default down camera mount: image up = body forward, optical axis = body -z.
 DOWN_CAMERA_R_BC = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
 

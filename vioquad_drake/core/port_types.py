@@ -1,4 +1,4 @@
-"""The types that components exchange over ports (DESIGN.md, "Ports and types").
+"""The types that components exchange over ports (docs/DESIGN.md, "Vectors").
 
 State layouts, the `Reference` interface every planner output implements, and the abstract
 values `PadEstimate`, `PadRelative` and `VehicleStatus`. Nothing here depends on a Context.

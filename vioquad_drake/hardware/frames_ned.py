@@ -1,4 +1,4 @@
-"""Every ENU/FLU <-> NED/FRD conversion of the project, in one place (DESIGN.md, "Frames").
+"""Every ENU/FLU <-> NED/FRD conversion of the project, in one place (docs/DESIGN.md, "Frames").
 
 The project's world W is ENU (x east, y north, z up) and its body B is FLU; MAVLink and PX4 use
 a local NED frame N and a body FRD frame F. With

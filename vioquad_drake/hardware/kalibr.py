@@ -1,5 +1,5 @@
 """Camera calibration from a Kalibr camchain YAML, and the remapping of raw hardware images to
-the ideal pinhole cameras of the scenario (DESIGN.md: the down camera and the stereo pair have
+the ideal pinhole cameras of the scenario (docs/DESIGN.md: the down camera and the stereo pair have
 no distortion downstream).
 
 Kalibr's `pinhole` model with `equidistant` distortion is OpenCV's fisheye model (the thesis's
@@ -69,7 +69,7 @@ def load_camchain(path) -> dict:
 
 
 def target_matrix(camera_config) -> np.ndarray:
-    """The scenario's ideal intrinsics (DESIGN.md pixel convention) as a 3x3 K."""
+    """The scenario's ideal intrinsics (top-left pixel centre at (0, 0)) as a 3x3 K."""
     from vioquad_drake.core.camera_model import CameraIntrinsics
     return CameraIntrinsics.from_camera_config(camera_config).K
 

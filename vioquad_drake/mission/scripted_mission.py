@@ -24,7 +24,7 @@ _IDLE, _TAKEOFF, _HOVER, _WAYPOINTS, _LANDING, _LANDED = (
 
 def landing_end_state(pad_position, rest_height: float, margin: float, v_land: float,
                       pad_velocity=(0.0, 0.0, 0.0)) -> np.ndarray:
-    """(4, 3): the plan's end above the pad, descending at v_land (DESIGN.md)."""
+    """(4, 3): the plan's end above the pad, descending at v_land."""
     end = np.zeros((4, 3))
     end[0] = np.asarray(pad_position, dtype=float) + [0.0, 0.0, rest_height + margin]
     end[1] = np.asarray(pad_velocity, dtype=float) + [0.0, 0.0, -v_land]

@@ -1,4 +1,4 @@
-"""Touchdown detection and the motors-off cut-off (DESIGN.md, "landing end and cut-off").
+"""Touchdown detection and the motors-off cut-off (docs/DESIGN.md, "The mission").
 
 Gear contact shows as the vertical speed near zero while the commanded thrust is below
 hover (the controller is still pulling the vehicle down to a reference below the ground),

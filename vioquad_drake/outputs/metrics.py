@@ -1,4 +1,4 @@
-"""summary.json from a run's logs (DESIGN.md, "summary.json"): every key, null where a part
+"""summary.json from a run's logs (docs/DESIGN.md, "Outputs of a run"): every key, null where a part
 does not apply. Geometry metrics use the true state and the true pad, never detections."""
 
 import numpy as np
@@ -65,7 +65,7 @@ def pad_image_track(arrays, camera_model, t_start, t_end):
 
 
 def landing_window(arrays, sim_time: float):
-    """(first landing plan, cut-off or end): the landing phase of DESIGN.md."""
+    """(first landing plan, cut-off or end): the landing phase."""
     t_ref, ref = arrays["reference"]
     start, _ = (first_time(t_ref, ref[:, 0].astype(int) == kind_code(KIND_LANDING))
                 if len(t_ref) else (None, None))

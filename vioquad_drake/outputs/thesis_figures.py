@@ -1,6 +1,6 @@
 """The figures of the thesis's experiment (chapter 5): the true pad centre's path on the down
 camera's image plane inside the image border (Figure 5.4) and its pixel distance to the
-principal point over time (Figure 5.5), over the landing phase of DESIGN.md.
+principal point over time (Figure 5.5), over the landing phase (first landing plan to cut-off).
 
 The track is the true geometry (metrics.pad_image_track: the true pad centre projected with
 the true camera pose at the down camera's frame times), not the detections, so a run where the
@@ -58,7 +58,7 @@ def landing_image_track(arrays: dict, camera_model) -> ImageTrack | None:
 
 def fov_box_px(intrinsics, alpha_x: float, alpha_y: float):
     """The planner's FOV half-angles as a pixel box (u_min, u_max, v_min, v_max): alpha_y
-    spans the image width, alpha_x its height (DESIGN.md)."""
+    spans the image width, alpha_x its height."""
     du = intrinsics.fx * np.tan(alpha_y)
     dv = intrinsics.fy * np.tan(alpha_x)
     return (intrinsics.cx - du, intrinsics.cx + du, intrinsics.cy - dv, intrinsics.cy + dv)

@@ -1,5 +1,5 @@
 """Field-of-view constraints for the landing QP: the thesis's (4.15)-(4.16), the convex inner
-approximation of DESIGN.md ("guaranteed"), and the exact projection check along a plan.
+approximation ("guaranteed"), and the exact projection check along a plan.
 
 All rows act on the position coefficients C (3, m, n+1) of a `min_snap.PiecewiseLayout` and are
 returned as `min_snap.LocalRows` (each row touches one segment).

@@ -1,6 +1,6 @@
 """The FOV-constrained landing plan (4.10)-(4.16): `plan_landing(...) -> LandingPlan`.
 
-From the current state (r0, v0, a0, yaw0) to DESIGN.md's landing end (body above the pad at
+From the current state (r0, v0, a0, yaw0) to the landing end (body above the pad at
 pad z + h_r + margin, descending at v_land plus the pad's velocity, level, pad yaw), n = 7,
 m = 8 by default, k_r = 4, k_psi = 2. Yaw is planned first (it has only equality constraints:
 the KKT solve is its exact optimum); position is the QP on a Drake MathematicalProgram solved
@@ -8,7 +8,7 @@ by OSQP, with the FOV rows of `fov_constraints`:
 
 - "none" (config.fov false): no FOV rows.
 - "thesis": (4.15)-(4.16) at the knots, after the (4.8)-(4.9) check; solved once, checked.
-- "guaranteed": DESIGN.md's convex inner approximation. The unconstrained plan first; if its
+- "guaranteed": a convex inner approximation. The unconstrained plan first; if its
   exact projection keeps the pad in the alpha box it is the answer (the constraints would be
   inactive). Otherwise rounds of: the 1-norm tilt and position rows of `fov_constraints` at
   `fov_samples` times, in the level camera's axes at the planned yaw, for the camera point
@@ -224,7 +224,7 @@ def _plan(t0, r0, v0, a0, yaw0, pad_position, pad_yaw, pad_velocity, config, cam
                              f"{theta[0]:.3f} + {phi[0]:.3f} rad >= alpha {alpha_min:.3f}", t0,
                              **fail)
 
-    # Boundary conditions (4.11)-(4.12): start state, DESIGN.md's landing end.
+    # Boundary conditions (4.11)-(4.12): start state, the landing end.
     layout = PiecewiseLayout(t0 + np.linspace(0.0, T, config.segments + 1), config.order)
     end_pad = pad0 + v_pad * T
     end = Boundary({0: end_pad + [0.0, 0.0, end_height], 1: v_pad + [0.0, 0.0, -config.v_land],

@@ -1,4 +1,4 @@
-"""The search trajectory (DESIGN.md "search"): a lawnmower over the search area as min-snap
+"""The search trajectory: a lawnmower over the search area as min-snap
 piecewise polynomials through waypoints (2.7), by the same machinery as the landing plan.
 
 Lines along x at each of `search.y_lines`, alternating direction, at `search.altitude`, from the

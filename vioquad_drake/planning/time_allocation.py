@@ -1,4 +1,4 @@
-"""Landing-plan duration (DESIGN.md, "time allocation").
+"""Landing-plan duration (docs/DESIGN.md, "The mission").
 
 The thesis's heuristic: s_avg = |s_base exp(-mu clamp(v_z, -1, 1))|, t_dur = h / s_avg, with h the
 camera-to-pad depth. It ignores the lateral offset and the speed and goes to zero with h, so the

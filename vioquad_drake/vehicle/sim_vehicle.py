@@ -5,7 +5,7 @@ the landing gear), four rotors through Drake's `Propeller`, first-order motor la
 limits (a Saturation and a discrete LinearSystem), the PX4-like `BodyRateController`, wind,
 and the conversion of Drake's floating-body state to `true_state`.
 
-Ports (DESIGN.md): in `control` (4), `vehicle_command` (3); out `true_state` (13),
+Ports: in `control` (4), `vehicle_command` (3); out `true_state` (13),
 `vehicle_status` (VehicleStatus), plus `rotor_thrusts` (4, N), `true_pad_state` (13),
 `query_object` (for Meshcat and cameras), `contact_results` and `gear_contact` (1).
 """

@@ -28,7 +28,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from vioquad_drake.core.rotations import nearest_rotation, rot_exp, rot_log
 
 FILTERS = ("exponential", "kalman", "none")
-SMOOTHING_REFERENCE_HZ = 30.0     # the rate at which smoothing_alpha is given (DESIGN.md)
+SMOOTHING_REFERENCE_HZ = 30.0     # the rate at which smoothing_alpha is given (the thesis's)
 
 
 class PadFilter(abc.ABC):

@@ -7,7 +7,7 @@ same tag36h11 codes, the decimation policy by distance, and the tag-id gate.
 
 Both report `TagDetection`s with corners in OpenCV ArUco order (top-left, top-right,
 bottom-right, bottom-left of the marker as printed; `pad_layout.PadTag.corners_A` order) and
-in the pixel convention of DESIGN.md (the centre of the top-left pixel is (0, 0)); AprilTag 3
+in Drake's and OpenCV's pixel convention (the centre of the top-left pixel is (0, 0)); AprilTag 3
 uses that convention too (checked on rendered frames: mean corner offset < 0.03 px).
 """
 
