@@ -8,7 +8,7 @@ import pytest
 
 from vioquad_drake import cli
 from vioquad_drake.core.camera_model import CameraModel
-from vioquad_drake.commands.plan import CSV_COLUMNS
+from vioquad_drake.outputs.plan_table import CSV_COLUMNS
 from vioquad_drake.core.rotations import quat_to_rotation
 from vioquad_drake.config.scenario import load_scenario
 from vioquad_drake.core.paths import DEFAULT_SCENARIO

@@ -2,6 +2,11 @@
 its figures to the results dict (the layout of bench.json in docs/DESIGN.md) and prints a line per
 figure. Parts never assert: they measure."""
 
+# In core since `vioquad vio`'s report, below the benchmarks, uses it too.
+from vioquad_drake.core.timing_stats import timing_stats
+
+__all__ = ["PARTS", "timing_stats"]
+
 PARTS = [
     "vioquad_drake.bench.planner",
     "vioquad_drake.bench.controller",
@@ -11,11 +16,3 @@ PARTS = [
     "vioquad_drake.bench.apriltag",
     "vioquad_drake.bench.campaign",
 ]
-
-
-def timing_stats(samples_s) -> dict:
-    """Median and p95 (and p99, n) of wall times given in seconds, in milliseconds."""
-    import numpy as np
-    ms = np.asarray(samples_s, dtype=float) * 1e3
-    return {"median": float(np.median(ms)), "p95": float(np.percentile(ms, 95)),
-            "p99": float(np.percentile(ms, 99)), "n": int(len(ms))}

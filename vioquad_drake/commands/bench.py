@@ -4,10 +4,6 @@ perception and with ground-truth state. Prints a table and writes bench.json. Be
 measure; they never pass or fail."""
 
 import argparse
-import importlib
-import json
-import platform
-from pathlib import Path
 
 
 def add_arguments(parser: argparse.ArgumentParser):
@@ -17,30 +13,11 @@ def add_arguments(parser: argparse.ArgumentParser):
     parser.add_argument("--quick", action="store_true", help="fewer repetitions")
 
 
-def machine_description() -> str:
-    import os
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, " \
-           f"Python {platform.python_version()}"
-
-
 def run(args) -> int:
-    from vioquad_drake.bench import PARTS
-    results = {"planner_ms": None, "controller_step_ms": None, "vio_frame_ms": None,
-               "apriltag_frame_ms": None, "rtf_full": None, "rtf_ground_truth": None,
-               "machine": machine_description()}
+    from vioquad_drake.bench.suite import new_results, run_parts, write_results
+    results = new_results()
     print(f"machine: {results['machine']}")
-    for name in PARTS:
-        if args.only and not any(o in name for o in args.only):
-            continue
-        importlib.import_module(name).run(results, args)
-    Path(args.out).write_text(json.dumps(results, indent=2) + "\n")
+    run_parts(results, args, only=args.only)
+    write_results(args.out, results)
     print(f"wrote {args.out}")
     return 0

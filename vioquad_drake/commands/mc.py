@@ -14,9 +14,7 @@ A run succeeds when it ends disarmed on the pad with landing error <= 0.10 m, to
 """
 
 import argparse
-import json
 import sys
-import time
 from pathlib import Path
 
 from vioquad_drake.core.paths import DEFAULT_SCENARIO
@@ -84,71 +82,51 @@ def check_args(args):
         raise ScenarioError(f"--out {out}: exists and is not a directory")
 
 
-def campaign_config(args, kind: str) -> dict:
-    return {"kind": kind, "scenario": str(Path(args.scenario).resolve()), "runs": args.runs,
-            "seed": args.seed, "overrides": list(args.overrides),
-            "randomisation": vars(randomisation(args)), "timeout_s": args.timeout or None}
+def campaign_settings(args):
+    """The CampaignSettings the arguments give (checked by check_args first)."""
+    from vioquad_drake.campaigns.campaign_dir import CampaignSettings
+    return CampaignSettings(scenario=args.scenario, runs=args.runs, seed=args.seed,
+                            randomisation=randomisation(args), overrides=tuple(args.overrides),
+                            timeout_s=args.timeout or None, backend=args.backend,
+                            jobs=args.jobs, address=args.address)
 
 
-def execute_campaign(args, specs, label: str, run_fn=None) -> tuple:
+def execute_campaign(args, settings, specs, label: str, run_fn=None) -> tuple:
     """Run what is not yet in DIR/results.jsonl; returns (all records of `specs`, timing)."""
-    from vioquad_drake.campaigns.campaign import RESULTS_JSONL, ResultStore
-    from vioquad_drake.campaigns.executors import make_backend
+    from vioquad_drake.campaigns.campaign_dir import open_campaign
+    from vioquad_drake.campaigns.executors import CampaignProgress, simulate_run
+    from vioquad_drake.commands.sim import show_progress
     from vioquad_drake.config.loader import ScenarioError
-    out = Path(args.out)
     try:
-        backend = make_backend(args.backend, args.jobs, args.address)
+        backend = settings.make_backend()
     except ValueError as e:
         raise ScenarioError(str(e))
-    store = ResultStore(out / RESULTS_JSONL)
-    with store.lock():
-        return _execute_locked(args, specs, label, run_fn, store, backend)
-
-
-def _execute_locked(args, specs, label, run_fn, store, backend):
-    from vioquad_drake.campaigns.campaign import pending_specs
-    from vioquad_drake.campaigns.executors import CampaignProgress, run_campaign, simulate_run
-    done = store.load()
-    todo = pending_specs(specs, done, retry_failed=args.retry_failed)
-    skipped = len(specs) - len(todo)
-    if skipped and not args.quiet:
-        print(f"{label}: resuming, {skipped} of {len(specs)} runs already in "
-              f"{store.path}", file=sys.stderr)
-    progress = CampaignProgress(len(specs), already_done=skipped, enabled=not args.quiet,
-                                label=label)
-    start = time.perf_counter()
-    try:
-        new = run_campaign(todo, backend, run_fn or simulate_run, store=store, progress=progress)
-    except KeyboardInterrupt:
+    with open_campaign(args.out, settings, specs, retry_failed=args.retry_failed) as campaign:
+        if campaign.skipped and not args.quiet:
+            print(f"{label}: resuming, {campaign.skipped} of {len(specs)} runs already in "
+                  f"{campaign.results_path}", file=sys.stderr)
+        progress = CampaignProgress(len(specs), already_done=campaign.skipped,
+                                    enabled=show_progress(args), label=label)
+        try:
+            records, timing = campaign.run(backend, run_fn or simulate_run, progress=progress)
+        except KeyboardInterrupt:
+            progress.close()
+            print(f"{label}: interrupted; {campaign.stored_runs()} runs are in "
+                  f"{campaign.results_path}: run the same command again to resume",
+                  file=sys.stderr)
+            raise
         progress.close()
-        print(f"{label}: interrupted; {len(store.load())} runs are in {store.path}: run the "
-              "same command again to resume", file=sys.stderr)
-        raise
-    progress.close()
-    elapsed = time.perf_counter() - start
-    records = store.load()
-    keys = {s.key for s in specs}
-    timing = {"backend": args.backend, "jobs": args.jobs, "elapsed_s": elapsed,
-              "new_runs": len(new),
-              "runs_per_minute": 60.0 * len(new) / elapsed if new and elapsed > 0 else None}
-    return [records[k] for k in sorted(keys) if k in records], timing
+    return records, timing
 
 
 def run(args, run_fn=None) -> int:
-    from vioquad_drake.campaigns.campaign import aggregate, metrics_table, plan_runs, runs_table
+    from vioquad_drake.campaigns.campaign_dir import MC_JSON, MC_MD, write_mc_outputs
     check_args(args)
     out = Path(args.out)
-    specs = plan_runs(args.scenario, args.runs, args.seed, randomisation(args), out,
-                      base_overrides=args.overrides, timeout_s=args.timeout or None)
-    records, timing = execute_campaign(args, specs, "mc", run_fn=run_fn)
-    agg = aggregate(records)
-    title = f"vioquad mc {Path(args.scenario).name}: {args.runs} runs, seed {args.seed}"
-    table = metrics_table(agg, title)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "mc.md").write_text(table + "\n" + runs_table(records))
-    (out / "mc.json").write_text(json.dumps(
-        {"campaign": campaign_config(args, "mc"), "aggregates": agg, "timing": timing,
-         "runs": records}, indent=2) + "\n")
+    settings = campaign_settings(args)
+    specs = settings.plan(out)
+    records, timing = execute_campaign(args, settings, specs, "mc", run_fn=run_fn)
+    table = write_mc_outputs(out, settings, records, timing)
     print(table)
-    print(f"wrote {out / 'mc.json'} and {out / 'mc.md'}", file=sys.stderr)
+    print(f"wrote {out / MC_JSON} and {out / MC_MD}", file=sys.stderr)
     return 0

@@ -11,12 +11,11 @@ Example: vioquad sweep diagrams/sim_landing_gt.yaml --param controller.pampc.w_p
 """
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
-from vioquad_drake.commands.mc import (add_campaign_arguments, campaign_config, check_args,
-                                       execute_campaign, randomisation)
+from vioquad_drake.commands.mc import (add_campaign_arguments, campaign_settings, check_args,
+                                       execute_campaign)
 
 
 def add_arguments(parser: argparse.ArgumentParser):
@@ -28,34 +27,16 @@ def add_arguments(parser: argparse.ArgumentParser):
 
 
 def run(args, run_fn=None) -> int:
-    from vioquad_drake.campaigns.campaign import aggregate, plan_runs
-    from vioquad_drake.campaigns.sweep import grid, parse_params, plot_sweep, sweep_table
+    from vioquad_drake.campaigns.campaign_dir import SWEEP_JSON, SWEEP_MD, write_sweep_outputs
+    from vioquad_drake.campaigns.sweep import grid, parse_params
     check_args(args)
     params = parse_params(args.param)
     cells = grid(params)
     out = Path(args.out)
-    specs = plan_runs(args.scenario, args.runs, args.seed, randomisation(args), out,
-                      base_overrides=args.overrides, cells=[o for _, o in cells],
-                      timeout_s=args.timeout or None)
-    records, timing = execute_campaign(args, specs, "sweep", run_fn=run_fn)
-    by_cell = {}
-    for r in records:
-        by_cell.setdefault(r["cell"], []).append(r)
-    cell_results = [{"cell": c, "values": values, "overrides": overrides,
-                     "aggregates": aggregate(by_cell.get(c, []))}
-                    for c, (values, overrides) in enumerate(cells)]
-    out.mkdir(parents=True, exist_ok=True)
-    table = sweep_table(params, cell_results)
-    title = (f"## vioquad sweep {Path(args.scenario).name}: {len(cells)} cells x {args.runs} "
-             f"runs, seed {args.seed}\n\n")
-    (out / "sweep.md").write_text(title + table)
-    plots = plot_sweep(params, cell_results, out)
-    config = campaign_config(args, "sweep")
-    config["params"] = [{"key": k, "values": v} for k, v in params]
-    (out / "sweep.json").write_text(json.dumps(
-        {"campaign": config, "cells": cell_results, "timing": timing, "runs": records},
-        indent=2) + "\n")
-    print(title + table)
-    print(f"wrote {out / 'sweep.json'}, {out / 'sweep.md'} and {len(plots)} plots",
-          file=sys.stderr)
+    settings = campaign_settings(args)
+    specs = settings.plan(out, cells=[o for _, o in cells])
+    records, timing = execute_campaign(args, settings, specs, "sweep", run_fn=run_fn)
+    table, plots = write_sweep_outputs(out, settings, params, cells, records, timing)
+    print(table)
+    print(f"wrote {out / SWEEP_JSON}, {out / SWEEP_MD} and {len(plots)} plots", file=sys.stderr)
     return 0

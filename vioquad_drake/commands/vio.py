@@ -15,10 +15,8 @@ dataset's own calibration is stored with 9 significant digits, enough to differ 
 """
 
 import argparse
-import json
 import sys
 import time
-from pathlib import Path
 
 
 def add_arguments(parser: argparse.ArgumentParser):
@@ -48,15 +46,13 @@ def add_arguments(parser: argparse.ArgumentParser):
 
 
 def run(args) -> int:
-    import numpy as np
-
-    from vioquad_drake.bench import timing_stats
-    from vioquad_drake.estimation.vio.euroc_dataset import EurocDataset, EurocError
-    from vioquad_drake.config.scenario import load_scenario, scenario_from_text
+    from vioquad_drake.commands.sim import show_progress
     from vioquad_drake.config.loader import ScenarioError
-    from vioquad_drake.estimation.vio.vio_estimator import VioParams
-    from vioquad_drake.estimation.vio.trajectory_metrics import write_tum
-    from vioquad_drake.estimation.vio.offline_runner import evaluate_against_ground_truth, run_dataset
+    from vioquad_drake.config.scenario import load_scenario, scenario_from_text
+    from vioquad_drake.estimation.vio.euroc_dataset import EurocDataset, EurocError
+    from vioquad_drake.estimation.vio.offline_runner import run_dataset
+    from vioquad_drake.outputs.offline_vio import (offline_vio_report, offline_vio_settings,
+                                                   write_report, write_trajectory)
 
     if not 0.0 <= args.drop_fraction < 1.0:
         raise ScenarioError("--drop-fraction: expected a value in [0, 1), got "
@@ -67,15 +63,10 @@ def run(args) -> int:
         dataset = EurocDataset(args.dataset)
     except EurocError as e:
         raise ScenarioError(f"dataset {e}") from None
-    rig = None
-    if args.scenario_sensors:
-        if not args.scenario:
-            raise ScenarioError("--scenario-sensors: needs --scenario (the run's scenario.yaml)")
-        from vioquad_drake.estimation.vio.gtsam_vio import stereo_rig_from_scenario
-        rig = stereo_rig_from_scenario(scenario.sensors.stereo)
-    params = VioParams.from_scenario(scenario.estimator.vio,
-                                     scenario.sensors.imu if args.scenario_sensors else None,
-                                     vision=not args.imu_only)
+    if args.scenario_sensors and not args.scenario:
+        raise ScenarioError("--scenario-sensors: needs --scenario (the run's scenario.yaml)")
+    params, rig = offline_vio_settings(scenario, scenario_sensors=args.scenario_sensors,
+                                       imu_only=args.imu_only)
     start = None
     if args.start:
         try:
@@ -85,41 +76,35 @@ def run(args) -> int:
                 from None
         start = ([x, y, z], yaw)
 
+    shown = show_progress(args)
     last = [0.0]
 
     def progress(t, n):
         now = time.perf_counter()
-        if not args.quiet and now - last[0] >= 1.0:
+        if now - last[0] >= 1.0:
             last[0] = now
             print(f"\rvio t = {t:7.2f} s", end="", file=sys.stderr, flush=True)
     result = run_dataset(args.dataset, params, drop_fraction=args.drop_fraction,
                          drop_seed=args.seed,
                          use_ground_truth_start=not args.no_ground_truth_start,
                          initial_pose=start, rig=rig,
-                         progress=progress, dataset=dataset)
-    if not args.quiet:
+                         progress=progress if shown else None, dataset=dataset)
+    if shown:
         print(file=sys.stderr)
     if len(result.t) == 0:
         print("error: the estimator never initialised (the sequence must start at rest for "
               f"{params.init.duration_s} s)", file=sys.stderr)
         return 1
-    stamps_s = result.stamps_ns * 1e-9
-    write_tum(args.out, stamps_s, result.states[:, 0:3], result.states[:, 6:10])
-    report = {"dataset": str(args.dataset), "poses": int(len(result.t)),
-              "initialised_at_s": result.t_initialised, "keyframes": result.keyframes,
-              "resets": result.resets, "healthy_fraction": float(np.mean(result.healthy)),
-              "frontend_ms": timing_stats(result.frontend_ms * 1e-3),
-              "backend_ms": timing_stats(result.backend_ms * 1e-3)
-              if len(result.backend_ms) else None}
+    write_trajectory(args.out, result)
+    report = offline_vio_report(args.dataset, dataset, result)
     print(f"wrote {args.out}: {len(result.t)} poses, initialised at {result.t_initialised:.2f} s, "
           f"{result.keyframes} keyframes, {result.resets} resets")
     print(f"front end {report['frontend_ms']['median']:.1f} ms median "
           f"({report['frontend_ms']['p95']:.1f} p95) per frame", end="")
     print(f", back end {report['backend_ms']['median']:.1f} ms median "
           f"({report['backend_ms']['p95']:.1f} p95) per keyframe" if report["backend_ms"] else "")
-    metrics = evaluate_against_ground_truth(dataset, result)
+    metrics = report.get("metrics")
     if metrics is not None:
-        report["metrics"] = metrics
         print(f"ATE RMSE {metrics['ate_rmse_m']:.4f} m (SE3-aligned), "
               f"{metrics['ate_rmse_unaligned_m']:.4f} m unaligned; final drift "
               f"{metrics['final_drift_m']:.3f} m = {100 * metrics['final_drift_fraction']:.2f} % "
@@ -130,5 +115,5 @@ def run(args) -> int:
     else:
         print("no ground truth: no ATE / RPE")
     if args.json:
-        Path(args.json).write_text(json.dumps(report, indent=2) + "\n")
+        write_report(args.json, report)
     return 0
