@@ -19,7 +19,7 @@ def fly_reference(reference, make_controller, t_end, scenario=None, start_state=
     """
     scenario = scenario or Scenario()
     builder = DiagramBuilder()
-    vehicle = builder.AddSystem(SimVehicle(scenario))
+    vehicle = builder.AddSystem(SimVehicle(scenario.vehicle, scenario.world, scenario.pad))
     controller = builder.AddSystem(make_controller(vehicle))
     ref = builder.AddSystem(ConstantValueSource(AbstractValue.Make(reference)))
     arm = builder.AddSystem(ConstantVectorSource([1.0, 1.0, 0.0]))

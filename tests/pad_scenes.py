@@ -8,14 +8,15 @@ from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
-from vioquad_drake.vehicle.pose_renderer import add_camera_world, body_state, camera_only_scenario
+from vioquad_drake.vehicle.pose_renderer import add_camera_world, body_state, camera_only_sensors
 from vioquad_drake.config.scenario import Scenario
 
 R_DOWN = RotationMatrix(RollPitchYaw(math.pi, 0.0, 0.0))   # optical axis straight down
 
 
 def make_scenario(**pad_estimator):
-    scenario = camera_only_scenario(Scenario())
+    scenario = Scenario()
+    scenario.sensors = camera_only_sensors(scenario.sensors)
     for key, value in pad_estimator.items():
         setattr(scenario.pad_estimator, key, value)
     return scenario
@@ -57,7 +58,8 @@ def estimator_diagram(scenario, render_body_state, estimate_state, estimators):
     Returns (diagram, world, [estimators])."""
     from vioquad_drake.estimation.pad.landing_pad_estimator import LandingPadEstimator
     builder = DiagramBuilder()
-    world = add_camera_world(builder, scenario)
+    world = add_camera_world(builder, scenario.vehicle, scenario.world, scenario.pad,
+                             scenario.sensors, faults=scenario.faults, seed=scenario.seed)
     camera = world.camera_models["down"]
     render = builder.AddSystem(Motion(render_body_state))
     builder.Connect(render.get_output_port(), world.GetInputPort("state"))
@@ -65,7 +67,7 @@ def estimator_diagram(scenario, render_body_state, estimate_state, estimators):
     systems = []
     for make in estimators:
         est = builder.AddSystem(make(scenario, camera) if make is not None
-                                else LandingPadEstimator.from_scenario(scenario, camera))
+                                else LandingPadEstimator.from_configs(scenario.pad_estimator, scenario.pad, camera))
         builder.Connect(world.GetOutputPort("down_image"), est.GetInputPort("down_image"))
         builder.Connect(world.GetOutputPort("down_image_time"), est.GetInputPort("down_image_time"))
         if state is not None:

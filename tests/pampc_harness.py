@@ -111,7 +111,7 @@ def fly_sim_vehicle(make_controller, reference, start, yaw=0.0, scenario=SCENARI
     Returns (times, true states (n, 13), controls (n, 4), controller)."""
     from vioquad_drake.vehicle.sim_vehicle import SimVehicle
     builder = DiagramBuilder()
-    vehicle = builder.AddSystem(SimVehicle(scenario))
+    vehicle = builder.AddSystem(SimVehicle(scenario.vehicle, scenario.world, scenario.pad))
     controller = builder.AddSystem(make_controller(vehicle.params))
     builder.Connect(vehicle.GetOutputPort("true_state"), controller.GetInputPort("state_estimate"))
     ref = builder.AddSystem(ConstantValueSource(AbstractValue.Make(reference)))

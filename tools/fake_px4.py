@@ -64,7 +64,9 @@ class FakePx4:
         from pydrake.common import RandomGenerator
         sim_scenario = copy.deepcopy(scenario)
         sim_scenario.vehicle.kind = "sim"
-        self.vehicle = SimVehicle(sim_scenario, add_sensors=_noisy_imu)
+        self.vehicle = SimVehicle(sim_scenario.vehicle, sim_scenario.world, sim_scenario.pad,
+                                  sensors=imu_only(sim_scenario.sensors),
+                                  faults=sim_scenario.faults, seed=sim_scenario.seed)
         self.simulator = Simulator(self.vehicle)
         self.context = self.simulator.get_mutable_context()
         self.vehicle.SetRandomContext(self.context, RandomGenerator(scenario.seed + 7))
@@ -347,12 +349,15 @@ class FakePx4:
                        base, c.custom_mode, status)
 
 
-def _noisy_imu(builder, vehicle, scenario):
-    """SimVehicle's sensor hook for the peer: the IMU of the sensors component, no cameras (the
-    fly diagram renders those from HIL_STATE_QUATERNION)."""
-    if scenario.sensors.imu.enabled:
-        from vioquad_drake.vehicle.sensors import add_imu
-        add_imu(builder, vehicle, scenario)
+def imu_only(sensors):
+    """The peer's sensors: the scenario's IMU (when enabled), no cameras (the fly diagram
+    renders those from HIL_STATE_QUATERNION); None when there is no IMU either."""
+    if not sensors.imu.enabled:
+        return None
+    sensors = copy.deepcopy(sensors)
+    sensors.down_camera_enabled = False
+    sensors.stereo.enabled = False
+    return sensors
 
 
 def main(argv=None) -> int:

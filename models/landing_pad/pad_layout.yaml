@@ -1,5 +1,5 @@
 # Landing pad layout, written by tools/make_landing_pad.py (edit the design there
-# or in vioquad_drake/pad_layout.py). Read it with pad_layout.load_pad_layout.
+# or in vioquad_drake/core/pad_layout.py). Read it with pad_layout.load_pad_layout.
 family: tag36h11
 pad_size: 1.0
 frame: 'A: origin at the pad''s top-surface centre, z up (out of the pad), x along the pad''s yaw'

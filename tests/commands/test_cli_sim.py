@@ -49,10 +49,34 @@ def test_log_holds_the_flight(hover_run):
     assert "hover" in (out / "scenario.yaml").read_text()
 
 
-def test_progress_goes_to_stderr(hover_run):
+def test_progress_only_on_a_terminal(hover_run, tmp_path):
+    """Piped (as in CI and campaigns), no progress lines; with stderr on a terminal they are
+    there, on stderr only."""
     _, result = hover_run
-    assert "real-time factor" in result.stderr
-    assert "real-time factor" not in result.stdout
+    assert "real-time factor" not in result.stderr + result.stdout
+    import os
+    import pty
+    controller, terminal = pty.openpty()
+    try:
+        tty_run = subprocess.run(
+            [sys.executable, "-m", "vioquad_drake", "sim", "diagrams/hover.yaml", "--out",
+             str(tmp_path / "tty"), "--duration", "1.5"], stdout=subprocess.PIPE,
+            stderr=terminal, text=True, timeout=300)
+        os.close(terminal)
+        seen = b""
+        while True:
+            try:
+                chunk = os.read(controller, 4096)
+            except OSError:                      # EIO: the terminal's other end is closed
+                break
+            if not chunk:
+                break
+            seen += chunk
+    finally:
+        os.close(controller)
+    assert tty_run.returncode == 0
+    assert b"real-time factor" in seen
+    assert "real-time factor" not in tty_run.stdout
 
 
 def test_replay_holds_the_recording(hover_run):

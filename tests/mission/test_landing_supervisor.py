@@ -13,7 +13,9 @@ from vioquad_drake.mission.supervisor_logic import SOURCE_NOT_READY, SOURCE_PRIM
 
 
 def make():
-    cfg = SupervisorConfig.from_scenario(Scenario(), rest_height=0.1, camera_p_BC=[0, 0, -0.05])
+    s = Scenario()
+    cfg = SupervisorConfig.from_configs(s.mission, s.planner, s.search, rest_height=0.1,
+                                       camera_p_BC=[0, 0, -0.05])
     system = LandingSupervisor(cfg)
     simulator = Simulator(system)
     context = simulator.get_mutable_context()
@@ -50,6 +52,22 @@ def test_takes_off_once_the_estimator_is_ready_and_writes_its_events(tmp_path):
     request = system.GetOutputPort("request").Eval(context)
     assert request.kind == "takeoff" and request.seq == 1
     assert request.target[2] == Scenario().mission.takeoff_height
-    system.write_figures({}, tmp_path)
+    system.write_figures(context, {}, tmp_path)
     events = json.loads((tmp_path / "mission_events.json").read_text())
     assert [e["mode"] for e in events] == ["takeoff"] and 2.0 <= events[0]["t"] <= 2.05
+
+
+def test_each_context_has_its_own_events(tmp_path):
+    """The mode changes are in the Context: a copy taken on the ground and stepped on with
+    the estimator still not ready has none, whatever the original did meanwhile."""
+    system, simulator, context = make()
+    simulator.AdvanceTo(2.0)
+    grounded = context.Clone()
+    system.GetInputPort("source").FixValue(context, [SOURCE_PRIMARY])
+    simulator.AdvanceTo(2.05)
+    Simulator(system, grounded).AdvanceTo(2.1)
+    assert mode(system, grounded) == "idle"
+    assert [m for _, m, _ in system.events(context)] == ["takeoff"]
+    assert system.events(grounded) == ()
+    system.write_figures(grounded, {}, tmp_path)
+    assert json.loads((tmp_path / "mission_events.json").read_text()) == []

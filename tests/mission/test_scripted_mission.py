@@ -19,7 +19,7 @@ class Harness:
     """The mission alone in a Simulator, its inputs fixed by the test."""
 
     def __init__(self, scenario):
-        self.system = ScriptedMission(scenario, rest_height=0.1)
+        self.system = ScriptedMission(scenario.mission, scenario.planner, scenario.pad, rest_height=0.1)
         self.simulator = Simulator(self.system)
         self.context = self.simulator.get_mutable_context()
         self.set_inputs(state([0, 0, 0.1]), [GRAVITY, 0, 0, 0])

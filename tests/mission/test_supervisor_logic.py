@@ -18,7 +18,7 @@ def config(**overrides):
     scenario = Scenario()
     for k, v in overrides.items():
         setattr(scenario.mission, k, v)
-    return SupervisorConfig.from_scenario(scenario, rest_height=0.1, camera_p_BC=[0, 0, -0.05])
+    return SupervisorConfig.from_configs(scenario.mission, scenario.planner, scenario.search, rest_height=0.1, camera_p_BC=[0, 0, -0.05])
 
 
 def state(p, v=(0, 0, 0)):

@@ -19,7 +19,6 @@ from vioquad_drake import cli
 from vioquad_drake.outputs.euroc_recorder import add_euroc_recorder
 from vioquad_drake.vehicle.render_rig import RenderRig
 from vioquad_drake.config.scenario import scenario_from_text
-from vioquad_drake.vehicle.sensors import add_sensors
 
 SCENARIO = "sensors: {down_camera_enabled: false}\n"
 SECONDS = 0.45
@@ -43,11 +42,12 @@ def dataset(tmp_path_factory):
     out = tmp_path_factory.mktemp("euroc")
     scenario = scenario_from_text(SCENARIO)
     builder = DiagramBuilder()
-    vehicle = builder.AddNamedSystem("vehicle", SimVehicle(scenario, add_sensors=add_sensors))
+    vehicle = builder.AddNamedSystem("vehicle", SimVehicle(scenario.vehicle, scenario.world, scenario.pad,
+                                                           sensors=scenario.sensors, faults=scenario.faults, seed=scenario.seed))
     for name, value in (("control", [9.81, 0, 0, 0]), ("vehicle_command", [0, 0, 0])):
         source = builder.AddSystem(ConstantVectorSource(value))
         builder.Connect(source.get_output_port(), vehicle.GetInputPort(name))
-    recorder = add_euroc_recorder(builder, vehicle, scenario, out)
+    recorder = add_euroc_recorder(builder, vehicle, scenario.sensors, out)
     diagram = builder.Build()
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
@@ -93,7 +93,7 @@ def test_layout_and_rates_are_as_claimed(dataset):
 
 def test_calibration_is_the_camera_models(dataset):
     root, scenario = dataset
-    rig_models = RenderRig(scenario).camera_models
+    rig_models = RenderRig(scenario.vehicle, scenario.world, scenario.pad, scenario.sensors).camera_models
     T = {}
     for cam, source in (("cam0", "stereo_left"), ("cam1", "stereo_right")):
         cal = read_yaml(root / cam / "sensor.yaml")
@@ -123,7 +123,7 @@ def test_each_image_is_what_the_camera_saw_at_its_timestamp(dataset):
     frame, and matches worse at the pose of the neighbouring frames' timestamps."""
     root, scenario = dataset
     stamps, gt = ground_truth(root)
-    rig = RenderRig(scenario)
+    rig = RenderRig(scenario.vehicle, scenario.world, scenario.pad, scenario.sensors)
     rows = read_csv(root / "cam0" / "data.csv")
     checked = 0
     for stamp, name in rows[1:-1]:

@@ -24,7 +24,7 @@ SHORT_SITL = ["vehicle.mavlink.url=udpin:127.0.0.1:0", "vehicle.initial_position
 def test_lockstep_sitl_landing_ends_on_the_pad(tmp_path):
     """The scripted mission on PX4's estimate lands on the pad's known pose; the error is from
     the peer's HIL_STATE_QUATERNION (1e-7 deg: about 1 cm resolution)."""
-    from vioquad_drake.commands.fly import fly
+    from vioquad_drake.stack.fly import fly
     scenario = load_scenario(DIAGRAMS_DIR / "sitl_landing.yaml", SHORT_SITL)
     summary, report = fly(scenario, tmp_path, spawn_peer=True, progress=False)
     assert report["lockstep"] and report["truth"] == "HIL_STATE_QUATERNION"

@@ -40,7 +40,6 @@ def test_dropping_is_seeded_and_at_the_requested_rate():
 
 
 def test_faulty_camera_in_the_vehicle_holds_the_last_frame_when_one_is_dropped():
-    from vioquad_drake.vehicle.sensors import add_sensors
     from vioquad_drake.vehicle.sim_vehicle import SimVehicle
     scenario = Scenario()
     scenario.sensors.stereo.enabled = False
@@ -48,7 +47,8 @@ def test_faulty_camera_in_the_vehicle_holds_the_last_frame_when_one_is_dropped()
     scenario.faults.dropped_frame_fraction = 0.3
     scenario.faults.image_noise_std = 4.0
     builder = DiagramBuilder()
-    vehicle = builder.AddSystem(SimVehicle(scenario, add_sensors=add_sensors))
+    vehicle = builder.AddSystem(SimVehicle(scenario.vehicle, scenario.world, scenario.pad,
+                                           sensors=scenario.sensors, faults=scenario.faults, seed=scenario.seed))
     for name in ("control", "vehicle_command"):
         builder.ExportInput(vehicle.GetInputPort(name), name)
     diagram = builder.Build()

@@ -13,7 +13,6 @@ from pydrake.systems.primitives import ConstantVectorSource, RandomSource, Vecto
 
 from vioquad_drake.vehicle.imu_noise import NOISE_SIZE, ImuNoise, walk_step_std, white_noise_std
 from vioquad_drake.config.scenario import ImuBiasStep, ImuConfig, scenario_from_text
-from vioquad_drake.vehicle.sensors import add_sensors
 
 RATE = 200.0
 
@@ -25,7 +24,8 @@ def imu_flight(imu_yaml, seconds, setup, seed=1):
     scenario = scenario_from_text("sensors: {down_camera_enabled: false, stereo: {enabled: false}, "
                                   f"imu: {{{imu_yaml}}}}}\n")
     builder = DiagramBuilder()
-    vehicle = builder.AddNamedSystem("vehicle", SimVehicle(scenario, add_sensors=add_sensors))
+    vehicle = builder.AddNamedSystem("vehicle", SimVehicle(scenario.vehicle, scenario.world, scenario.pad,
+                                                           sensors=scenario.sensors, faults=scenario.faults, seed=scenario.seed))
     control = builder.AddSystem(ConstantVectorSource([9.81, 0.0, 0.0, 0.0]))
     builder.Connect(control.get_output_port(), vehicle.GetInputPort("control"))
     command = builder.AddSystem(ConstantVectorSource([setup["arm"], 0.0, 0.0]))

@@ -100,7 +100,7 @@ def down_rig():
     scenario = Scenario()
     scenario.sensors.stereo.enabled = False
     scenario.sensors.imu.enabled = False
-    return RenderRig(scenario)
+    return RenderRig(scenario.vehicle, scenario.world, scenario.pad, scenario.sensors)
 
 
 def pupil_detect(grey):
@@ -122,7 +122,7 @@ def test_pad_is_decodable_from_3_m_to_0_1_m(down_rig, height, offset):
     """Camera `height` above the pad, level, the pad centre `offset` * height off the optical
     axis: both AprilTag 3 and OpenCV decode at least one whole tag, with no foreign id, and
     AprilTag 3's corners (in PUPIL_FROM_OPENCV order) land where the layout projects them."""
-    X_WA = pad_pose(down_rig.scenario.pad)
+    X_WA = pad_pose(down_rig.vehicle.world.pad_config)
     layout = load_pad_layout(PAD_DIR / "pad_layout.yaml")
     camera = down_rig.camera_models["down"]
     p = X_WA.translation() + [offset * height, -0.5 * offset * height, height - camera.p_BC[2]]

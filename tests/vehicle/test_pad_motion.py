@@ -21,7 +21,7 @@ def pad_world(text, seconds, vehicle_on_pad=False):
     from vioquad_drake.vehicle.sim_vehicle import SimVehicle
     scenario = scenario_from_text(text)
     builder = DiagramBuilder()
-    vehicle = builder.AddNamedSystem("vehicle", SimVehicle(scenario))
+    vehicle = builder.AddNamedSystem("vehicle", SimVehicle(scenario.vehicle, scenario.world, scenario.pad))
     control = builder.AddSystem(ConstantVectorSource([9.81, 0.0, 0.0, 0.0]))
     command = builder.AddSystem(ConstantVectorSource([0.0, 0.0, 0.0]))
     builder.Connect(control.get_output_port(), vehicle.GetInputPort("control"))

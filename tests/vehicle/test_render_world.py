@@ -14,11 +14,11 @@ from vioquad_drake.core.rotations import yaw_to_quat
 def test_render_world_is_posed_from_the_state_with_the_down_camera_mount():
     """Moving the vehicle 0.3 m over the flat ground shifts the down image by what the camera
     model projects: the render-only world (posed from HIL truth in SITL) sees what it should."""
-    from vioquad_drake.hardware.hardware_vehicle import _sensor_factory
     from vioquad_drake.vehicle.render_world import RenderWorld
     scenario = load_scenario(DIAGRAMS_DIR / "sitl_landing.yaml", ["sensors.stereo.enabled=false"])
     builder = DiagramBuilder()
-    world = builder.AddSystem(RenderWorld(scenario, add_sensors=_sensor_factory()))
+    world = builder.AddSystem(RenderWorld(scenario.vehicle, scenario.world, scenario.pad,
+                                          sensors=scenario.sensors))
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     camera = world.GetSubsystemByName("down_camera")

@@ -16,7 +16,7 @@ from vioquad_drake.core.paths import resolve
 from vioquad_drake.vehicle.render_rig import RenderRig
 from vioquad_drake.config.scenario import Scenario, scenario_from_text
 from vioquad_drake.config.loader import ScenarioError
-from vioquad_drake.vehicle.sensors import add_sensors, right_camera_config
+from vioquad_drake.vehicle.sensors import right_camera_config
 from vioquad_drake.vehicle.world import pad_pose
 
 
@@ -31,13 +31,14 @@ def detector():
 def rig():
     scenario = Scenario()
     scenario.sensors.imu.enabled = False
-    return RenderRig(scenario)
+    return RenderRig(scenario.vehicle, scenario.world, scenario.pad, scenario.sensors)
 
 
 @pytest.fixture(scope="module")
 def pad(rig):
-    layout = load_pad_layout(resolve(rig.scenario.pad.layout), rig.scenario.pad.size)
-    return pad_pose(rig.scenario.pad), layout
+    pad = rig.vehicle.world.pad_config
+    layout = load_pad_layout(resolve(pad.layout), pad.size)
+    return pad_pose(pad), layout
 
 
 def detect(grey):
@@ -136,7 +137,8 @@ def small_vehicle_diagram(text):
     from vioquad_drake.vehicle.sim_vehicle import SimVehicle
     scenario = scenario_from_text(text)
     builder = DiagramBuilder()
-    vehicle = builder.AddNamedSystem("vehicle", SimVehicle(scenario, add_sensors=add_sensors))
+    vehicle = builder.AddNamedSystem("vehicle", SimVehicle(scenario.vehicle, scenario.world, scenario.pad,
+                                                           sensors=scenario.sensors, faults=scenario.faults, seed=scenario.seed))
     for name in ("control", "vehicle_command"):
         builder.ExportInput(vehicle.GetInputPort(name), name)
     diagram = builder.Build()
@@ -180,7 +182,7 @@ def test_frames_come_at_the_camera_rate_with_their_capture_time(delay):
         scenario.sensors.down_camera.output_delay = 0.0
         X_WB = vehicle.plant.EvalBodyPoseInWorld(
             vehicle.plant.GetMyContextFromRoot(simulator.get_context()), vehicle.body)
-        fresh = RenderRig(scenario).render("down", X_WB)
+        fresh = RenderRig(scenario.vehicle, scenario.world, scenario.pad, scenario.sensors).render("down", X_WB)
     held = image.data.astype(int)
     assert np.abs(held - fresh.astype(int)).mean() < 1.0
     assert held[..., :3].std() > 20       # the textured ground, not a blank frame
@@ -199,7 +201,7 @@ def test_async_down_camera_beside_the_synchronous_stereo_pair_sees_the_world():
     scenario.sensors.down_camera.output_delay = 0.0
     X_WB = vehicle.plant.EvalBodyPoseInWorld(
         vehicle.plant.GetMyContextFromRoot(simulator.get_context()), vehicle.body)
-    fresh = RenderRig(scenario).render("down", X_WB)
+    fresh = RenderRig(scenario.vehicle, scenario.world, scenario.pad, scenario.sensors).render("down", X_WB)
     assert np.abs(held - fresh.astype(int)).mean() < 1.0
     assert held[..., :3].std() > 20
 

@@ -14,7 +14,7 @@ from vioquad_drake.vehicle.sim_vehicle import SimVehicle
 def open_loop(control, arm, scenario=None):
     scenario = scenario or Scenario()
     builder = DiagramBuilder()
-    vehicle = builder.AddSystem(SimVehicle(scenario))
+    vehicle = builder.AddSystem(SimVehicle(scenario.vehicle, scenario.world, scenario.pad))
     u = builder.AddSystem(ConstantVectorSource(np.asarray(control, dtype=float)))
     cmd = builder.AddSystem(ConstantVectorSource([float(arm), 0.0, 0.0]))
     builder.Connect(u.get_output_port(), vehicle.GetInputPort("control"))

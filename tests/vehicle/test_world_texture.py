@@ -25,7 +25,7 @@ def rig():
     scenario = Scenario()
     scenario.sensors.down_camera_enabled = False
     scenario.sensors.imu.enabled = False
-    return RenderRig(scenario)
+    return RenderRig(scenario.vehicle, scenario.world, scenario.pad, scenario.sensors)
 
 
 def corners(grey) -> int:
@@ -76,7 +76,7 @@ def test_an_untextured_world_would_fail_the_check():
     scenario.world.obstacles = False
     scenario.sensors.down_camera_enabled = False
     scenario.sensors.imu.enabled = False
-    plain = RenderRig(scenario)
+    plain = RenderRig(scenario.vehicle, scenario.world, scenario.pad, scenario.sensors)
     X_WB = RigidTransform(RollPitchYaw(0.0, 0.0, 0.0), [2.0, 2.0, 1.5])
     assert corners(plain.grey("stereo_left", X_WB)) < MIN_CORNERS
 

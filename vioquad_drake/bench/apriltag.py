@@ -53,7 +53,7 @@ def measure(n_pad: int, n_search: int, repeats: int) -> dict:
     from vioquad_drake.estimation.pad.pad_tracker import PadTracker
     from vioquad_drake.config.scenario import Scenario
     scenario = Scenario()
-    renderer = PoseRenderer(scenario)
+    renderer = PoseRenderer(scenario.vehicle, scenario.world, scenario.pad, scenario.sensors)
     camera, X_WA = renderer.camera_model, renderer.X_WA
     K = camera.intrinsics.K
     rng = np.random.default_rng(11)

@@ -31,7 +31,8 @@ def lawnmower_poses(n: int, altitude: float = 1.5):
 def render_times(frames: int) -> dict:
     from vioquad_drake.vehicle.render_rig import RenderRig
     from vioquad_drake.config.scenario import load_scenario
-    rig = RenderRig(load_scenario(DEFAULT_SCENARIO))
+    s = load_scenario(DEFAULT_SCENARIO)
+    rig = RenderRig(s.vehicle, s.world, s.pad, s.sensors)
     out = {}
     for camera in ("down", "stereo_left", "stereo_right"):
         rig.render(camera, lawnmower_poses(1)[0])       # first frame loads the textures
@@ -46,7 +47,7 @@ def render_times(frames: int) -> dict:
 
 
 def scenario_rtf(duration: float, overrides) -> float:
-    from vioquad_drake.commands.sim import simulate
+    from vioquad_drake.stack.simulate import simulate
     from vioquad_drake.config.scenario import load_scenario
     scenario = load_scenario(DEFAULT_SCENARIO, list(overrides) + [f"duration={duration}"])
     with tempfile.TemporaryDirectory() as tmp:

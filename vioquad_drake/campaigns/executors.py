@@ -62,7 +62,7 @@ def deadline(seconds):
 def simulate_run(spec) -> dict:
     """The real run: simulate the scenario with the spec's overrides into spec.run_dir."""
     from vioquad_drake.campaigns.campaign import run_metrics
-    from vioquad_drake.commands.sim import simulate
+    from vioquad_drake.stack.simulate import simulate
     from vioquad_drake.config.scenario import load_scenario, scenario_from_text
     from vioquad_drake.outputs.thesis_figures import load_log
     if spec.scenario_text:       # a cluster's workers need not share the driver's files
@@ -193,7 +193,7 @@ def _worker_init(env: dict, preload: bool):
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if preload:   # pydrake and the diagram's modules, once per worker
         import importlib
-        for name in ("vioquad_drake.commands.sim", "vioquad_drake.stack.build"):
+        for name in ("vioquad_drake.stack.simulate", "vioquad_drake.stack.build"):
             importlib.import_module(name)
 
 
@@ -295,12 +295,12 @@ class LocalBackend:
 # ---- Ray ----------------------------------------------------------------------------------------
 
 def import_ray():
-    from vioquad_drake.config.loader import ScenarioError
+    from vioquad_drake.core.errors import MissingDependencyError
     try:
         import ray
     except ImportError:
-        raise ScenarioError("--backend ray: Ray is not installed; it is an optional extra: "
-                            "pip install '.[ray]'") from None
+        raise MissingDependencyError("--backend ray: Ray is not installed; it is an optional "
+                                     "extra: pip install '.[ray]'") from None
     return ray
 
 

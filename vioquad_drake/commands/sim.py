@@ -3,19 +3,16 @@
 Writes DIR/summary.json (every key of docs/DESIGN.md), DIR/log.npz (time series of true state,
 estimate, control, reference and mode), DIR/flight.png, DIR/scenario.yaml (the scenario as
 flown, overrides applied) and, with --html, a self-contained Meshcat replay. Progress goes to
-stderr. The run stops at --duration, or 2 s after the mission ends (landed or aborted).
+stderr when it is a terminal. The run stops at --duration, or 2 s after the mission ends
+(landed or aborted).
 """
 
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 from vioquad_drake.core.paths import DEFAULT_SCENARIO
-
-SETTLE_AFTER_END_S = 2.0
-
 
 def add_arguments(parser: argparse.ArgumentParser):
     parser.add_argument("scenario", nargs="?", default=str(DEFAULT_SCENARIO),
@@ -46,87 +43,15 @@ def load(args):
     return load_scenario(args.scenario, overrides)
 
 
+def show_progress(args) -> bool:
+    """Progress lines only for a person watching: not --quiet, and stderr is a terminal."""
+    return not args.quiet and sys.stderr.isatty()
+
+
 def check_output_dir(out: Path):
     from vioquad_drake.config.loader import ScenarioError
     if out.exists() and not out.is_dir():
         raise ScenarioError(f"--out {out}: exists and is not a directory")
-
-
-class Progress:
-    def __init__(self, total: float, enabled: bool):
-        self.total, self.enabled = total, enabled
-        self.start = time.perf_counter()
-        self.last = -1.0
-
-    def update(self, t: float, force=False):
-        now = time.perf_counter()
-        if not self.enabled or (now - self.last < 1.0 and not force):
-            return
-        self.last = now
-        wall = now - self.start
-        rtf = t / wall if wall > 0 else 0.0
-        print(f"\rsim {t:7.2f} / {self.total:.1f} s   real-time factor {rtf:5.2f}",
-              end="", file=sys.stderr, flush=True)
-
-    def done(self):
-        if self.enabled:
-            print(file=sys.stderr)
-
-
-def simulate(scenario, out: Path, meshcat=None, html: Path | None = None,
-             realtime_rate: float = 0.0, progress: bool = True,
-             record_euroc: Path | None = None) -> dict:
-    """Build, simulate and write the outputs of one run; returns the summary."""
-    from pydrake.common import RandomGenerator
-    from pydrake.systems.analysis import Simulator
-
-    from vioquad_drake.stack.build import build_diagram
-    from vioquad_drake.core.port_types import MODES
-    from vioquad_drake.outputs.run_outputs import write_outputs
-
-    extras = []
-    if record_euroc is not None:
-        from vioquad_drake.outputs.euroc_recorder import add_euroc_recorder
-        extras.append(lambda w: w.systems.__setitem__("euroc", add_euroc_recorder(
-            w.builder, w.vehicle, scenario, record_euroc)))
-    built = build_diagram(scenario, meshcat=meshcat, extras=extras)
-    simulator = Simulator(built.diagram)
-    simulator.set_target_realtime_rate(realtime_rate)
-    context = simulator.get_mutable_context()
-    # Drake's random sources (and any system's random parameters) draw from the scenario seed.
-    built.diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
-    if meshcat is not None:   # live viewers get the replay under Animations too
-        meshcat.StartRecording(frames_per_second=scenario.visualization.publish_hz,
-                               set_visualizations_while_recording=True)
-    simulator.Initialize()
-    bar = Progress(scenario.duration, progress)
-    terminal = {MODES.index("landed"), MODES.index("aborted")}
-    mode_port = built.ports["mode"]
-    ended_at = None
-    wall_start = time.perf_counter()
-    t = 0.0
-    step = 0.25
-    while t < scenario.duration - 1e-9:
-        t = min(t + step, scenario.duration)
-        simulator.AdvanceTo(t)
-        bar.update(t)
-        if mode_port is not None:
-            mode = int(mode_port.Eval(mode_port.get_system().GetMyContextFromRoot(context))[0])
-            if mode in terminal and ended_at is None:
-                ended_at = t
-            if ended_at is not None and t >= ended_at + SETTLE_AFTER_END_S:
-                break
-    wall = time.perf_counter() - wall_start
-    if "euroc" in built.systems:
-        built.systems["euroc"].finish()
-    bar.update(t, force=True)
-    bar.done()
-    if built.overlay is not None:
-        built.overlay.finish(t)
-    if meshcat is not None:
-        meshcat.StopRecording()
-        meshcat.PublishRecording()
-    return write_outputs(built, context, scenario, out, wall, html=html, meshcat=meshcat)
 
 
 def run(args) -> int:
@@ -140,9 +65,10 @@ def run(args) -> int:
         if args.meshcat:
             print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
     rate = args.realtime_rate if args.realtime_rate is not None else (1.0 if args.meshcat else 0.0)
+    from vioquad_drake.stack.simulate import simulate
     summary = simulate(scenario, out, meshcat=meshcat,
                        html=Path(args.html) if args.html else None,
-                       realtime_rate=rate, progress=not args.quiet,
+                       realtime_rate=rate, progress=show_progress(args),
                        record_euroc=Path(args.record_euroc) if args.record_euroc else None)
     print(json.dumps({k: summary[k] for k in ("scenario", "sim_time_s", "realtime_factor",
                                               "landed", "landing_error_m",

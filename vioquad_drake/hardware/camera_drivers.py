@@ -22,6 +22,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
 from vioquad_drake.config.loader import ScenarioError
+from vioquad_drake.core.errors import DeviceError, MissingDependencyError
 from vioquad_drake.hardware.drake_image import to_drake_image
 
 
@@ -38,13 +39,14 @@ def open_capture(source: str, key: str):
         capture = cv2.VideoCapture(int(source))
     elif "!" in source:
         if not has_gstreamer():
-            raise ScenarioError(f"key '{key}': a GStreamer pipeline needs OpenCV built with "
-                                "GStreamer (this cv2 has none; on a Jetson use the system OpenCV)")
+            raise MissingDependencyError(f"key '{key}': a GStreamer pipeline needs OpenCV "
+                                         "built with GStreamer (this cv2 has none; on a Jetson "
+                                         "use the system OpenCV)")
         capture = cv2.VideoCapture(source, cv2.CAP_GSTREAMER)
     else:
         capture = cv2.VideoCapture(source)
     if not capture.isOpened():
-        raise ScenarioError(f"key '{key}': cannot open camera source {source!r}")
+        raise DeviceError(f"key '{key}': cannot open camera source {source!r}")
     return capture
 
 
@@ -166,15 +168,15 @@ def _ideal(config):
     return target_matrix(config), (config.width, config.height)
 
 
-def add_camera_drivers(builder, scenario, clock) -> dict:
-    """Adds the scenario's hardware cameras; returns port name -> output port. `clock()` is
-    the diagram's time (capture times are stamped with it)."""
+def add_camera_drivers(builder, cams, sensors, clock) -> dict:
+    """Adds the hardware cameras of `cams` (HardwareCamerasConfig), remapped to the ideal
+    cameras of `sensors` (SensorsConfig); returns port name -> output port. `clock()` is the
+    diagram's time (capture times are stamped with it)."""
     from vioquad_drake.hardware.kalibr import Undistorter, load_camchain, stereo_rectifiers
-    cams = scenario.vehicle.mavlink.cameras
     ports = {}
     key = "vehicle.mavlink.cameras"
     if cams.down_source:
-        config = scenario.sensors.down_camera
+        config = sensors.down_camera
         K, size = _ideal(config)
         if not cams.down_camchain:
             raise ScenarioError(f"key '{key}.down_camchain': the down camera needs its Kalibr "
@@ -191,7 +193,7 @@ def add_camera_drivers(builder, scenario, clock) -> dict:
         if not (cams.stereo_right_source and cams.stereo_camchain):
             raise ScenarioError(f"key '{key}': a stereo pair needs stereo_right_source and "
                                 "stereo_camchain")
-        config = scenario.sensors.stereo.camera
+        config = sensors.stereo.camera
         K, size = _ideal(config)
         chain = load_camchain(cams.stereo_camchain)
         rect_left, rect_right, _ = stereo_rectifiers(chain["cam0"], chain["cam1"], K, size)
@@ -206,7 +208,8 @@ def add_camera_drivers(builder, scenario, clock) -> dict:
             ports[name] = stereo.GetOutputPort(name)
     if cams.realsense:
         from vioquad_drake.hardware.realsense_d435i import RealSenseD435i
-        realsense = builder.AddNamedSystem("realsense", RealSenseD435i(scenario, clock))
+        realsense = builder.AddNamedSystem("realsense", RealSenseD435i(
+            sensors.stereo, cams, sensors.imu.rate_hz, clock))
         for i in range(realsense.num_output_ports()):
             port = realsense.get_output_port(i)
             ports[port.get_name()] = port

@@ -25,6 +25,7 @@ from pydrake.systems.sensors import ImageRgba8U
 
 from vioquad_drake.hardware.drake_image import to_drake_image
 from vioquad_drake.config.loader import ScenarioError
+from vioquad_drake.core.errors import DeviceError, MissingDependencyError
 
 IR_SIZE, IR_FPS, ACCEL_HZ, GYRO_HZ = (848, 480), 30, 250, 200
 
@@ -33,9 +34,9 @@ def import_pyrealsense2():
     try:
         import pyrealsense2 as rs
     except ImportError:
-        raise ScenarioError("key 'vehicle.mavlink.cameras.realsense': the D435i driver needs "
-                            "pyrealsense2 (pip install pyrealsense2, or -e '.[realsense]'), "
-                            "which is not installed")
+        raise MissingDependencyError("key 'vehicle.mavlink.cameras.realsense': the D435i "
+                                     "driver needs pyrealsense2 (pip install pyrealsense2, or "
+                                     "-e '.[realsense]'), which is not installed") from None
     return rs
 
 
@@ -53,11 +54,15 @@ class _DeviceClock:
 
 
 class RealSenseD435i(LeafSystem):
-    def __init__(self, scenario, clock):
+    """`stereo`: the scenario's StereoConfig (the ideal pair the images are remapped to);
+    `cameras`: HardwareCamerasConfig (its `stereo_camchain`, if any); `imu_rate_hz`: the
+    IMU output rate; `clock()`: the diagram's time."""
+
+    def __init__(self, stereo, cameras, imu_rate_hz: float, clock):
         super().__init__()
         rs = import_pyrealsense2()
         self._rs = rs
-        config = scenario.sensors.stereo.camera
+        config = stereo.camera
         self._size = (config.width, config.height)
         X = config.X_PB.GetDeterministicValue() @ config.X_BC.GetDeterministicValue()
         self._R_BC = X.rotation().matrix()                 # IR1 optical frame -> body
@@ -77,10 +82,10 @@ class RealSenseD435i(LeafSystem):
         try:
             profile = self._pipeline.start(rs_config, self._on_frame)
         except RuntimeError as e:
-            raise ScenarioError(f"key 'vehicle.mavlink.cameras.realsense': cannot start the "
-                                f"D435i ({e})")
+            raise DeviceError(f"key 'vehicle.mavlink.cameras.realsense': cannot start the "
+                              f"D435i ({e})") from e
         profile.get_device().first_depth_sensor().set_option(rs.option.emitter_enabled, 0)
-        self._rectify = self._rectifiers(scenario, profile)
+        self._rectify = self._rectifiers(stereo, cameras, profile)
 
         w, h = self._size
         self._left = self.DeclareAbstractState(AbstractValue.Make(ImageRgba8U(w, h)))
@@ -101,14 +106,13 @@ class RealSenseD435i(LeafSystem):
                 lambda c, out, part=part: out.SetFromVector(
                     c.get_discrete_state(self._xd).get_value()[part]),
                 prerequisites_of_calc={self.xd_ticket()})
-        self.DeclarePeriodicUnrestrictedUpdateEvent(period_sec=1.0 / scenario.sensors.imu.rate_hz,
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_sec=1.0 / imu_rate_hz,
                                                     offset_sec=0.0, update=self._update)
 
-    def _rectifiers(self, scenario, profile):
+    def _rectifiers(self, stereo, cams, profile):
         from vioquad_drake.hardware.kalibr import load_camchain, stereo_rectifiers, target_matrix
         rs = self._rs
-        cams = scenario.vehicle.mavlink.cameras
-        K_target = target_matrix(scenario.sensors.stereo.camera)
+        K_target = target_matrix(stereo.camera)
         if cams.stereo_camchain:
             chain = load_camchain(cams.stereo_camchain)
             left, right, baseline = stereo_rectifiers(chain["cam0"], chain["cam1"], K_target,
@@ -122,9 +126,9 @@ class RealSenseD435i(LeafSystem):
                                                cv2.CV_32FC1)
             left = right = lambda image: cv2.remap(image, *maps, cv2.INTER_LINEAR)  # noqa: E731
             baseline = float(np.linalg.norm(ir1.get_extrinsics_to(ir2).translation))
-        if abs(baseline - scenario.sensors.stereo.baseline) > 0.005:
+        if abs(baseline - stereo.baseline) > 0.005:
             raise ScenarioError(f"key 'sensors.stereo.baseline': the D435i's is {baseline:.4f} m, "
-                                f"the scenario says {scenario.sensors.stereo.baseline:.4f} m")
+                                f"the scenario says {stereo.baseline:.4f} m")
         return left, right
 
     def _on_frame(self, frame):                      # librealsense's thread

@@ -3,7 +3,8 @@
 Inputs `state_estimate` (13), `pad_estimate`, `plan_status`, `vehicle_status`, `control` (4, the
 command actually sent, for touchdown), `source` (1, StateSourceSwitch's state source).
 Outputs `request` (PlanRequest, to FovMinSnapPlanner), `vehicle_command` (3), `mode` (1, an
-index into interfaces.MODES).
+index into port_types.MODES). Every mode change and its reason stays in the Context's
+`SupervisorMemory.log` (`events(context)`), written out as mission_events.json.
 """
 
 import numpy as np
@@ -42,7 +43,6 @@ class LandingSupervisor(LeafSystem):
         self.DeclareVectorOutputPort(
             "mode", 1, lambda c, out: out.SetFromVector([mode_code(self._mem(c).mode)]),
             prerequisites_of_calc=ticket)
-        self.events = []   # (t, mode, why) of every change, for mission_events.json
 
     def _mem(self, context) -> SupervisorMemory:
         return context.get_abstract_state(self._memory).get_value()
@@ -58,11 +58,15 @@ class LandingSupervisor(LeafSystem):
 
     def _update(self, context, state):
         memory = supervisor_step(self._mem(context), self._inputs(context), self._config, self._dt)
-        if len(memory.log) > len(self._mem(context).log):
-            self.events.extend(memory.log[len(self._mem(context).log):])
         state.get_mutable_abstract_state(self._memory).set_value(memory)
 
-    def write_figures(self, arrays, out):
+    def events(self, context) -> tuple:
+        """(t, mode, why) of every mode change so far in this (the supervisor's) Context."""
+        return self._mem(context).log
+
+    def write_figures(self, root_context, arrays, out):
+        """mission_events.json from the Context of the diagram the supervisor is in."""
         import json
+        events = self.events(self.GetMyContextFromRoot(root_context))
         (out / "mission_events.json").write_text(json.dumps(
-            [{"t": t, "mode": m, "why": why} for t, m, why in self.events], indent=1) + "\n")
+            [{"t": t, "mode": m, "why": why} for t, m, why in events], indent=1) + "\n")

@@ -33,15 +33,17 @@ def landing_end_state(pad_position, rest_height: float, margin: float, v_land: f
 
 class ScriptedMission(LeafSystem):
     """Inputs `state_estimate` (13), `control` (4). Outputs `reference`, `vehicle_command` (3),
-    `mode` (1, an index into interfaces.MODES)."""
+    `mode` (1, an index into port_types.MODES)."""
 
-    def __init__(self, scenario, rest_height: float, rate_hz: float = 50.0):
+    def __init__(self, mission, planner, pad, rest_height: float, rate_hz: float = 50.0):
+        """`mission`: MissionConfig; `planner`: PlannerConfig (its landing speeds); `pad`:
+        PadConfig (where `land_on: pad` lands)."""
         super().__init__()
-        self._mission = scenario.mission
-        self._planner = scenario.planner
-        X_WA = pad_pose(scenario.pad)
+        self._mission = mission
+        self._planner = planner
+        X_WA = pad_pose(pad)
         self._pad_position = X_WA.translation()
-        self._pad_yaw = scenario.pad.yaw
+        self._pad_yaw = pad.yaw
         self._touchdown = TouchdownParams(rest_height=rest_height)
         self._rest_height = rest_height
         self._dt = 1.0 / rate_hz

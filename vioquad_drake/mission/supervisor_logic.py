@@ -58,11 +58,13 @@ class SupervisorConfig:
     time_limit: float = 1e9
 
     @classmethod
-    def from_scenario(cls, scenario, rest_height: float, camera_p_BC) -> "SupervisorConfig":
-        m, p = scenario.mission, scenario.planner
+    def from_configs(cls, mission, planner, search, rest_height: float,
+                     camera_p_BC) -> "SupervisorConfig":
+        """From the MissionConfig, PlannerConfig and SearchConfig sections."""
+        m, p = mission, planner
         return cls(takeoff_height=m.takeoff_height, takeoff_speed=m.takeoff_speed,
-                   search_altitude=scenario.search.altitude,
-                   search_repeats=scenario.search.repeats, pad_lost_timeout=m.pad_lost_timeout,
+                   search_altitude=search.altitude,
+                   search_repeats=search.repeats, pad_lost_timeout=m.pad_lost_timeout,
                    max_retries=m.max_retries, climb_height=m.climb_height,
                    regen_fraction=p.regen_fraction, regen_min_tdur=p.regen_min_tdur,
                    s_base=p.s_base, mu=p.mu, camera_p_BC=np.asarray(camera_p_BC, dtype=float),

@@ -177,8 +177,9 @@ class EurocRecorder(LeafSystem):
                 f.close()
 
 
-def add_euroc_recorder(builder, vehicle, scenario, out_dir) -> EurocRecorder:
-    """Wire a recorder to a SimVehicle with the stereo pair and the IMU enabled."""
+def add_euroc_recorder(builder, vehicle, sensors, out_dir) -> EurocRecorder:
+    """Wire a recorder to a SimVehicle with the stereo pair and the IMU of `sensors`
+    (SensorsConfig) enabled."""
     from vioquad_drake.config.loader import ScenarioError
     needed = ["imu", "imu_time", "imu_bias", "true_state"] + [
         f"{source}_image{suffix}" for _, source in CAMERAS for suffix in ("", "_time")]
@@ -188,10 +189,10 @@ def add_euroc_recorder(builder, vehicle, scenario, out_dir) -> EurocRecorder:
                             "(sensors.stereo.enabled, sensors.imu.enabled); missing ports "
                             f"{missing}")
     models = {cam: vehicle.camera_models[source] for cam, source in CAMERAS}
-    configs = {"stereo_left": scenario.sensors.stereo.camera,
-               "stereo_right": scenario.sensors.stereo.camera}
+    configs = {"stereo_left": sensors.stereo.camera,
+               "stereo_right": sensors.stereo.camera}
     rates = {cam: configs[source].fps for cam, source in CAMERAS}
-    imu = scenario.sensors.imu
+    imu = sensors.imu
     recorder = builder.AddNamedSystem("euroc_recorder", EurocRecorder(out_dir, models, rates, imu))
     # The true state as it was at each IMU sample (a hold sampling at the same instants).
     hold = builder.AddNamedSystem("euroc_true_state", StateSampler(STATE_SIZE, 1.0 / imu.rate_hz))

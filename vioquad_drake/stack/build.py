@@ -1,140 +1,165 @@
-"""Builds the whole diagram of a scenario (Figure 1.1): vehicle, estimator, planner and
-mission, controller, logs and Meshcat.
+"""The whole diagram of a scenario (Figure 1.1), assembled in one sequence:
 
-Components are chosen by the scenario through the factories below; each factory adds its
-system to the builder and wires it to the ports in `Wiring`. A component that a scenario
-asks for but that this build does not have is a ScenarioError, not a silent substitute.
+    vehicle   = add_vehicle(...)            SimVehicle, or HardwareVehicle over a MAVLink link
+    estimate  = add_state_estimator(...)    ground truth, GtsamVio or the autopilot's estimate
+    mission   = add_scripted_mission(...)   or add_search_and_land(...) (stack/missions.py)
+    control   = add_controller(...)         geometric, MPC or PAMPC
+    control   = add_descent_override(...)   the search-and-land mission's blind descent
+    connect the loop; add_flight_log(...); add_meshcat(...); add_euroc_recorder(...)
+
+Each `add_*` takes the config sections it needs and returns the ports it provides (a small
+frozen dataclass); nothing is mutated after it returns. The order of the calls is the order the
+systems are added, which fixes their indices (Drake draws the random context in that order).
 """
 
 import dataclasses
-from typing import Callable, Optional
+from typing import Optional
 
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, OutputPort
 
+from vioquad_drake.config.loader import ScenarioError
 from vioquad_drake.core.camera_model import CameraModel
 from vioquad_drake.outputs.flight_log import FlightLog, PadEstimateSampler, ReferenceSampler
-from vioquad_drake.config.loader import ScenarioError
+from vioquad_drake.stack.missions import (MissionPorts, add_descent_override,
+                                          add_scripted_mission, add_search_and_land)
 
 
-@dataclasses.dataclass
-class Wiring:
-    """The ports and handles that components connect to while the diagram is built."""
-    builder: DiagramBuilder
-    scenario: object
-    vehicle: object = None
-    params: object = None                 # VehicleParams
-    down_camera: Optional[CameraModel] = None
-    true_state: object = None             # output ports ...
-    state_estimate: object = None
-    reference: object = None
-    control: object = None
-    vehicle_command: object = None
-    mode: object = None
-    pad_estimate: object = None
-    systems: dict = dataclasses.field(default_factory=dict)
-    after_build: list = dataclasses.field(default_factory=list)   # f(w) once all are wired
+@dataclasses.dataclass(frozen=True)
+class VehiclePorts:
+    system: object                         # SimVehicle or HardwareVehicle
+    params: object                         # VehicleParams
+    true_state: OutputPort
+    mavlink: object = None                 # the MavlinkVehicle inside a HardwareVehicle
+
+    def port(self, name: str) -> Optional[OutputPort]:
+        return self.system.GetOutputPort(name) if self.system.HasOutputPort(name) else None
 
 
-def make_sim_vehicle(w: Wiring):
-    from vioquad_drake.vehicle.sensors import add_sensors
-    from vioquad_drake.vehicle.sim_vehicle import SimVehicle
-    vehicle = w.builder.AddNamedSystem("vehicle", SimVehicle(w.scenario, add_sensors=add_sensors))
-    w.vehicle, w.params = vehicle, vehicle.params
-    w.true_state = vehicle.GetOutputPort("true_state")
+@dataclasses.dataclass(frozen=True)
+class EstimatorPorts:
+    state_estimate: OutputPort
+    vio: object = None                     # GtsamVio, when the estimate is the VIO's
 
 
-def make_ground_truth_estimator(w: Wiring):
-    if w.true_state is None:
-        raise ScenarioError("key 'estimator.kind': 'ground_truth' needs a simulated vehicle")
-    w.state_estimate = w.true_state
+def start_position(vehicle_config, rest_height: float) -> list:
+    """The vehicle's start in W: x, y of the scenario and z at rest on the gear (or given)."""
+    p = vehicle_config.initial_position
+    return [p[0], p[1], p[2] if len(p) == 3 else rest_height]
 
 
-def make_geometric_controller(w: Wiring):
-    from vioquad_drake.control.geometric_controller import GeometricController
-    controller = w.builder.AddNamedSystem("controller", GeometricController(
-        w.scenario.controller.geometric, w.params.tau_max))
-    w.builder.Connect(w.state_estimate, controller.GetInputPort("state_estimate"))
-    w.builder.Connect(w.reference, controller.GetInputPort("reference"))
-    w.control = controller.GetOutputPort("control")
-    w.systems["controller"] = controller
+def add_vehicle(builder, scenario, link=None) -> VehiclePorts:
+    """`vehicle.kind` sim: SimVehicle with the scenario's sensors and faults; mavlink: the
+    autopilot over `link` (opened by `vioquad fly`; without one this is refused)."""
+    s = scenario
+    if s.vehicle.kind == "sim":
+        from vioquad_drake.vehicle.sim_vehicle import SimVehicle
+        vehicle = builder.AddNamedSystem("vehicle", SimVehicle(
+            s.vehicle, s.world, s.pad, sensors=s.sensors, faults=s.faults, seed=s.seed))
+        return VehiclePorts(vehicle, vehicle.params, vehicle.GetOutputPort("true_state"))
+    if link is None:
+        raise ScenarioError("key 'vehicle.kind': 'mavlink' talks to a flight controller and "
+                            "runs only under `vioquad fly`; use kind 'sim' for `vioquad sim`")
+    from vioquad_drake.hardware.hardware_vehicle import HardwareVehicle
+    vehicle = builder.AddNamedSystem("vehicle", HardwareVehicle(
+        s.vehicle, s.world, s.pad, s.sensors, link, faults=s.faults, seed=s.seed))
+    return VehiclePorts(vehicle, vehicle.params, vehicle.GetOutputPort("true_state"),
+                        mavlink=vehicle.core)
 
 
-def make_pampc_controller(w: Wiring, perception: bool = True):
-    """Pampc (4.20); perception=False is the plain MPC. The pad estimate is connected when
-    a component before the controller (the mission or pad estimator) has provided it."""
-    from vioquad_drake.control.pampc import Pampc
-    controller = w.builder.AddNamedSystem("controller", Pampc(
-        w.scenario.controller.pampc, w.params.tau_max, w.down_camera, perception=perception))
-    w.builder.Connect(w.state_estimate, controller.GetInputPort("state_estimate"))
-    w.builder.Connect(w.reference, controller.GetInputPort("reference"))
-    if w.pad_estimate is not None:
-        w.builder.Connect(w.pad_estimate, controller.GetInputPort("pad_estimate"))
-    w.control = controller.GetOutputPort("control")
-    w.systems["controller"] = controller
-
-
-def make_scripted_mission(w: Wiring):
-    from vioquad_drake.mission.scripted_mission import ScriptedMission
-    mission = w.builder.AddNamedSystem("mission", ScriptedMission(w.scenario, w.params.rest_height))
-    w.builder.Connect(w.state_estimate, mission.GetInputPort("state_estimate"))
-    w.reference = mission.GetOutputPort("reference")
-    w.vehicle_command = mission.GetOutputPort("vehicle_command")
-    w.mode = mission.GetOutputPort("mode")
-    w.systems["mission"] = mission
-
-    def close_loop(w: Wiring):
-        w.builder.Connect(w.control, mission.GetInputPort("control"))
-    return close_loop
-
-
-def make_mavlink_vehicle(w: Wiring):
-    from vioquad_drake.hardware.hardware_vehicle import make_mavlink_vehicle as make
-    make(w)
-
-
-def make_fcu_estimator(w: Wiring):
-    from vioquad_drake.hardware.hardware_vehicle import make_fcu_estimator as make
-    make(w)
-
-
-def make_vio_estimator(w: Wiring):
-    """GtsamVio on the vehicle's IMU and stereo pair; W starts at the scenario's pose."""
+def add_state_estimator(builder, estimator, sensors, vehicle_config,
+                        vehicle: VehiclePorts) -> EstimatorPorts:
+    """`estimator.kind`: ground_truth (a simulated vehicle's true state), vio (GtsamVio on the
+    IMU and the stereo pair, W at the start pose) or fcu (PX4's own estimate)."""
+    if estimator.kind == "ground_truth":      # over MAVLink: the SITL peer's truth
+        return EstimatorPorts(vehicle.true_state)
+    if estimator.kind == "fcu":
+        if vehicle.port("fcu_state") is None:
+            raise ScenarioError("key 'estimator.kind': 'fcu' needs vehicle.kind 'mavlink'")
+        return EstimatorPorts(vehicle.port("fcu_state"))
     from vioquad_drake.estimation.vio.gtsam_vio import GtsamVio
-    for port in ("imu", "stereo_left_image", "stereo_right_image"):
-        if not w.vehicle.HasOutputPort(port):
-            raise ScenarioError(f"key 'estimator.kind': 'vio' needs the vehicle's '{port}' "
+    for name in ("imu", "stereo_left_image", "stereo_right_image"):
+        if vehicle.port(name) is None:
+            raise ScenarioError(f"key 'estimator.kind': 'vio' needs the vehicle's '{name}' "
                                 "port (sensors.imu.enabled and sensors.stereo.enabled)")
-    vio = w.builder.AddNamedSystem("vio", GtsamVio.from_scenario(
-        w.scenario, getattr(w.params, "rest_height", 0.0)))
-    for port in ("imu", "imu_time", "stereo_left_image", "stereo_right_image",
+    vio = builder.AddNamedSystem("vio", GtsamVio.from_configs(
+        estimator.vio, sensors.stereo, sensors.imu,
+        start_position(vehicle_config, vehicle.params.rest_height), vehicle_config.initial_yaw))
+    for name in ("imu", "imu_time", "stereo_left_image", "stereo_right_image",
                  "stereo_left_image_time", "stereo_right_image_time"):
-        if w.vehicle.HasOutputPort(port):
-            w.builder.Connect(w.vehicle.GetOutputPort(port), vio.GetInputPort(port))
-    w.state_estimate = vio.GetOutputPort("state_estimate")
-    w.systems["vio"] = vio
+        if vehicle.port(name) is not None:
+            builder.Connect(vehicle.port(name), vio.GetInputPort(name))
+    return EstimatorPorts(vio.GetOutputPort("state_estimate"), vio=vio)
 
 
-VEHICLES: dict[str, Callable] = {"sim": make_sim_vehicle, "mavlink": make_mavlink_vehicle}
-ESTIMATORS: dict[str, Callable] = {"ground_truth": make_ground_truth_estimator,
-                                   "fcu": make_fcu_estimator}
-CONTROLLERS: dict[str, Callable] = {"geometric": make_geometric_controller}
-CONTROLLERS["pampc"] = make_pampc_controller
-CONTROLLERS["mpc"] = lambda w: make_pampc_controller(w, perception=False)
-ESTIMATORS["vio"] = make_vio_estimator
-def make_search_and_land(w: Wiring):
-    from vioquad_drake.stack.search_and_land import make_search_and_land as make
-    return make(w)
+def add_controller(builder, controller, params, camera: CameraModel, state_estimate,
+                   reference, pad_estimate=None):
+    """`controller.kind`: geometric (the take-off baseline), pampc (4.20) or mpc (PAMPC without
+    the perception cost); returns (system, its `control` port)."""
+    if controller.kind == "geometric":
+        from vioquad_drake.control.geometric_controller import GeometricController
+        system = builder.AddNamedSystem("controller", GeometricController(
+            controller.geometric, params.tau_max))
+    else:
+        from vioquad_drake.control.pampc import Pampc
+        system = builder.AddNamedSystem("controller", Pampc(
+            controller.pampc, params.tau_max, camera, perception=controller.kind == "pampc"))
+        if pad_estimate is not None:
+            builder.Connect(pad_estimate, system.GetInputPort("pad_estimate"))
+    builder.Connect(state_estimate, system.GetInputPort("state_estimate"))
+    builder.Connect(reference, system.GetInputPort("reference"))
+    return system, system.GetOutputPort("control")
 
 
-MISSIONS: dict[str, Callable] = {"scripted": make_scripted_mission,
-                                 "search_and_land": make_search_and_land}
+def add_flight_log(builder, visualization, frame_fps: float, vehicle: VehiclePorts,
+                   mission: MissionPorts, control) -> FlightLog:
+    """The logged signals of log.npz: control, reference, mode, estimate; the truth when there
+    is one; the pad estimate when a mission estimates the pad."""
+    sampler = builder.AddNamedSystem("reference_sampler", ReferenceSampler())
+    builder.Connect(mission.reference, sampler.get_input_port())
+    ports = {"control": control, "reference": sampler.get_output_port(), "mode": mission.mode,
+             "state_estimate": mission.state_estimate,
+             "true_state": vehicle.true_state,
+             "true_pad_state": vehicle.port("true_pad_state"),
+             "gear_contact": vehicle.port("gear_contact"),
+             "rotor_thrusts": vehicle.port("rotor_thrusts")}
+    if mission.pad_estimate is not None:
+        pad_sampler = builder.AddNamedSystem("pad_estimate_sampler", PadEstimateSampler())
+        builder.Connect(mission.pad_estimate, pad_sampler.get_input_port())
+        ports["pad_estimate"] = pad_sampler.get_output_port()
+    return FlightLog.add_to(builder, ports, 1.0 / visualization.log_hz, 1.0 / frame_fps,
+                            vehicle.true_state)
 
 
-def _pick(table: dict, key: str, value: str):
-    if value not in table:
-        raise ScenarioError(f"key '{key}': '{value}' is not available in this build "
-                            f"(available: {sorted(table)})")
-    return table[value]
+def add_meshcat(builder, meshcat, visualization, pad_size: float, with_estimate: bool,
+                vehicle: VehiclePorts, mission: MissionPorts, camera: CameraModel,
+                controller=None):
+    """Meshcat: the plant's illustration geometry, the overlay (trails, references, pad
+    estimate, MPC horizon) and the down camera's frustum; returns (visualizer, overlay)."""
+    from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
+
+    from vioquad_drake.outputs.camera_frustum import add_camera_frustum
+    from vioquad_drake.outputs.meshcat_overlay import MeshcatOverlay
+    params = MeshcatVisualizerParams(publish_period=1.0 / visualization.publish_hz,
+                                     role=Role.kIllustration, prefix="visual")
+    visualizer = MeshcatVisualizer.AddToBuilder(builder, vehicle.port("query_object"), meshcat,
+                                                params)
+    horizon = (controller.GetOutputPort("horizon")
+               if controller is not None and controller.HasOutputPort("horizon") else None)
+    overlay = builder.AddNamedSystem("overlay", MeshcatOverlay(
+        meshcat, 1.0 / visualization.trail_hz, with_estimate=with_estimate, with_mode=True,
+        with_pad_estimate=mission.pad_estimate is not None,
+        horizon_size=horizon.size() // 3 if horizon is not None else 0, pad_size=pad_size))
+    builder.Connect(mission.mode, overlay.GetInputPort("mode"))
+    if mission.pad_estimate is not None:
+        builder.Connect(mission.pad_estimate, overlay.GetInputPort("pad_estimate"))
+    if horizon is not None:
+        builder.Connect(horizon, overlay.GetInputPort("horizon"))
+    builder.Connect(vehicle.true_state, overlay.GetInputPort("true_state"))
+    builder.Connect(mission.reference, overlay.GetInputPort("reference"))
+    if with_estimate:
+        builder.Connect(mission.state_estimate, overlay.GetInputPort("state_estimate"))
+    add_camera_frustum(builder, meshcat, vehicle.system, camera)
+    return visualizer, overlay
 
 
 @dataclasses.dataclass
@@ -150,71 +175,53 @@ class BuiltDiagram:
     visualizer: object = None
 
 
-def build_diagram(scenario, meshcat=None, extras=()) -> BuiltDiagram:
-    """`extras`: more f(w) hooks run with `w.after_build` (e.g. the EuRoC recorder)."""
+def build_diagram(scenario, meshcat=None, link=None, euroc_dir=None) -> BuiltDiagram:
+    """The scenario's diagram. `meshcat`: visualise there; `link`: the open MavlinkLink of a
+    `mavlink` vehicle; `euroc_dir`: also record the stereo pair, IMU and truth as EuRoC."""
+    s = scenario
     builder = DiagramBuilder()
-    w = Wiring(builder=builder, scenario=scenario)
-    _pick(VEHICLES, "vehicle.kind", scenario.vehicle.kind)(w)
-    w.down_camera = CameraModel.from_camera_config(scenario.sensors.down_camera)
-    _pick(ESTIMATORS, "estimator.kind", scenario.estimator.kind)(w)
-    close_mission = _pick(MISSIONS, "mission.kind", scenario.mission.kind)(w)
-    _pick(CONTROLLERS, "controller.kind", scenario.controller.kind)(w)
-    if close_mission is not None:
-        close_mission(w)
-    builder.Connect(w.control, w.vehicle.GetInputPort("control"))
-    builder.Connect(w.vehicle_command, w.vehicle.GetInputPort("vehicle_command"))
+    vehicle = add_vehicle(builder, s, link)
+    camera = CameraModel.from_camera_config(s.sensors.down_camera)
+    estimate = add_state_estimator(builder, s.estimator, s.sensors, s.vehicle, vehicle)
+    if s.mission.kind == "scripted":
+        mission = add_scripted_mission(builder, s.mission, s.planner, s.pad, vehicle.params,
+                                       estimate.state_estimate)
+    else:
+        mission = add_search_and_land(
+            builder, s.mission, s.planner, s.search, s.pad, s.pad_estimator, s.sensors.imu,
+            s.vehicle, vehicle, estimate, camera)
+    controller, control = add_controller(builder, s.controller, vehicle.params, camera,
+                                         mission.state_estimate, mission.reference,
+                                         mission.pad_estimate)
+    if mission.supervisor is not None:
+        control = add_descent_override(builder, s.mission, s.controller.pampc, vehicle.params,
+                                       control, mission.mode, mission.state_estimate)
+    builder.Connect(control, mission.control_input)
+    builder.Connect(control, vehicle.system.GetInputPort("control"))
+    builder.Connect(mission.vehicle_command, vehicle.system.GetInputPort("vehicle_command"))
+    if vehicle.mavlink is not None and s.estimator.kind != "fcu":
+        # PX4 gets our estimate as external vision, unless the estimate is PX4's own.
+        builder.Connect(mission.state_estimate, vehicle.system.GetInputPort("state_estimate"))
 
-    sampler = builder.AddNamedSystem("reference_sampler", ReferenceSampler())
-    builder.Connect(w.reference, sampler.get_input_port())
-    ports = {"control": w.control, "reference": sampler.get_output_port(), "mode": w.mode,
-             "state_estimate": w.state_estimate}
-    if w.true_state is not None:
-        ports.update(true_state=w.true_state,
-                     true_pad_state=w.vehicle.GetOutputPort("true_pad_state"),
-                     gear_contact=w.vehicle.GetOutputPort("gear_contact"),
-                     rotor_thrusts=w.vehicle.GetOutputPort("rotor_thrusts"))
-    if w.pad_estimate is not None:
-        pad_sampler = builder.AddNamedSystem("pad_estimate_sampler", PadEstimateSampler())
-        builder.Connect(w.pad_estimate, pad_sampler.get_input_port())
-        ports["pad_estimate"] = pad_sampler.get_output_port()
-    vis = scenario.visualization
-    log = FlightLog.add_to(builder, ports, 1.0 / vis.log_hz,
-                           1.0 / scenario.sensors.down_camera.fps, w.true_state)
-
-    overlay = visualizer = None
+    log = add_flight_log(builder, s.visualization, s.sensors.down_camera.fps, vehicle, mission,
+                         control)
+    visualizer = overlay = None
     if meshcat is not None:
-        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
-        from vioquad_drake.outputs.meshcat_overlay import MeshcatOverlay
-        params = MeshcatVisualizerParams(publish_period=1.0 / vis.publish_hz,
-                                         role=Role.kIllustration, prefix="visual")
-        visualizer = MeshcatVisualizer.AddToBuilder(
-            builder, w.vehicle.GetOutputPort("query_object"), meshcat, params)
-        with_estimate = scenario.estimator.kind != "ground_truth"
-        controller = w.systems.get("controller")
-        horizon = (controller.GetOutputPort("horizon")
-                   if controller is not None and controller.HasOutputPort("horizon") else None)
-        overlay = builder.AddNamedSystem("overlay", MeshcatOverlay(
-            meshcat, 1.0 / vis.trail_hz, with_estimate=with_estimate, with_mode=True,
-            with_pad_estimate=w.pad_estimate is not None,
-            horizon_size=horizon.size() // 3 if horizon is not None else 0,
-            pad_size=scenario.pad.size))
-        builder.Connect(w.mode, overlay.GetInputPort("mode"))
-        if w.pad_estimate is not None:
-            builder.Connect(w.pad_estimate, overlay.GetInputPort("pad_estimate"))
-        if horizon is not None:
-            builder.Connect(horizon, overlay.GetInputPort("horizon"))
-        builder.Connect(w.true_state if w.true_state is not None else w.state_estimate,
-                        overlay.GetInputPort("true_state"))
-        builder.Connect(w.reference, overlay.GetInputPort("reference"))
-        if with_estimate:
-            builder.Connect(w.state_estimate, overlay.GetInputPort("state_estimate"))
-        from vioquad_drake.outputs.camera_frustum import add_camera_frustum
-        add_camera_frustum(builder, meshcat, w.vehicle, w.down_camera)
-    for hook in list(w.after_build) + list(extras):
-        hook(w)
+        visualizer, overlay = add_meshcat(
+            builder, meshcat, s.visualization, s.pad.size, s.estimator.kind != "ground_truth",
+            vehicle, mission, camera, controller)
+    systems = {"vehicle": vehicle.system, "controller": controller, **mission.systems}
+    if estimate.vio is not None:
+        systems["vio"] = estimate.vio
+    if vehicle.mavlink is not None:
+        systems["mavlink"] = vehicle.mavlink
+    if euroc_dir is not None:
+        from vioquad_drake.outputs.euroc_recorder import add_euroc_recorder
+        systems["euroc"] = add_euroc_recorder(builder, vehicle.system, s.sensors, euroc_dir)
     diagram = builder.Build()
-    diagram.set_name(f"vioquad_{scenario.name}")
-    systems = dict(w.systems, vehicle=w.vehicle)
-    ports = dict(ports, mode=w.mode, reference=w.reference)
+    diagram.set_name(f"vioquad_{s.name}")
+    ports = {"control": control, "reference": mission.reference, "mode": mission.mode,
+             "state_estimate": mission.state_estimate, "true_state": vehicle.true_state,
+             "pad_estimate": mission.pad_estimate}
     return BuiltDiagram(diagram=diagram, systems=systems, ports=ports, log=log,
-                        down_camera=w.down_camera, overlay=overlay, visualizer=visualizer)
+                        down_camera=camera, overlay=overlay, visualizer=visualizer)

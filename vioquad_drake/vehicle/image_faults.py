@@ -1,10 +1,13 @@
-"""Camera faults (scenario `faults`): dropped frames, motion blur and image noise.
+"""Camera faults (scenario `faults`): dropped frames, motion blur, image noise and, for the
+down camera, tag occlusions.
 
 `FaultyFrameSampler` replaces a camera's ZeroOrderHold when any of them is set: at each
 frame time it renders, decides from the seed and the frame index whether the frame is dropped
 (then the port keeps the previous frame and its capture time, which is what a consumer sees of
 a lost frame), and otherwise blurs and adds noise. Each frame's randomness depends only on
 (seed, camera, frame index), so a run is reproducible and independent of evaluation order.
+A frame captured inside an occlusion interval arrives on time but shows nothing: a uniform grey
+image, as if something covered the lens (no tag can be detected in it).
 """
 
 import dataclasses
@@ -69,8 +72,12 @@ class FaultyFrameSampler(LeafSystem):
     """Input `rendered` (the camera's image, rendered on demand); outputs `image` and
     `image_time` (1; -1 before the first kept frame)."""
 
-    def __init__(self, period: float, offset: float, faults, seed: int, camera_index: int):
+    OCCLUDED_GREY = 128
+
+    def __init__(self, period: float, offset: float, faults, seed: int, camera_index: int,
+                 occlusions=()):
         super().__init__()
+        self._occlusions = [(float(a), float(b)) for a, b in occlusions]
         self._period, self._offset = period, offset
         self._drop = float(faults.dropped_frame_fraction)
         self._blur, self._noise = float(faults.motion_blur_px), float(faults.image_noise_std)
@@ -98,8 +105,12 @@ class FaultyFrameSampler(LeafSystem):
             return
         rendered = self._rendered.Eval(context)
         image = ImageRgba8U(rendered.width(), rendered.height())
-        image.mutable_data[:] = apply_image_faults(rendered.data, frame_rng(
-            self._seed, self._camera, k), self._blur, self._noise)
+        if any(a <= t <= b for a, b in self._occlusions):
+            image.mutable_data[..., :3] = self.OCCLUDED_GREY
+            image.mutable_data[..., 3] = 255
+        else:
+            image.mutable_data[:] = apply_image_faults(rendered.data, frame_rng(
+                self._seed, self._camera, k), self._blur, self._noise)
         state.get_mutable_abstract_state(self._held).set_value(HeldFrame(image, t))
 
 

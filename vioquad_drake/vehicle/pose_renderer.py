@@ -16,7 +16,6 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder
 
 from vioquad_drake.vehicle.render_world import RenderWorld
-from vioquad_drake.vehicle.sensors import add_cameras
 
 
 def body_state(X_WB: RigidTransform, v_W=(0.0, 0.0, 0.0), omega_B=(0.0, 0.0, 0.0)) -> np.ndarray:
@@ -25,24 +24,22 @@ def body_state(X_WB: RigidTransform, v_W=(0.0, 0.0, 0.0), omega_B=(0.0, 0.0, 0.0
     return np.concatenate([X_WB.translation(), v_W, [q.w(), q.x(), q.y(), q.z()], omega_B])
 
 
-def camera_only_scenario(scenario, camera: str = "down"):
-    """A copy of the scenario with only the named camera on (synchronous), no IMU."""
-    scenario = copy.deepcopy(scenario)
-    sensors = scenario.sensors
+def camera_only_sensors(sensors, camera: str = "down"):
+    """A copy of the SensorsConfig with only the named camera on, no IMU."""
+    sensors = copy.deepcopy(sensors)
     sensors.down_camera_enabled = camera == "down"
     sensors.stereo.enabled = camera.startswith("stereo")
     sensors.imu.enabled = False
-    return scenario
+    return sensors
 
 
-def add_camera_world(builder, scenario, with_pad: bool = True,
-                     name: str = "render_world") -> RenderWorld:
-    """RenderWorld with the scenario's enabled cameras (ports `state` in; `<camera>_image`,
-    `<camera>_image_time`, `true_pad_state` out); `with_pad=False` hides the pad from them."""
-    def hook(b, vehicle, scen):
-        vehicle.camera_models = add_cameras(b, vehicle, scen)
-
-    world = builder.AddNamedSystem(name, RenderWorld(scenario, add_sensors=hook))
+def add_camera_world(builder, vehicle, world, pad, sensors, with_pad: bool = True,
+                     name: str = "render_world", faults=None, seed: int = 0) -> RenderWorld:
+    """RenderWorld with the cameras `sensors` enables (ports `state` in; `<camera>_image`,
+    `<camera>_image_time`, `true_pad_state` out), with `faults` applied to their frames;
+    `with_pad=False` hides the pad from them."""
+    world = builder.AddNamedSystem(name, RenderWorld(vehicle, world, pad, sensors=sensors,
+                                                     faults=faults, seed=seed))
     if not with_pad:
         _remove_pad(world.scene_graph, world.plant)
     return world
@@ -64,12 +61,13 @@ class PoseRenderer:
     `render_camera(X_WC)` poses the camera itself. `with_pad=False` removes the pad from what the
     cameras see (its perception role), leaving the rest of the world."""
 
-    def __init__(self, scenario, camera: str = "down", with_pad: bool = True):
-        scenario = camera_only_scenario(scenario, camera)
+    def __init__(self, vehicle, world, pad, sensors, camera: str = "down",
+                 with_pad: bool = True):
+        sensors = camera_only_sensors(sensors, camera)
         if camera == "down":
-            scenario.sensors.down_camera.output_delay = 0.0
+            sensors.down_camera.output_delay = 0.0
         builder = DiagramBuilder()
-        self.world = add_camera_world(builder, scenario, with_pad)
+        self.world = add_camera_world(builder, vehicle, world, pad, sensors, with_pad)
         builder.ExportInput(self.world.GetInputPort("state"), "state")
         self.diagram = builder.Build()
         self.context = self.diagram.CreateDefaultContext()

@@ -2,7 +2,7 @@
 its world and sensors in a small diagram, for tests and benchmarks of anything that consumes
 images (the pad estimator, the VIO front end, the world's texture).
 
-    rig = RenderRig(scenario)
+    rig = RenderRig(scenario.vehicle, scenario.world, scenario.pad, scenario.sensors)
     rgba = rig.render("down", RigidTransform(RollPitchYaw(0, 0, 1.2), [4, 4, 1.5]))
 """
 
@@ -13,22 +13,23 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder
 
-from vioquad_drake.vehicle.sensors import add_sensors
+from vioquad_drake.vehicle.sim_vehicle import SimVehicle
 
 
 class RenderRig:
-    def __init__(self, scenario):
-        from vioquad_drake.vehicle.sim_vehicle import SimVehicle
+    """A SimVehicle with the cameras of `sensors` (SensorsConfig), its `vehicle`, `world` and
+    `pad` sections as SimVehicle's; no faults (the rendered view itself)."""
+
+    def __init__(self, vehicle, world, pad, sensors):
         builder = DiagramBuilder()
-        self.vehicle = builder.AddNamedSystem("vehicle", SimVehicle(scenario,
-                                                                    add_sensors=add_sensors))
+        self.vehicle = builder.AddNamedSystem("vehicle", SimVehicle(vehicle, world, pad,
+                                                                    sensors=sensors))
         for name in ("control", "vehicle_command"):
             builder.ExportInput(self.vehicle.GetInputPort(name), name)
         self.diagram = builder.Build()
         self.context = self.diagram.CreateDefaultContext()
         self._vehicle_context = self.vehicle.GetMyContextFromRoot(self.context)
         self.camera_models = self.vehicle.camera_models
-        self.scenario = scenario
 
     def set_pose(self, X_WB: RigidTransform):
         plant = self.vehicle.plant

@@ -16,6 +16,7 @@ from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
 from vioquad_drake.vehicle import world as world_module
 from vioquad_drake.config.loader import ScenarioError
+from vioquad_drake.vehicle.sensors import add_cameras
 from vioquad_drake.vehicle.sim_vehicle import (add_vehicle_and_world, hide_from_own_cameras,
                                        initial_body_pose, read_vehicle_params)
 
@@ -40,26 +41,27 @@ class StateToPositions(LeafSystem):
 
 
 class RenderWorld(Diagram):
-    """See the module docstring. Attributes `plant`, `scene_graph`, `body`, `world`, `params`
-    as SimVehicle's, so that camera factories can attach to either."""
+    """See the module docstring. Attributes `plant`, `scene_graph`, `body`, `world`, `params`,
+    `camera_models` as SimVehicle's. Sections as SimVehicle's; with `sensors` the enabled
+    cameras are added (never the IMU: this body is posed, not simulated)."""
 
-    def __init__(self, scenario, add_sensors=None):
+    def __init__(self, vehicle, world, pad, sensors=None, faults=None, seed: int = 0):
         super().__init__()
-        if scenario.pad.motion.kind != "still":
+        if pad.motion.kind != "still":
             raise ScenarioError("key 'pad.motion.kind': a moving pad is simulated only (vehicle "
                                 "kind 'sim'); over MAVLink the pad is still")
-        vc = scenario.vehicle
+        vc = vehicle
         builder = DiagramBuilder()
         scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
         plant = MultibodyPlant(time_step=0.0)
         plant.set_name("render_plant")
         plant.RegisterAsSourceForSceneGraph(scene_graph)
-        model, body, world = add_vehicle_and_world(plant, scenario)
+        model, body, world = add_vehicle_and_world(plant, vc, world, pad)
         if plant.num_positions() != 7:
             raise ValueError(f"render world: expected one free body (7 positions), the plant has "
                              f"{plant.num_positions()}")
         self.plant, self.scene_graph, self.body, self.world = plant, scene_graph, body, world
-        self._pad_size = float(scenario.pad.size)
+        self._pad_size = float(pad.size)
         self.params = read_vehicle_params(plant, scene_graph, body, model, vc)
 
         hide_from_own_cameras(plant, scene_graph, body)
@@ -73,8 +75,9 @@ class RenderWorld(Diagram):
         builder.ExportInput(to_positions.get_input_port(), "state")
         builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
         builder.ExportOutput(world_module.add_true_pad_state(builder, world), "true_pad_state")
-        if add_sensors is not None:
-            add_sensors(builder, self, scenario)
+        self.camera_models = {}
+        if sensors is not None:
+            self.camera_models = add_cameras(builder, self, sensors, faults, seed)
         builder.BuildInto(self)
 
     def ground_height(self, x: float, y: float) -> float:

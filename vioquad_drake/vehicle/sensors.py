@@ -1,5 +1,5 @@
 """The simulated vehicle's sensors, wired inside `SimVehicle`: the down camera, the forward
-stereo pair and the IMU (`add_sensors`, passed to SimVehicle by diagram_builder).
+stereo pair and the IMU (`add_sensors`, from the scenario's `sensors` and `faults` sections).
 
 Cameras are Drake `RgbdSensor`s on the body, rendered by one `RenderEngineVtk` with the
 world's lights; only the colour image is rendered (a `ZeroOrderHold` samples it at the
@@ -14,8 +14,10 @@ Exported ports (SimVehicle):
   of the image now on the port, s (before the first frame: -1, and the image is empty, 0 x 0);
 - `imu` (6): [specific force a_B, omega_B] with noise, `imu_time` (1): its sample time,
   `imu_bias` (6): the true bias in that sample (truth, for logs and EuRoC ground truth).
-A disabled sensor has no ports. `vehicle.camera_models` maps "down", "stereo_left",
-"stereo_right" to the `CameraModel` of each enabled camera.
+A disabled sensor has no ports. `add_sensors` and `add_cameras` return the `CameraModel` of each
+enabled camera by "down", "stereo_left", "stereo_right" (SimVehicle keeps it as
+`camera_models`). Camera faults (dropped frames, blur, noise, and tag occlusions of the down
+camera) are applied here, in the sensor path, so every consumer sees the same faulty frames.
 """
 
 from __future__ import annotations
@@ -64,9 +66,8 @@ def right_camera_config(left, baseline: float):
     return right
 
 
-def enabled_cameras(scenario) -> dict:
-    """port prefix -> CameraConfig for the cameras the scenario turns on."""
-    sc = scenario.sensors
+def enabled_cameras(sc) -> dict:
+    """port prefix -> CameraConfig for the cameras the SensorsConfig `sc` turns on."""
     cameras = {}
     if sc.down_camera_enabled:
         cameras["down"] = sc.down_camera
@@ -121,6 +122,7 @@ CAMERA_INDEX = {"down": 0, "stereo_left": 1, "stereo_right": 2}
 
 def _add_camera(builder, vehicle, prefix: str, config, async_renderer: str | None,
                 faults=None, seed: int = 0):
+    occlusions = camera_occlusions(faults, prefix)
     scene_graph = vehicle.scene_graph
     frame_id = vehicle.plant.GetBodyFrameIdOrThrow(vehicle.body.index())
     X_PB = config.X_PB.GetDeterministicValue()
@@ -142,9 +144,9 @@ def _add_camera(builder, vehicle, prefix: str, config, async_renderer: str | Non
     sensor = builder.AddNamedSystem(f"{prefix}_camera", RgbdSensor(frame_id, X_PB, color, depth))
     builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
     period = 1.0 / config.fps
-    if faults is not None and faults_active(faults):
+    if faults is not None and (faults_active(faults) or occlusions):
         sampler = builder.AddNamedSystem(f"{prefix}_frames", FaultyFrameSampler(
-            period, config.capture_offset, faults, seed, CAMERA_INDEX[prefix]))
+            period, config.capture_offset, faults, seed, CAMERA_INDEX[prefix], occlusions))
         builder.Connect(sensor.color_image_output_port(), sampler.get_input_port())
         builder.ExportOutput(sampler.GetOutputPort("image"), f"{prefix}_image")
         builder.ExportOutput(sampler.GetOutputPort("image_time"), f"{prefix}_image_time")
@@ -158,8 +160,18 @@ def _add_camera(builder, vehicle, prefix: str, config, async_renderer: str | Non
     builder.ExportOutput(clock.get_output_port(), f"{prefix}_image_time")
 
 
-def add_cameras(builder, vehicle, scenario) -> dict:
-    cameras = enabled_cameras(scenario)
+def camera_occlusions(faults, prefix: str) -> list:
+    """(start, end) capture-time intervals in which the camera sees nothing of the pad: the
+    `faults.tag_occlusions` of the down camera (the one that sees the pad)."""
+    if faults is None or prefix != "down":
+        return []
+    return [(float(o.start), float(o.end)) for o in faults.tag_occlusions]
+
+
+def add_cameras(builder, vehicle, sensors, faults=None, seed: int = 0) -> dict:
+    """The cameras `sensors` (SensorsConfig) enables, with `faults` (FaultsConfig) applied;
+    returns their CameraModels by port prefix."""
+    cameras = enabled_cameras(sensors)
     keys = {"down": "sensors.down_camera", "stereo_left": "sensors.stereo.camera",
             "stereo_right": "sensors.stereo.camera"}
     for prefix, config in cameras.items():
@@ -177,15 +189,17 @@ def add_cameras(builder, vehicle, scenario) -> dict:
         for name in [config.renderer_name] if renderer is None else [renderer]:
             if not scene_graph.HasRenderer(name):
                 scene_graph.AddRenderer(name, MakeRenderEngineVtk(render_engine_params()))
-        if renderer is not None and faults_active(scenario.faults):
+        if renderer is not None and faults is not None and (
+                faults_active(faults) or camera_occlusions(faults, prefix)):
             raise ScenarioError(f"key '{keys[prefix]}.output_delay': camera faults need "
                                 "synchronous cameras (output_delay 0)")
-        _add_camera(builder, vehicle, prefix, config, renderer, scenario.faults, scenario.seed)
+        _add_camera(builder, vehicle, prefix, config, renderer, faults, seed)
     return {prefix: CameraModel.from_camera_config(config) for prefix, config in cameras.items()}
 
 
-def add_imu(builder, vehicle, scenario):
-    config = scenario.sensors.imu
+def add_imu(builder, vehicle, config, bias_step=None):
+    """The IMU (`config`: ImuConfig) on the vehicle's body, with `bias_step` (the faults'
+    ImuBiasStep, or None) applied."""
     plant, body = vehicle.plant, vehicle.body
     gravity = plant.gravity_field().gravity_vector()
     accel = builder.AddNamedSystem("accelerometer", Accelerometer(body, RigidTransform(), gravity))
@@ -198,7 +212,7 @@ def add_imu(builder, vehicle, scenario):
                     accel.get_body_accelerations_input_port())
     random = builder.AddNamedSystem("imu_random", RandomSource(
         RandomDistribution.kGaussian, NOISE_SIZE, 1.0 / config.rate_hz))
-    noise = builder.AddNamedSystem("imu_noise", ImuNoise(config, scenario.faults.imu_bias_step))
+    noise = builder.AddNamedSystem("imu_noise", ImuNoise(config, bias_step))
     builder.Connect(accel.get_measurement_output_port(), noise.GetInputPort("accel"))
     builder.Connect(gyro.get_measurement_output_port(), noise.GetInputPort("gyro"))
     builder.Connect(random.get_output_port(), noise.GetInputPort("noise"))
@@ -206,8 +220,10 @@ def add_imu(builder, vehicle, scenario):
         builder.ExportOutput(noise.GetOutputPort(name), name)
 
 
-def add_sensors(builder, vehicle, scenario):
-    """SimVehicle's sensor hook: cameras and IMU as the scenario enables them."""
-    vehicle.camera_models = add_cameras(builder, vehicle, scenario)
-    if scenario.sensors.imu.enabled:
-        add_imu(builder, vehicle, scenario)
+def add_sensors(builder, vehicle, sensors, faults=None, seed: int = 0) -> dict:
+    """SimVehicle's cameras and IMU as `sensors` (SensorsConfig) enables them, with `faults`
+    (FaultsConfig or None); returns the cameras' CameraModels by port prefix."""
+    models = add_cameras(builder, vehicle, sensors, faults, seed)
+    if sensors.imu.enabled:
+        add_imu(builder, vehicle, sensors.imu, faults.imu_bias_step if faults is not None else None)
+    return models

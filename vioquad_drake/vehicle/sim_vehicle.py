@@ -31,6 +31,7 @@ from vioquad_drake.vehicle.body_rate_controller import BodyRateController
 from vioquad_drake.core.state_conversion import drake_to_state
 from vioquad_drake.vehicle.wind_force import GustModel, WindForce
 from vioquad_drake.vehicle import world as world_module
+from vioquad_drake.vehicle.sensors import add_sensors
 
 
 @dataclasses.dataclass
@@ -72,13 +73,13 @@ def lowest_collision_point(plant, scene_graph, body) -> float:
     return float(lowest)
 
 
-def add_vehicle_and_world(plant, scenario):
+def add_vehicle_and_world(plant, vehicle_config, world_config, pad_config):
     """Parse the vehicle model, add the ground and the pad, finalise: (model, body, world)."""
     parser = Parser(plant)
     add_project_packages(parser)
-    (model,) = parser.AddModels(url=scenario.vehicle.model)
+    (model,) = parser.AddModels(url=vehicle_config.model)
     body = plant.GetBodyByName("base_link", model)
-    world = world_module.add_world(plant, scenario)
+    world = world_module.add_world(plant, world_config, pad_config)
     plant.Finalize()
     return model, body, world
 
@@ -160,15 +161,18 @@ class SimVehicleStatus(LeafSystem):
 
 
 class SimVehicle(Diagram):
-    """The simulated vehicle of a scenario (see the module docstring for ports)."""
+    """The simulated vehicle (see the module docstring for ports) from its sections: `vehicle`
+    (VehicleConfig), `world` (WorldConfig), `pad` (PadConfig); with `sensors` (SensorsConfig)
+    its cameras and IMU are added, with `faults` (FaultsConfig) their faults. `seed` draws the
+    gusts and the camera faults."""
 
-    def __init__(self, scenario, add_sensors=None):
+    def __init__(self, vehicle, world, pad, sensors=None, faults=None, seed: int = 0):
         super().__init__()
-        vc = scenario.vehicle
+        vc = vehicle
         builder = DiagramBuilder()
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=vc.time_step)
         plant.set_discrete_contact_approximation(DiscreteContactApproximation.kLagged)
-        model, body, world = add_vehicle_and_world(plant, scenario)
+        model, body, world = add_vehicle_and_world(plant, vc, world, pad)
         self.plant, self.scene_graph, self.body, self.world = plant, scene_graph, body, world
         self.params = read_vehicle_params(plant, scene_graph, body, model, vc)
         hide_from_own_cameras(plant, scene_graph, body)
@@ -201,7 +205,7 @@ class SimVehicle(Diagram):
         builder.Connect(rate_controller.get_output_port(), saturation.get_input_port())
 
         wind = builder.AddNamedSystem("wind", WindForce(body.index(), GustModel(
-            vc.wind.constant, vc.wind.gust_std, vc.wind.gust_bandwidth_hz, scenario.seed + 101)))
+            vc.wind.constant, vc.wind.gust_std, vc.wind.gust_bandwidth_hz, seed + 101)))
         forces = builder.AddNamedSystem("applied_forces",
                                         ExternallyAppliedSpatialForceMultiplexer(2))
         builder.Connect(propellers.get_spatial_forces_output_port(), forces.get_input_port(0))
@@ -226,8 +230,9 @@ class SimVehicle(Diagram):
         builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
         builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
         builder.ExportOutput(world_module.add_true_pad_state(builder, world), "true_pad_state")
-        if add_sensors is not None:
-            add_sensors(builder, self, scenario)
+        self.camera_models = {}
+        if sensors is not None:
+            self.camera_models = add_sensors(builder, self, sensors, faults, seed)
         builder.BuildInto(self)
 
     def set_rotor_thrusts(self, vehicle_context, thrusts) -> None:

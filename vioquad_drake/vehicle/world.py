@@ -69,11 +69,11 @@ def _register_pad_mesh(plant, body, X_BA, layout):
     plant.RegisterVisualGeometry(body, instance)
 
 
-def add_world(plant, scenario) -> WorldHandles:
-    """Adds the ground, the surroundings and the pad to an unfinalised plant."""
+def add_world(plant, wc, pad) -> WorldHandles:
+    """Adds the ground and surroundings (`wc`: WorldConfig) and the pad (`pad`: PadConfig) to an
+    unfinalised plant."""
     parser = Parser(plant, "world")
     add_project_packages(parser)
-    wc = scenario.world
     if wc.textured:
         parser.AddModels(url="package://vioquad_models/world/world.sdf")
     else:
@@ -81,7 +81,6 @@ def add_world(plant, scenario) -> WorldHandles:
     if wc.obstacles:
         parser.AddModels(url="package://vioquad_models/world/obstacles.sdf")
 
-    pad = scenario.pad
     layout = load_pad_layout(resolve(pad.layout), pad_size=pad.size)
     X_WA = pad_pose(pad)
     handles = WorldHandles(X_WA=X_WA, plant=plant, pad_config=pad, layout=layout)

@@ -27,7 +27,7 @@ def test_world_pose_by_4_7_from_a_tilted_yawed_vehicle():
     processed once; no detections inside a tag-occlusion interval."""
     scenario = make_scenario()
     scenario.faults.tag_occlusions = [OcclusionInterval(start=0.3, end=0.5)]
-    probe = PoseRenderer(scenario)
+    probe = PoseRenderer(scenario.vehicle, scenario.world, scenario.pad, scenario.sensors)
     X_WA, camera = probe.X_WA, probe.camera_model
     X_WB = RigidTransform(RollPitchYaw(math.radians(15.0), math.radians(-10.0), 2.0),
                           X_WA.translation() + [0.4, 0.4, 1.3])
@@ -70,7 +70,7 @@ def test_world_pose_uses_the_body_pose_at_capture_time():
     50 ms after capture: each world measurement matches the pad (the pose at the output time
     would miss it by several centimetres)."""
     scenario = make_scenario(filter="none", update_period=0.05)
-    probe = PoseRenderer(scenario)
+    probe = PoseRenderer(scenario.vehicle, scenario.world, scenario.pad, scenario.sensors)
     X_WA, camera = probe.X_WA, probe.camera_model
 
     def X_WB(t):
@@ -106,7 +106,7 @@ def test_kalman_follows_a_pad_moving_at_half_a_metre_per_second():
     over the world's still pad): after 2 s the Kalman filter's position error is < 5 cm and its
     velocity is the pad's; the thesis's smoothing, on the same frames, lags far behind."""
     scenario = make_scenario()
-    probe = PoseRenderer(scenario)
+    probe = PoseRenderer(scenario.vehicle, scenario.world, scenario.pad, scenario.sensors)
     X_WA_render = probe.X_WA
     # The virtual world V: the vehicle hovers, the pad moves.
     X_VB = RigidTransform(RollPitchYaw(0.0, 0.0, 0.3), [0.0, 0.0, 1.5])
@@ -122,7 +122,7 @@ def test_kalman_follows_a_pad_moving_at_half_a_metre_per_second():
     def with_filter(name):
         def make(scen, camera):
             scen = make_scenario(filter=name)
-            return LandingPadEstimator.from_scenario(scen, camera)
+            return LandingPadEstimator.from_configs(scen.pad_estimator, scen.pad, camera)
         return make
 
     diagram, world, (kalman, smooth) = estimator_diagram(
@@ -148,7 +148,7 @@ def test_kalman_follows_a_pad_moving_at_half_a_metre_per_second():
 @pytest.fixture(scope="module")
 def still_frame():
     scenario = make_scenario()
-    renderer = PoseRenderer(scenario)
+    renderer = PoseRenderer(scenario.vehicle, scenario.world, scenario.pad, scenario.sensors)
     K = renderer.camera_model.intrinsics.K
     X_WC = camera_over_pad(renderer.X_WA, K, 1.0, math.radians(5.0), 0.5, 0.3, (300.0, 260.0))
     X_WB = X_WC @ renderer.camera_model.X_BC.inverse()
@@ -158,7 +158,7 @@ def still_frame():
 
 
 def run_on_frame(scenario, camera, image, state=None, connect_state=True):
-    est = LandingPadEstimator.from_scenario(scenario, camera)
+    est = LandingPadEstimator.from_configs(scenario.pad_estimator, scenario.pad, camera)
     simulator = Simulator(est)
     context = simulator.get_mutable_context()
     est.GetInputPort("down_image").FixValue(context, image)

@@ -22,7 +22,8 @@ VARIANTS = ((25.0, 0.3, 0.4, (110.0, -70.0)), (12.0, 2.2, -1.9, (-60.0, 55.0)))
 
 @pytest.fixture(scope="module")
 def renderer():
-    return PoseRenderer(make_scenario())
+    s = make_scenario()
+    return PoseRenderer(s.vehicle, s.world, s.pad, s.sensors)
 
 
 @pytest.fixture(scope="module")
@@ -110,7 +111,8 @@ def test_pad_partly_out_of_view(renderer):
 def test_no_false_detection_without_the_pad():
     """200 rendered frames of the textured world with the pad removed, 0.3-3 m, tilted: no
     pad tag and no pad fit from either backend at the search or the altitude decimation."""
-    renderer = PoseRenderer(make_scenario(), with_pad=False)
+    s = make_scenario()
+    renderer = PoseRenderer(s.vehicle, s.world, s.pad, s.sensors, with_pad=False)
     K = renderer.camera_model.intrinsics.K
     backends = [make_backend(n) for n in ("apriltag3", "opencv")]
     rng = np.random.default_rng(7)

@@ -36,7 +36,8 @@ def run_cli(tmp_path, capsys, euroc, name, *extra):
 
 def test_leaf_system_ports_and_output_before_initialisation():
     scenario = scenario_from_text("vehicle: {initial_position: [1.0, -2.0], initial_yaw: 0.5}")
-    vio = GtsamVio.from_scenario(scenario, rest_height=0.1)
+    vio = GtsamVio.from_configs(scenario.estimator.vio, scenario.sensors.stereo,
+                                scenario.sensors.imu, [1.0, -2.0, 0.1], 0.5)
     for name in ("imu", "imu_time", "stereo_left_image", "stereo_right_image",
                  "stereo_left_image_time", "stereo_right_image_time"):
         vio.GetInputPort(name)

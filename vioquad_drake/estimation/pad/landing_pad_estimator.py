@@ -46,12 +46,11 @@ class EstimatorState:
 
 class LandingPadEstimator(LeafSystem):
     """See the module docstring. `layout`: the PadLayout at the pad's size; `camera`: the down
-    camera's CameraModel (intrinsics and mount X_BC); `config`: PadEstimatorConfig;
-    `occlusions`: (start, end) capture-time intervals with no detections."""
+    camera's CameraModel (intrinsics and mount X_BC); `config`: PadEstimatorConfig."""
 
-    def __init__(self, layout, camera: CameraModel, config, occlusions=(), image_model=None):
+    def __init__(self, layout, camera: CameraModel, config, image_model=None):
         super().__init__()
-        self.tracker = PadTracker(layout, camera, config, occlusions)
+        self.tracker = PadTracker(layout, camera, config)
         self.camera = camera
         self._image = self.DeclareAbstractInputPort(
             "down_image", AbstractValue.Make(image_model if image_model is not None
@@ -72,12 +71,10 @@ class LandingPadEstimator(LeafSystem):
                                      prerequisites_of_calc=ticket)
 
     @classmethod
-    def from_scenario(cls, scenario, camera: CameraModel | None = None, image_model=None):
-        layout = load_pad_layout(resolve(scenario.pad.layout), pad_size=scenario.pad.size)
-        if camera is None:
-            camera = CameraModel.from_camera_config(scenario.sensors.down_camera)
-        occlusions = [(o.start, o.end) for o in scenario.faults.tag_occlusions]
-        return cls(layout, camera, scenario.pad_estimator, occlusions, image_model)
+    def from_configs(cls, config, pad, camera: CameraModel, image_model=None):
+        """`config`: PadEstimatorConfig; `pad`: PadConfig (its tag layout and size)."""
+        layout = load_pad_layout(resolve(pad.layout), pad_size=pad.size)
+        return cls(layout, camera, config, image_model)
 
     def estimator_state(self, context) -> EstimatorState:
         return context.get_abstract_state(self._state_index).get_value()
@@ -112,34 +109,3 @@ class LandingPadEstimator(LeafSystem):
 
     def _calc_pixel(self, context, output):
         output.SetFromVector(self.estimator_state(context).tracker.pixel)
-
-
-def add_pad_estimator(builder, scenario, vehicle, state_estimate, camera: CameraModel | None = None,
-                      name: str = "pad_estimator") -> LandingPadEstimator:
-    """Adds the estimator and wires the vehicle's `down_image` and `down_image_time` and the
-    `state_estimate` output port to it. The vehicle must have the down camera enabled."""
-    for port in ("down_image", "down_image_time"):
-        if not vehicle.HasOutputPort(port):
-            from vioquad_drake.config.loader import ScenarioError
-            raise ScenarioError(f"key 'sensors.down_camera_enabled': the pad estimator needs the "
-                                f"vehicle's '{port}' port")
-    if camera is None:
-        camera = getattr(vehicle, "camera_models", {}).get("down")
-    estimator = builder.AddNamedSystem(name, LandingPadEstimator.from_scenario(scenario, camera))
-    builder.Connect(vehicle.GetOutputPort("down_image"), estimator.GetInputPort("down_image"))
-    builder.Connect(vehicle.GetOutputPort("down_image_time"),
-                    estimator.GetInputPort("down_image_time"))
-    if state_estimate is not None:
-        builder.Connect(state_estimate, estimator.GetInputPort("state_estimate"))
-    return estimator
-
-
-def make_pad_estimator(w) -> LandingPadEstimator:
-    """The diagram_builder hook: the estimator on `w.vehicle`'s down camera and
-    `w.state_estimate`; sets `w.pad_estimate` and `w.systems["pad_estimator"]` (its
-    `pad_relative` and `pad_pixel` ports are on that system)."""
-    camera = getattr(w.vehicle, "camera_models", {}).get("down", w.down_camera)
-    estimator = add_pad_estimator(w.builder, w.scenario, w.vehicle, w.state_estimate, camera)
-    w.pad_estimate = estimator.GetOutputPort("pad_estimate")
-    w.systems["pad_estimator"] = estimator
-    return estimator

@@ -1,12 +1,12 @@
 """The pad estimator's per-frame work as pure code (no Context): detect, gate, fit, carry to W by
-(4.7) with the body pose at the capture time, filter. `LandingPadEstimator` (pad_estimator.py)
-holds a `PadTracker` and keeps its `TrackerState` and a `StateHistory` in its Drake state.
+(4.7) with the body pose at the capture time, filter. `LandingPadEstimator`
+(landing_pad_estimator.py) holds a `PadTracker` and keeps its `TrackerState` and a `StateHistory` in its Drake state.
 
 (4.7) is printed as T_A^W = T_A^C T_C^B T_B^W; composed in the order that works,
 X_WA = X_WB X_BC X_CA.
 
-Gates, in order: frames inside a `faults.tag_occlusions` interval see nothing; tag ids not on
-the pad (and a pad id seen twice) are dropped; the joint fit drops tags whose corners miss it by
+Gates, in order (simulated faults such as tag occlusions act on the images, in the sensor path,
+never here): tag ids not on the pad (and a pad id seen twice) are dropped; the joint fit drops tags whose corners miss it by
 more than `max_reprojection_px`; the world estimate takes the planar (IPPE) solution whose pad
 normal is within `max_normal_angle` of world up, or none. `pad_relative` is the best image fit
 without the normal gate, so it never depends on the state estimate.
@@ -113,7 +113,7 @@ class TrackerState:
 class FrameResult:
     capture_time: float
     decimate: float
-    status: str     # fit | occluded | no_tags | no_fit | no_state | normal | stale
+    status: str     # fit | no_tags | no_fit | no_state | normal | stale
     detections: list = dataclasses.field(default_factory=list)   # every decoded tag
     foreign_ids: list = dataclasses.field(default_factory=list)
     fit: object = None          # PadPoseFit of the image alone
@@ -124,9 +124,8 @@ class FrameResult:
 
 
 class PadTracker:
-    def __init__(self, layout, camera, config, occlusions=()):
+    def __init__(self, layout, camera, config):
         self.layout, self.camera, self.config = layout, camera, config
-        self.occlusions = [(float(a), float(b)) for a, b in occlusions]
         self.backend = make_backend(config.backend, config.threads)
         self.K = camera.intrinsics.K
         self.largest_tag = max(t.size for t in layout.tags)
@@ -134,9 +133,6 @@ class PadTracker:
     def new_state(self) -> TrackerState:
         cx, cy = self.camera.intrinsics.cx, self.camera.intrinsics.cy
         return TrackerState(filter=make_filter(self.config), pixel=np.array([cx, cy, 0.0]))
-
-    def occluded(self, t: float) -> bool:
-        return any(a <= t <= b for a, b in self.occlusions)
 
     def decimation(self, state: TrackerState, capture_time: float, X_WB):
         """(quad decimation, tracking) by the estimated distance: the newest fit's range
@@ -187,18 +183,17 @@ class PadTracker:
         state.relative.visible = False
         state.pixel[2] = 0.0
         decimate, tracking = self.decimation(state, capture_time, X_WB)
-        result = FrameResult(capture_time=float(capture_time), decimate=decimate, status="occluded")
-        if not self.occluded(capture_time):
-            t0 = time.perf_counter()
-            gray = to_gray(image)
-            result.detections = self.backend.detect(gray, decimate)
+        result = FrameResult(capture_time=float(capture_time), decimate=decimate, status="")
+        t0 = time.perf_counter()
+        gray = to_gray(image)
+        result.detections = self.backend.detect(gray, decimate)
+        kept, result.foreign_ids = self._pad_tags(result.detections)
+        if tracking and len(kept) < 2 and self._marginal(state.last_range, decimate):
+            result.decimate = c.search_decimate
+            result.detections = self.backend.detect(gray, c.search_decimate)
             kept, result.foreign_ids = self._pad_tags(result.detections)
-            if tracking and len(kept) < 2 and self._marginal(state.last_range, decimate):
-                result.decimate = c.search_decimate
-                result.detections = self.backend.detect(gray, c.search_decimate)
-                kept, result.foreign_ids = self._pad_tags(result.detections)
-            result.detect_ms = (time.perf_counter() - t0) * 1e3
-            self._use(state, result, kept, X_WB)
+        result.detect_ms = (time.perf_counter() - t0) * 1e3
+        self._use(state, result, kept, X_WB)
         if result.fit is None:
             state.misses += 1
         result.total_ms = (time.perf_counter() - start) * 1e3

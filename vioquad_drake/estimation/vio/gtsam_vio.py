@@ -6,7 +6,7 @@ Inputs: `imu` (6: specific force a_B, omega_B), `imu_time` (1, optional: the sam
 unconnected means "sampled now"), `stereo_left_image`, `stereo_right_image` (ImageRgba8U),
 `stereo_left_image_time`, `stereo_right_image_time` (1: capture times, -1 before the first).
 Outputs: `state_estimate` (13: [r_W, v_W, q_WB, omega_B]) updated at the IMU rate, and
-`vio_status` (interfaces.VioStatus).
+`vio_status` (port_types.VioStatus).
 
 One periodic update at the IMU rate adds the newest IMU sample, then, when both cameras show
 a new capture of the same time, hands that stereo frame over; the estimator processes it as
@@ -15,9 +15,16 @@ The offline runner (`vioquad vio`) feeds the same sequence, so both compute the 
 times are taken in whole nanoseconds and IMU values at the EuRoC export's 9 significant
 digits, so that a flight recorded with `vioquad sim --record-euroc` replays bit-identically.
 
-The estimator object lives in the Context's abstract state behind a handle that Drake's state
-copies share (copying a GTSAM smoother per update would be wasteful); an initialisation event
-makes a fresh one, so `Simulator.Initialize()` restarts the estimator.
+State: the estimator (the GTSAM smoother and the front end's tracks, which do not copy, and
+copying them every IMU step would cost more than the step) lives in the Context's abstract
+state behind a handle that every copy of that state shares, so Drake's own copies of the state
+during an update cost nothing. The Context also counts the updates it has made (a discrete
+state) and the handle counts the estimator's. When one copy of a Context (`Clone()`,
+`SetTimeStateAndParametersFrom`) has moved the estimator on, the other's counts differ and its
+next update raises `VioContextError` instead of feeding the same estimator twice. Initialising
+a Context (`Simulator.Initialize()`: the initialisation event) gives it an estimator of its own,
+restarted at the initial pose: that is how a copy gets one. The estimator's per-frame history
+and timings are read from the Context (`estimator(context)`).
 """
 
 from __future__ import annotations
@@ -34,11 +41,17 @@ from vioquad_drake.estimation.vio.vio_estimator import VioEstimator, VioParams
 from vioquad_drake.estimation.vio.stereo_front_end import StereoRig
 
 
-class _Shared:
-    """An abstract-state value whose copies are the same object (see the module docstring)."""
+class VioContextError(RuntimeError):
+    """A GtsamVio Context whose estimator is no longer its own (see the module docstring)."""
 
-    def __init__(self, value=None):
-        self.value = value
+
+class _EstimatorHandle:
+    """The Context's estimator and the number of updates it has had. A copy of the handle is
+    the handle itself (see the module docstring); the Context keeps its own count."""
+
+    def __init__(self, estimator=None):
+        self.estimator = estimator
+        self.updates = 0
 
     def __deepcopy__(self, memo):
         return self
@@ -58,7 +71,7 @@ def _export_precision(values) -> np.ndarray:
     return np.array([float(f"{v:.9g}") for v in values])
 
 
-def stereo_rig_from_scenario(stereo_config) -> StereoRig:
+def stereo_rig_from_config(stereo_config) -> StereoRig:
     """The scenario's ideal (rectified, undistorted) pair, in the body frame (IMU = body)."""
     from vioquad_drake.core.camera_model import CameraModel
     model = CameraModel.from_camera_config(stereo_config.camera)
@@ -84,7 +97,8 @@ class GtsamVio(LeafSystem):
         self._right_time = self.DeclareVectorInputPort("stereo_right_image_time", 1)
         initial = self._make().state_estimate()
         self._xd = self.DeclareDiscreteState(BasicVector(initial))
-        self._handle = self.DeclareAbstractState(AbstractValue.Make(_Shared()))
+        self._handle = self.DeclareAbstractState(AbstractValue.Make(_EstimatorHandle()))
+        self._updates = self.DeclareDiscreteState(1)      # this Context's count (see above)
         self._status = self.DeclareAbstractState(AbstractValue.Make(VioStatus()))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._initialise)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_sec=1.0 / imu_rate_hz, offset_sec=0.0,
@@ -97,41 +111,56 @@ class GtsamVio(LeafSystem):
             "vio_status", lambda: AbstractValue.Make(VioStatus()),
             lambda c, out: out.set_value(c.get_abstract_state(int(self._status)).get_value()),
             prerequisites_of_calc={self.abstract_state_ticket(self._status)})
-        self._last_estimator = None
 
     @classmethod
-    def from_scenario(cls, scenario, rest_height: float) -> "GtsamVio":
-        """Stereo pair, IMU noise and rate, and the start pose (W: origin on the ground below
-        the take-off point, so the start is (x, y, rest height) with the scenario's yaw)."""
-        vc = scenario.vehicle
-        z = vc.initial_position[2] if len(vc.initial_position) == 3 else rest_height
-        position = [vc.initial_position[0], vc.initial_position[1], z]
-        params = VioParams.from_scenario(scenario.estimator.vio, scenario.sensors.imu)
-        return cls(stereo_rig_from_scenario(scenario.sensors.stereo), params,
-                   imu_rate_hz=scenario.sensors.imu.rate_hz, initial_position=position,
-                   initial_yaw=vc.initial_yaw)
+    def from_configs(cls, vio, stereo, imu, initial_position, initial_yaw: float) -> "GtsamVio":
+        """From the VioConfig, StereoConfig and ImuConfig sections and the start pose (W: origin
+        on the ground below the take-off point, so the start is (x, y, rest height) with the
+        scenario's yaw)."""
+        params = VioParams.from_configs(vio, imu)
+        return cls(stereo_rig_from_config(stereo), params, imu_rate_hz=imu.rate_hz,
+                   initial_position=list(initial_position), initial_yaw=initial_yaw)
 
-    def estimator(self, context) -> VioEstimator:
-        return context.get_abstract_state(int(self._handle)).get_value().value
+    def estimator(self, context) -> VioEstimator | None:
+        """The estimator of this (GtsamVio's own) Context, with its per-frame history and
+        timings; None before the Context is initialised. Raises VioContextError when another
+        copy of the Context has moved it on."""
+        handle = context.get_abstract_state(int(self._handle)).get_value()
+        if handle.estimator is not None:
+            self._check(context, handle)
+        return handle.estimator
 
-    @property
-    def last_estimator(self):
-        """The estimator of the newest run (its timings and per-frame history)."""
-        return self._last_estimator
+    def _check(self, context, handle):
+        mine = int(context.get_discrete_state(self._updates).get_value()[0])
+        if mine != handle.updates:
+            raise VioContextError(
+                f"GtsamVio '{self.get_name()}': this Context has made {mine} updates but its "
+                f"estimator has had {handle.updates}: another copy of the Context (a Clone() "
+                "or SetTimeStateAndParametersFrom) advanced it, or an update failed. The GTSAM "
+                "estimator is not copied with a Context, so a copy cannot continue a run: "
+                "initialise the copy (Simulator.Initialize()) to give it an estimator of its "
+                "own, restarted at the initial pose.")
 
     def _initialise(self, context, state):
         est = self._make()
         est.last_frame_time = -np.inf                     # newest capture time handed over
-        state.get_mutable_abstract_state(int(self._handle)).set_value(_Shared(est))
+        state.get_mutable_abstract_state(int(self._handle)).set_value(_EstimatorHandle(est))
+        state.get_mutable_discrete_state(self._updates).set_value([0.0])
         state.get_mutable_discrete_state(self._xd).set_value(est.state_estimate())
         state.get_mutable_abstract_state(int(self._status)).set_value(est.status())
-        self._last_estimator = est
 
     def _update(self, context, state):
-        est = context.get_abstract_state(int(self._handle)).get_value().value
-        if est is None:                                   # a Context never initialised
+        handle = context.get_abstract_state(int(self._handle)).get_value()
+        if handle.estimator is None:                      # a Context never initialised
             self._initialise(context, state)
-            est = state.get_abstract_state(int(self._handle)).get_value().value
+            handle = state.get_abstract_state(int(self._handle)).get_value()
+        else:
+            self._check(context, handle)
+        # Counted before the estimator changes: an update that fails half-way leaves this
+        # Context behind its estimator, and it cannot be stepped again by mistake.
+        handle.updates += 1
+        state.get_mutable_discrete_state(self._updates).set_value([float(handle.updates)])
+        est = handle.estimator
         frames_before = est.frames
         imu = self._imu.Eval(context)
         t_imu = (self._imu_time.Eval(context)[0] if self._imu_time.HasValue(context)
@@ -150,17 +179,12 @@ class GtsamVio(LeafSystem):
         if est.frames != frames_before or not est.initialised:
             state.get_mutable_abstract_state(int(self._status)).set_value(est.status())
 
-    # -- run outputs (diagram_builder's hooks) ---------------------------------------------
+    # -- run outputs (run_outputs' hook) -----------------------------------------------------
 
-    def summary_fields(self) -> dict:
-        est = self._last_estimator
-        if est is None:
-            return {}
-        return {"vio_frontend_ms": list(est.frontend_ms), "vio_backend_ms": list(est.backend_ms)}
-
-    def write_figures(self, arrays, out):
-        """The estimate after each processed stereo frame, as TUM (vio_frames.tum)."""
-        est = self._last_estimator
+    def write_figures(self, root_context, arrays, out):
+        """The estimate after each processed stereo frame, as TUM (vio_frames.tum), from the
+        Context of the diagram GtsamVio is in."""
+        est = self.estimator(self.GetMyContextFromRoot(root_context))
         if est is None or not est.history:
             return
         from vioquad_drake.estimation.vio.trajectory_metrics import write_tum

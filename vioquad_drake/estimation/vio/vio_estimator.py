@@ -49,7 +49,7 @@ class VioParams:
     vision: bool = True                  # False: IMU-only propagation after initialisation
 
     @classmethod
-    def from_scenario(cls, vio_config, imu_config=None, vision: bool = True) -> "VioParams":
+    def from_configs(cls, vio_config, imu_config=None, vision: bool = True) -> "VioParams":
         """From `scenario.VioConfig` (and the IMU's noise from `scenario.ImuConfig`)."""
         backend = dict(smoother_lag_s=vio_config.smoother_lag_s,
                        pixel_sigma=vio_config.pixel_sigma,

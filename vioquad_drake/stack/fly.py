@@ -1,0 +1,232 @@
+"""Flying a scenario's diagram against a flight controller over MAVLink, in real time (or in
+SITL lockstep on the peer's clock): connect (heartbeat, message rates, first telemetry), stream
+idle setpoints for vehicle.mavlink.preflight_stream_s (PX4 accepts OFFBOARD only after a second
+of them), then simulate the diagram at real-time rate 1.0, measuring the lag behind the wall
+clock. Writes the outputs of `stack.simulate` (on hardware `true_state` is the autopilot's own
+estimate) and DIR/fly.json: link, TIMESYNC latency, lag, setpoint rate and the interface's events.
+"""
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from vioquad_drake.stack.simulate import SETTLE_AFTER_END_S, Progress
+
+MAX_SETTLE_S = 8.0          # after the mission ends, wait at most this long for PX4 to disarm
+
+
+def start_peer(scenario, link, out: Path):
+    """tools/fake_px4.py for this scenario, sending to our udpin port."""
+    from vioquad_drake.hardware.mavlink_link import local_port
+    from vioquad_drake.core.paths import REPO_ROOT
+    from vioquad_drake.config.scenario import dump_scenario
+    from vioquad_drake.config.loader import ScenarioError
+    port = local_port(link.conn)
+    if not link.url.startswith("udpin:127.0.0.1:") or port is None:
+        raise ScenarioError(f"--spawn-peer needs vehicle.mavlink.url udpin:127.0.0.1:PORT, got "
+                            f"{link.url}")
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "peer_scenario.yaml"
+    path.write_text(dump_scenario(scenario))
+    command = [sys.executable, str(REPO_ROOT / "tools" / "fake_px4.py"), str(path),
+               "--url", f"udpout:127.0.0.1:{port}", "--verbose"]
+    if scenario.vehicle.mavlink.lockstep:
+        command.append("--lockstep")
+    return subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=(out / "peer.log").open("w"))
+
+
+def message_rates(scenario) -> dict:
+    from vioquad_drake.hardware.mavlink_link import mavlink
+    rates = {mavlink.MAVLINK_MSG_ID_HIGHRES_IMU: scenario.sensors.imu.rate_hz,
+             mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 100.0,
+             mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 50.0,
+             mavlink.MAVLINK_MSG_ID_ODOMETRY: 50.0,
+             mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 10.0,
+             mavlink.MAVLINK_MSG_ID_SYS_STATUS: 2.0,
+             mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 50.0}
+    if scenario.vehicle.mavlink.sitl:
+        rates[mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION] = 100.0
+    return rates
+
+
+def wait_for_telemetry(link, timeout: float, need_truth: bool) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        with link.lock:
+            t = link.telemetry
+            ready = (len(t.attitude) > 0 and len(t.local_position) + len(t.odometry) > 0
+                     and len(t.imu) > 0 and (len(t.truth) > 0 or not need_truth))
+        if ready:
+            return True
+        if link.lockstep:           # the peer's clock only moves when we answer it
+            link.send_system_time(link.now())
+        time.sleep(0.01)
+    return False
+
+
+def preflight(link, config, lockstep: bool):
+    """Idle setpoints (zero thrust, zero rates) for `preflight_stream_s` of the flight clock."""
+    from vioquad_drake.config.loader import ScenarioError
+    rate = config.setpoint_rate_hz
+    t_end = link.now() + config.preflight_stream_s
+    next_send = link.now()
+    while link.now() < t_end and link.link_ok:
+        if link.now() >= next_send:
+            link.send_setpoint(link.now(), 0.0, (0.0, 0.0, 0.0))
+            next_send += 1.0 / rate
+        if lockstep:
+            t = link.now()
+            link.send_system_time(t)
+            t_new = link.wait_lockstep(t, config.link_timeout_s)
+            if t_new is None:
+                link.mark_lost("lockstep: the peer's clock stopped")
+            elif t_new - t > 0.25:
+                raise ScenarioError(f"key 'vehicle.mavlink.lockstep': the autopilot's clock "
+                                    f"jumped {t_new - t:.2f} s; it is not in lockstep (start "
+                                    "tools/fake_px4.py with --lockstep)")
+        else:
+            time.sleep(min(max(next_send - link.now(), 0.0), 0.01))
+
+
+def land_now(link, timeout: float = 2.0):
+    """Ctrl-C in flight: ask PX4 to land before the setpoints stop."""
+    from vioquad_drake.hardware.mavlink_link import mavlink
+    if not (link.link_ok and link.telemetry.armed):
+        return
+    handle = link.command(mavlink.MAV_CMD_NAV_LAND, name="land (interrupted)")
+    deadline = time.monotonic() + timeout
+    while not handle.done and time.monotonic() < deadline:
+        time.sleep(0.02)
+
+
+def connect(link, scenario):
+    """Heartbeat, stream rates and the first telemetry, or a clear error."""
+    from vioquad_drake.config.loader import ScenarioError
+    mc = scenario.vehicle.mavlink
+    if not link.wait_link(mc.heartbeat_wait_s):
+        raise ScenarioError(f"no heartbeat from a flight controller at {link.url} within "
+                            f"{mc.heartbeat_wait_s:g} s")
+    link.request_message_rates(message_rates(scenario))
+    if not wait_for_telemetry(link, 5.0, need_truth=mc.sitl):
+        raise ScenarioError(f"{link.url}: the autopilot sends no attitude/position/IMU"
+                            + (" or HIL_STATE_QUATERNION" if mc.sitl else "")
+                            + " (check the MAVLink stream rates)")
+    if link.telemetry.armed:
+        raise ScenarioError("the vehicle is already armed: disarm it before `vioquad fly`")
+
+
+def advance(simulator, built, link, scenario, progress: bool):
+    """The run: real time (lag measured), or lockstep on the peer's clock; until the duration,
+    the mission's end (and PX4's disarm), or a lost link. Returns (t, wall s, lags)."""
+    from vioquad_drake.core.port_types import MODES
+    mc = scenario.vehicle.mavlink
+    core = built.systems["mavlink"]
+    context = simulator.get_mutable_context()
+    bar = Progress(scenario.duration, progress)
+    terminal = {MODES.index("landed"), MODES.index("aborted")}
+    mode_port, ended_at, t, lags, printed, warned = built.ports["mode"], None, 0.0, [], 0, -1e9
+    wall_start = time.perf_counter()
+    while t < scenario.duration - 1e-9:
+        if mc.lockstep:
+            link.send_system_time(core.epoch + t)      # we are at t: the peer may step
+            peer_t = link.wait_lockstep(core.epoch + t, mc.link_timeout_s)
+            if peer_t is None:
+                link.mark_lost("lockstep: the peer's clock stopped")
+                break
+            t = min(peer_t - core.epoch, scenario.duration)
+            simulator.AdvanceTo(t)
+        else:
+            t = min(t + 0.05, scenario.duration)
+            simulator.AdvanceTo(t)
+            lags.append(link.now() - core.epoch - t)
+            if lags[-1] > mc.setpoint_timeout_s and time.monotonic() - warned > 5.0:
+                warned = time.monotonic()
+                link.event(f"the diagram lags {lags[-1]:.2f} s behind real time: setpoints "
+                           "older than setpoint_timeout_s are withheld")
+        bar.update(t)
+        printed = _print_events(link, printed, progress)
+        if (not mc.lockstep and not link.link_ok and link.link_lost_time is not None
+                and link.now() - link.link_lost_time > 1.0):
+            break                                      # PX4's failsafe has the vehicle now
+        if mode_port is not None:
+            mode = int(mode_port.Eval(mode_port.get_system().GetMyContextFromRoot(context))[0])
+            if mode in terminal and ended_at is None:
+                ended_at = t
+            if ended_at is not None and t >= ended_at + SETTLE_AFTER_END_S and (
+                    not link.telemetry.armed or t >= ended_at + MAX_SETTLE_S):
+                break
+    wall = time.perf_counter() - wall_start
+    bar.update(t, force=True)
+    bar.done()
+    return t, wall, lags
+
+
+def fly(scenario, out: Path, spawn_peer: bool = False, meshcat=None, progress: bool = True,
+        link=None):
+    """Connect, fly and write the outputs of one run; returns (summary, fly report). `link`: an
+    already started MavlinkLink to use (and close) instead of opening the scenario's URL."""
+    import numpy as np
+    from pydrake.common import RandomGenerator
+    from pydrake.systems.analysis import Simulator
+
+    from vioquad_drake.config.loader import ScenarioError
+    from vioquad_drake.hardware.mavlink_link import MavlinkLink
+    from vioquad_drake.outputs.run_outputs import write_outputs
+    from vioquad_drake.stack.build import build_diagram
+
+    mc = scenario.vehicle.mavlink
+    if mc.lockstep and not mc.sitl:
+        raise ScenarioError("key 'vehicle.mavlink.lockstep': needs vehicle.mavlink.sitl: true "
+                            "(only a simulator can run in lockstep)")
+    link = link if link is not None else MavlinkLink(mc, lockstep=mc.lockstep).start()
+    peer = start_peer(scenario, link, out) if spawn_peer else None
+    try:
+        connect(link, scenario)
+        built = build_diagram(scenario, meshcat=meshcat, link=link)
+        core = built.systems["mavlink"]
+        preflight(link, mc, mc.lockstep)
+        simulator = Simulator(built.diagram)
+        simulator.set_target_realtime_rate(0.0 if mc.lockstep else 1.0)
+        context = simulator.get_mutable_context()
+        built.diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
+        core.epoch = link.now()
+        simulator.Initialize()
+        try:
+            t, wall, lags = advance(simulator, built, link, scenario, progress)
+        except KeyboardInterrupt:
+            land_now(link)
+            raise
+    finally:
+        link.close()
+        if peer is not None:
+            peer.terminate()
+            peer.wait(timeout=10)
+    summary = write_outputs(built, context, scenario, out, wall)
+    sent = np.array(link.setpoint_times)
+    report = {
+        "url": link.url, "lockstep": mc.lockstep, "sitl": mc.sitl,
+        "truth": "HIL_STATE_QUATERNION" if mc.sitl else "fcu_state (no ground truth on hardware)",
+        "latency_ms": None if link.latency_s() is None else link.latency_s() * 1e3,
+        "timesync_samples": len(link.timesync), "clock_offset_s": link.clock_offset,
+        "epoch_s": core.epoch, "sim_time_s": t,
+        "lag_max_s": float(np.max(lags)) if lags else None,
+        "lag_p95_s": float(np.percentile(lags, 95)) if lags else None,
+        "lag_final_s": float(lags[-1]) if lags else None,
+        "setpoints_sent": len(sent),
+        "setpoint_rate_hz": (float((len(sent) - 1) / (sent[-1] - sent[0]))
+                             if len(sent) > 1 else None),
+        "odometry_sent": link.odometry_sent, "link_lost_at": link.link_lost_time,
+        "events": link.events, "policy_events": core.events,
+    }
+    (out / "fly.json").write_text(json.dumps(report, indent=2) + "\n")
+    return summary, report
+
+
+def _print_events(link, printed: int, progress: bool) -> int:
+    events = list(link.events)
+    if progress:
+        for t, text in events[printed:]:
+            print(f"\r[mavlink {t:8.2f}] {text}" + " " * 20, file=sys.stderr)
+    return len(events)

@@ -1,0 +1,124 @@
+"""The two missions of a scenario, each added by one function that returns its ports:
+
+- `add_scripted_mission`: take off, hover, land in place or on the known pad (no perception);
+- `add_search_and_land` (Figures 1.1 and 4.2):
+
+  estimator --primary_state--> StateSourceSwitch --state_estimate--> planner, controller,
+  pad estimator, supervisor;  down camera --> LandingPadEstimator --pad_estimate--> planner,
+  controller (PAMPC), supervisor, switch;  LandingSupervisor --request--> FovMinSnapPlanner
+  --reference--> controller --control--> DescentOverride (`add_descent_override`) --> vehicle.
+
+The mission needs the controller's command (touchdown is read from the commanded thrust): its
+`control_input` is connected by the assembly once the controller exists.
+"""
+
+import dataclasses
+from typing import Optional
+
+from pydrake.systems.framework import InputPort, OutputPort
+from pydrake.systems.primitives import ConstantVectorSource
+
+from vioquad_drake.config.loader import ScenarioError
+from vioquad_drake.core.port_types import GRAVITY
+
+
+@dataclasses.dataclass(frozen=True)
+class MissionPorts:
+    state_estimate: OutputPort             # the estimate the mission and controller fly on
+    reference: OutputPort
+    vehicle_command: OutputPort
+    mode: OutputPort
+    control_input: InputPort               # the command actually sent to the vehicle
+    pad_estimate: Optional[OutputPort] = None
+    supervisor: object = None              # LandingSupervisor (search and land only)
+    systems: dict = dataclasses.field(default_factory=dict)
+
+
+def add_scripted_mission(builder, mission, planner, pad, params, state_estimate) -> MissionPorts:
+    from vioquad_drake.mission.scripted_mission import ScriptedMission
+    system = builder.AddNamedSystem("mission", ScriptedMission(mission, planner, pad,
+                                                               params.rest_height))
+    builder.Connect(state_estimate, system.GetInputPort("state_estimate"))
+    return MissionPorts(state_estimate=state_estimate,
+                        reference=system.GetOutputPort("reference"),
+                        vehicle_command=system.GetOutputPort("vehicle_command"),
+                        mode=system.GetOutputPort("mode"),
+                        control_input=system.GetInputPort("control"),
+                        systems={"mission": system})
+
+
+def add_search_and_land(builder, mission, planner, search, pad, pad_estimator_config,
+                        imu_config, vehicle_config, vehicle, estimate, camera) -> MissionPorts:
+    """`vehicle`: the assembly's VehiclePorts; `estimate`: its EstimatorPorts; `camera`: the
+    down camera's CameraModel."""
+    from vioquad_drake.estimation.pad.landing_pad_estimator import LandingPadEstimator
+    from vioquad_drake.mission.landing_supervisor import LandingSupervisor
+    from vioquad_drake.mission.state_source_switch import StateSourceSwitch
+    from vioquad_drake.mission.supervisor_logic import SupervisorConfig
+    from vioquad_drake.planning.fov_min_snap_planner import FovMinSnapPlanner
+    for name in ("down_image", "down_image_time"):
+        if vehicle.port(name) is None:
+            raise ScenarioError("key 'sensors.down_camera_enabled': the search-and-land mission "
+                                f"needs the vehicle's '{name}'")
+    vio = estimate.vio
+    rest_height = vehicle.params.rest_height
+
+    switch = builder.AddNamedSystem("state_source", StateSourceSwitch(
+        camera.X_BC, rate_hz=imu_config.rate_hz, with_vio_status=vio is not None))
+    builder.Connect(estimate.state_estimate, switch.GetInputPort("primary_state"))
+    if vio is not None:
+        builder.Connect(vio.GetOutputPort("vio_status"), switch.GetInputPort("vio_status"))
+    if vehicle.port("imu") is not None:
+        builder.Connect(vehicle.port("imu"), switch.GetInputPort("imu"))
+    elif vio is not None:
+        raise ScenarioError("key 'sensors.imu.enabled': VIO needs the IMU")
+    else:
+        # Ground truth never fails, so the switch never dead-reckons: a resting IMU will do.
+        rest = builder.AddNamedSystem("imu_at_rest", ConstantVectorSource([0, 0, GRAVITY, 0, 0, 0]))
+        builder.Connect(rest.get_output_port(), switch.GetInputPort("imu"))
+    state = switch.GetOutputPort("state_estimate")
+
+    pad_estimator = builder.AddNamedSystem("pad_estimator", LandingPadEstimator.from_configs(
+        pad_estimator_config, pad, camera))
+    builder.Connect(vehicle.port("down_image"), pad_estimator.GetInputPort("down_image"))
+    builder.Connect(vehicle.port("down_image_time"), pad_estimator.GetInputPort("down_image_time"))
+    builder.Connect(state, pad_estimator.GetInputPort("state_estimate"))
+    pad_estimate = pad_estimator.GetOutputPort("pad_estimate")
+    builder.Connect(pad_estimate, switch.GetInputPort("pad_estimate"))
+    builder.Connect(pad_estimator.GetOutputPort("pad_relative"), switch.GetInputPort("pad_relative"))
+
+    x0 = list(vehicle_config.initial_position[:2]) + [rest_height]
+    planner_system = builder.AddNamedSystem("planner", FovMinSnapPlanner(
+        planner, search, camera, rest_height, initial_position=x0))
+    builder.Connect(state, planner_system.GetInputPort("state_estimate"))
+    builder.Connect(pad_estimate, planner_system.GetInputPort("pad_estimate"))
+
+    supervisor = builder.AddNamedSystem("supervisor", LandingSupervisor(
+        SupervisorConfig.from_configs(mission, planner, search, rest_height, camera.p_BC)))
+    builder.Connect(state, supervisor.GetInputPort("state_estimate"))
+    builder.Connect(pad_estimate, supervisor.GetInputPort("pad_estimate"))
+    builder.Connect(planner_system.GetOutputPort("plan_status"),
+                    supervisor.GetInputPort("plan_status"))
+    builder.Connect(vehicle.port("vehicle_status"), supervisor.GetInputPort("vehicle_status"))
+    builder.Connect(switch.GetOutputPort("source"), supervisor.GetInputPort("source"))
+    builder.Connect(supervisor.GetOutputPort("request"), planner_system.GetInputPort("request"))
+    return MissionPorts(
+        state_estimate=state, reference=planner_system.GetOutputPort("reference"),
+        vehicle_command=supervisor.GetOutputPort("vehicle_command"),
+        mode=supervisor.GetOutputPort("mode"), control_input=supervisor.GetInputPort("control"),
+        pad_estimate=pad_estimate, supervisor=supervisor,
+        systems={"planner": planner_system, "supervisor": supervisor,
+                 "pad_estimator": pad_estimator, "state_source": switch})
+
+
+def add_descent_override(builder, mission, pampc, params, control, mode, state_estimate):
+    """The blind descent of the fallback between the controller and the vehicle (within the
+    PAMPC's thrust and rate bounds); returns the command actually sent."""
+    from vioquad_drake.mission.descent_override import DescentOverride
+    override = builder.AddNamedSystem("descent_override", DescentOverride(
+        mission.fallback_descent_speed, (pampc.tau_min, params.tau_max),
+        [pampc.omega_xy_max, pampc.omega_xy_max, pampc.omega_z_max]))
+    builder.Connect(control, override.GetInputPort("control"))
+    builder.Connect(mode, override.GetInputPort("mode"))
+    builder.Connect(state_estimate, override.GetInputPort("state_estimate"))
+    return override.GetOutputPort("control")
