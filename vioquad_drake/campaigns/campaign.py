@@ -141,9 +141,11 @@ def plan_runs(scenario_path, runs: int, campaign_seed: int, cfg: Randomisation, 
     stream i (common random numbers: cells differ by their overrides, not by luck)."""
     from vioquad_drake.config.scenario import load_scenario
     from vioquad_drake.config.loader import ScenarioError
-    scenario_path = str(Path(scenario_path).resolve())
-    if not Path(scenario_path).is_file():
-        raise ScenarioError(f"{scenario_path}: no such scenario file")
+    from vioquad_drake.core.paths import ScenarioNotFound, find_scenario
+    try:                 # by path, then among the packaged scenarios by name
+        scenario_path = str(find_scenario(scenario_path).resolve())
+    except ScenarioNotFound as e:
+        raise ScenarioError(str(e)) from None
     text = Path(scenario_path).read_text()
     out_dir = Path(out_dir).resolve()
     specs = []

@@ -39,7 +39,12 @@ class CampaignSettings:
 
     def config(self, kind: str) -> dict:
         """The "campaign" entry of mc.json / sweep.json."""
-        return {"kind": kind, "scenario": str(Path(self.scenario).resolve()), "runs": self.runs,
+        from vioquad_drake.core.paths import ScenarioNotFound, find_scenario
+        try:                  # a packaged scenario's name is recorded as the file it names
+            scenario = str(find_scenario(self.scenario).resolve())
+        except ScenarioNotFound:
+            scenario = str(Path(self.scenario).resolve())
+        return {"kind": kind, "scenario": scenario, "runs": self.runs,
                 "seed": self.seed, "overrides": list(self.overrides),
                 "randomisation": vars(self.randomisation), "timeout_s": self.timeout_s}
 

@@ -34,9 +34,6 @@ DIAGRAMS_DIR = _data_dir("diagrams")
 TOOLS_DIR = _data_dir("tools")
 PACKAGE_XML = MODELS_DIR / "package.xml"
 DEFAULT_SCENARIO = DIAGRAMS_DIR / "sim_landing.yaml"
-# The folder holding tools/ (the checkout, or the installed package's _data), for callers that
-# still spell the peer as REPO_ROOT / "tools" / "fake_px4.py"; TOOLS_DIR is the name to use.
-REPO_ROOT = TOOLS_DIR.parent
 
 
 class ScenarioNotFound(FileNotFoundError):

@@ -20,7 +20,6 @@ MAX_SETTLE_S = 8.0          # after the mission ends, wait at most this long for
 def start_peer(scenario, link, out: Path):
     """tools/fake_px4.py for this scenario, sending to our udpin port."""
     from vioquad_drake.hardware.mavlink_link import local_port
-    from vioquad_drake.core.paths import REPO_ROOT
     from vioquad_drake.config.scenario import dump_scenario
     from vioquad_drake.config.loader import ScenarioError
     port = local_port(link.conn)
@@ -30,7 +29,8 @@ def start_peer(scenario, link, out: Path):
     out.mkdir(parents=True, exist_ok=True)
     path = out / "peer_scenario.yaml"
     path.write_text(dump_scenario(scenario))
-    command = [sys.executable, str(REPO_ROOT / "tools" / "fake_px4.py"), str(path),
+    # The packaged peer: the same from a checkout and from an installed wheel.
+    command = [sys.executable, "-m", "vioquad_drake._data.tools.fake_px4", str(path),
                "--url", f"udpout:127.0.0.1:{port}", "--verbose"]
     if scenario.vehicle.mavlink.lockstep:
         command.append("--lockstep")
