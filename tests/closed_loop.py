@@ -10,6 +10,23 @@ from vioquad_drake.config.scenario import Scenario
 from vioquad_drake.vehicle.sim_vehicle import SimVehicle
 
 
+def open_loop_vehicle(scenario, control=(0.0, 0.0, 0.0, 0.0), command=(0.0, 0.0, 0.0)):
+    """SimVehicle with the scenario's sensors and faults, its `control` and `vehicle_command`
+    held at the given values; returns (vehicle, simulator)."""
+    builder = DiagramBuilder()
+    vehicle = builder.AddNamedSystem("vehicle", SimVehicle(
+        scenario.vehicle, scenario.world, scenario.pad, sensors=scenario.sensors,
+        faults=scenario.faults, seed=scenario.seed))
+    for name in ("control", "vehicle_command"):
+        builder.ExportInput(vehicle.GetInputPort(name), name)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    diagram.GetInputPort("control").FixValue(context, list(control))
+    diagram.GetInputPort("vehicle_command").FixValue(context, list(command))
+    return vehicle, simulator
+
+
 def fly_reference(reference, make_controller, t_end, scenario=None, start_state=None,
                   log_period=0.01):
     """Fly `reference` from its initial state; returns (times, true states (n, 13), vehicle).

@@ -3,8 +3,6 @@ like to a consumer (the previous frame and its capture time)."""
 
 import numpy as np
 import pytest
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
 
 from vioquad_drake.vehicle.image_faults import (apply_image_faults, frame_dropped, frame_rng,
                                         motion_blur_kernel)
@@ -40,22 +38,14 @@ def test_dropping_is_seeded_and_at_the_requested_rate():
 
 
 def test_faulty_camera_in_the_vehicle_holds_the_last_frame_when_one_is_dropped():
-    from vioquad_drake.vehicle.sim_vehicle import SimVehicle
+    from tests.closed_loop import open_loop_vehicle
     scenario = Scenario()
     scenario.sensors.stereo.enabled = False
     scenario.sensors.imu.enabled = False
     scenario.faults.dropped_frame_fraction = 0.3
     scenario.faults.image_noise_std = 4.0
-    builder = DiagramBuilder()
-    vehicle = builder.AddSystem(SimVehicle(scenario.vehicle, scenario.world, scenario.pad,
-                                           sensors=scenario.sensors, faults=scenario.faults, seed=scenario.seed))
-    for name in ("control", "vehicle_command"):
-        builder.ExportInput(vehicle.GetInputPort(name), name)
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
+    vehicle, simulator = open_loop_vehicle(scenario)
     context = simulator.get_mutable_context()
-    diagram.GetInputPort("control").FixValue(context, [0.0, 0, 0, 0])
-    diagram.GetInputPort("vehicle_command").FixValue(context, [0.0, 0, 0])
     vc = vehicle.GetMyContextFromRoot(context)
     period = 1.0 / scenario.sensors.down_camera.fps
     times = []

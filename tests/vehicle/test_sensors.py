@@ -7,8 +7,6 @@ import cv2
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
 
 from vioquad_drake.core.camera_model import DOWN_CAMERA_R_BC, CameraModel
 from vioquad_drake.core.pad_layout import load_pad_layout
@@ -134,18 +132,9 @@ def test_mounts_and_intrinsics_are_design_md():
 
 
 def small_vehicle_diagram(text):
-    from vioquad_drake.vehicle.sim_vehicle import SimVehicle
+    from tests.closed_loop import open_loop_vehicle
     scenario = scenario_from_text(text)
-    builder = DiagramBuilder()
-    vehicle = builder.AddNamedSystem("vehicle", SimVehicle(scenario.vehicle, scenario.world, scenario.pad,
-                                                           sensors=scenario.sensors, faults=scenario.faults, seed=scenario.seed))
-    for name in ("control", "vehicle_command"):
-        builder.ExportInput(vehicle.GetInputPort(name), name)
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
-    diagram.GetInputPort("control").FixValue(context, [9.81, 0.0, 0.0, 0.0])
-    diagram.GetInputPort("vehicle_command").FixValue(context, [0.0, 0.0, 0.0])
+    vehicle, simulator = open_loop_vehicle(scenario, control=(9.81, 0.0, 0.0, 0.0))
     vehicle.scenario = scenario
     return vehicle, simulator
 
