@@ -23,6 +23,11 @@ def in_bounds(controller, controls) -> bool:
                 and np.all(controls <= pb.u_max + TOLERANCE))
 
 
+def failures(controller):
+    """(t, reason) of the steps that did not solve, from the controller's diagnostics."""
+    return controller.diagnostics.values(controller, "failures")
+
+
 def mpc(**overrides):
     return Pampc(pampc_config(**overrides), TAU_MAX, CAMERA, perception=False)
 
@@ -33,7 +38,7 @@ def test_hover_holds():
     t, x, u = fly_rate_model(controller, HoverReference([1.0, -2.0, 1.5], 0.7), x0, 3.0)
     assert np.max(np.linalg.norm(x[:, 0:3] - [1.0, -2.0, 1.5], axis=1)) < 1e-3
     np.testing.assert_allclose(u[-1], [GRAVITY, 0.0, 0.0, 0.0], atol=1e-3)
-    assert in_bounds(controller, u) and not controller.failures
+    assert in_bounds(controller, u) and not failures(controller)
 
 
 def test_one_metre_step_settles_without_overshoot_beyond_ten_percent():
@@ -47,7 +52,7 @@ def test_one_metre_step_settles_without_overshoot_beyond_ten_percent():
     # The cost trades some height for the lateral move (thrust is cheap): it comes back.
     assert np.max(np.abs(x[:, 1])) < 1e-6 and np.max(np.abs(x[:, 2] - 1.0)) < 0.15
     assert np.all(np.abs(x[settled, 2] - 1.0) < 0.02)
-    assert in_bounds(controller, u) and not controller.failures
+    assert in_bounds(controller, u) and not failures(controller)
 
 
 def test_landing_plan_is_tracked_within_one_centimetre_rms():
@@ -180,12 +185,12 @@ def test_nan_estimate_holds_the_shifted_plan_then_hovers():
     assert not np.allclose(held[0], [GRAVITY, 0, 0, 0])
     later = run.advance(1.0)
     np.testing.assert_allclose(later, [GRAVITY, 0.0, 0.0, 0.0])
-    assert all(reason == "non-finite state estimate" for _, reason in controller.failures)
+    assert all(reason == "non-finite state estimate" for _, reason in failures(controller))
     # A good estimate again: the controller recovers from a cold start.
-    failed = len(controller.failures)
+    failed = len(failures(controller))
     run.set_state(thirteen([0.0, 0.0, 1.0]))
     u = run.advance(1.5)
-    assert len(controller.failures) == failed
+    assert len(failures(controller)) == failed
     np.testing.assert_allclose(u, [GRAVITY, 0.0, 0.0, 0.0], atol=0.05)
 
 
@@ -213,7 +218,7 @@ def test_failing_qp_keeps_outputs_finite_and_in_bounds_then_levels_the_vehicle()
     outputs = [run.advance(0.24 + 0.02 * (k + 1)) for k in range(15)]
     for u in outputs:
         assert np.all(np.isfinite(u)) and np.all(u >= pb.u_min) and np.all(u <= pb.u_max)
-    assert controller.failures and all(r == "non-finite QP data" for _, r in controller.failures)
+    assert failures(controller) and all(r == "non-finite QP data" for _, r in failures(controller))
     # While held: the shifted previous plan (rolling back), not yet the hover fallback.
     assert outputs[0][1] < -0.1 and outputs[0][0] != pytest.approx(GRAVITY / np.cos(0.3))
     # After the held steps: thrust for hover at this tilt and a roll rate back to level.

@@ -36,7 +36,8 @@ def test_mpc_tracks_the_landing_plan_on_the_rigid_body_within_5_cm(landing_runs)
     pb = run["controller"].problem
     u = run["controls"]
     assert np.all(np.isfinite(u)) and np.all(u >= pb.u_min - 1e-6) and np.all(u <= pb.u_max + 1e-6)
-    assert not run["controller"].failures
+    controller = run["controller"]
+    assert not controller.diagnostics.values(controller, "failures")
 
 
 def test_mpc_tracks_better_than_the_geometric_baseline(landing_runs):

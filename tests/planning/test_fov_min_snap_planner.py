@@ -82,10 +82,11 @@ def run():
     steps["search"] = h.request("search")
     steps["hold"] = h.request("hold")
     # The same seq again: nothing new is planned.
-    before = h.system.summary_fields()["planner_solves"]
+    before = h.system.summary_fields(h.context)["planner_solves"]
     h.simulator.AdvanceTo(h.context.get_time() + 0.1)
-    steps["solves_after_idle"] = (before, h.system.summary_fields()["planner_solves"])
-    steps["summary"] = h.system.summary_fields()
+    steps["solves_after_idle"] = (before, h.system.summary_fields(h.context)["planner_solves"])
+    steps["summary"] = h.system.summary_fields(h.context)
+    steps["solve_ms"] = h.system.diagnostics.values(h.system, "solve_ms")
     return steps
 
 
@@ -133,7 +134,9 @@ def test_summary_fields(run):
     before, after = run["solves_after_idle"]
     assert before == after
     summary = run["summary"]
-    # landing, the replan, infeasible (a plan was attempted) and search; no_pad and hold plan
-    # nothing.
-    assert summary["planner_solves"] == 4
+    # In the Context: landing, infeasible (a plan was attempted) and search; no_pad and hold
+    # plan nothing, and the replan through `plan` has no Context to record in.
+    assert summary["planner_solves"] == 3 and len(run["solve_ms"]) == 3
     assert summary["planner_solve_ms_median"] > 0
+    # the newest successful landing plan onto the pad: the first request's (at its time)
+    assert summary["last_landing_plan_t"] == pytest.approx(run["landing"][0].t0)

@@ -76,11 +76,12 @@ def run(results: dict, args):
                                      perception=True)
         mpc, _, _ = _fly(scenario, camera, params.tau_max, reference, pad, x0,
                          perception=False)
-        pampc_steps += pampc.step_times
-        mpc_steps += mpc.step_times
-        iterations += pampc.iteration_times
-        linearisations += pampc.linearisation_times
-        jacobians += pampc.jacobian_times
+        d = pampc.diagnostics
+        pampc_steps += d.values(pampc, "step_s")
+        mpc_steps += mpc.diagnostics.values(mpc, "step_s")
+        iterations += d.values(pampc, "iteration_s")
+        linearisations += d.values(pampc, "linearisation_s")
+        jacobians += d.values(pampc, "jacobian_s")
     cfg = scenario.controller.pampc
     results["controller_step_ms"] = timing_stats(pampc_steps)
     results["controller_mpc_step_ms"] = timing_stats(mpc_steps)

@@ -12,7 +12,8 @@ from vioquad_drake.core.paths import DIAGRAMS_DIR
 
 
 def measure(duration: float, scenario_path=DIAGRAMS_DIR / "vio_flight.yaml"):
-    """(estimator, sim wall time): the VIO estimator after `duration` s of its flight."""
+    """(estimator, sim wall time): the VIO estimator (from the run's Context) after `duration`
+    s of its flight."""
     from pydrake.common import RandomGenerator
     from pydrake.systems.analysis import Simulator
 
@@ -26,7 +27,9 @@ def measure(duration: float, scenario_path=DIAGRAMS_DIR / "vio_flight.yaml"):
     simulator.Initialize()
     start = time.perf_counter()
     simulator.AdvanceTo(duration)
-    return built.systems["vio"].last_estimator, time.perf_counter() - start
+    wall = time.perf_counter() - start
+    vio = built.systems["vio"]
+    return vio.estimator(vio.GetMyContextFromRoot(context)), wall
 
 
 def run(results: dict, args):

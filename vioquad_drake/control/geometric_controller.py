@@ -14,6 +14,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from vioquad_drake.core.diagnostics import RunDiagnostics
 from vioquad_drake.core.flatness import attitude_from_thrust
 from vioquad_drake.core.port_types import (CONTROL_SIZE, GRAVITY, GRAVITY_W, STATE_SIZE,
                                       hover_control)
@@ -77,10 +78,12 @@ def geometric_control(state, x_d, u_d, a_d, integral, gains: GeometricGains, dt:
 
 
 class GeometricController(LeafSystem):
-    """Inputs `state_estimate` (13), `reference` (Reference); output `control` (4)."""
+    """Inputs `state_estimate` (13), `reference` (Reference); output `control` (4). The wall
+    time of each step goes to `diagnostics` (`step_s`, seconds)."""
 
-    def __init__(self, config, tau_max: float):
+    def __init__(self, config, tau_max: float, diagnostics: RunDiagnostics | None = None):
         super().__init__()
+        self.diagnostics = diagnostics if diagnostics is not None else RunDiagnostics()
         self._gains = GeometricGains.from_config(config, tau_max)
         self._dt = 1.0 / config.rate_hz
         self._state_in = self.DeclareVectorInputPort("state_estimate", STATE_SIZE)
@@ -96,7 +99,6 @@ class GeometricController(LeafSystem):
             lambda context, out: out.SetFromVector(
                 context.get_discrete_state(self._state).get_value()[3:7]),
             prerequisites_of_calc={self.xd_ticket()})
-        self.step_times = []   # wall time of each step, for the summary
 
     def _update(self, context, discrete_state):
         start = time.perf_counter()
@@ -112,4 +114,4 @@ class GeometricController(LeafSystem):
             u, integral = hover_control(), s[0:3]   # a dead estimate: hold hover thrust, level
         discrete_state.get_mutable_vector(self._state).SetFromVector(
             np.concatenate([integral, u]))
-        self.step_times.append(time.perf_counter() - start)
+        self.diagnostics.record(self, "step_s", time.perf_counter() - start)

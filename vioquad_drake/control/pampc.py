@@ -14,6 +14,11 @@ the bounds (4.21).
 Optionally (`disturbance_time_constant` > 0) a first-order observer estimates a constant
 acceleration disturbance (wind, thrust-map error) from the estimate's velocity against the
 model's prediction, and the NLP predicts with it (offset-free MPC).
+
+State: everything a step depends on is in the Context, the OSQP warm start (multipliers and
+rho) included, so that a copy of a Context steps as the original would. Wall times (`step_s`,
+`iteration_s`, `linearisation_s`, `jacobian_s`, seconds) and the steps that did not solve
+(`failures`: (t, reason)) go to the `diagnostics` logger (core.diagnostics).
 """
 
 import time
@@ -27,6 +32,7 @@ from vioquad_drake.core.port_types import (CONTROL_SIZE, GRAVITY, KIND_LANDING, 
 from vioquad_drake.control.pampc_problem import (NU, NX, PampcProblem, horizon_data, initial_guess,
                                          shift_solution, update_disturbance)
 from vioquad_drake.control.pampc_rti import RtiSolver
+from vioquad_drake.core.diagnostics import RunDiagnostics
 from vioquad_drake.core.references import HoverReference
 from vioquad_drake.core.rotations import quat_to_rotation
 
@@ -55,8 +61,10 @@ class Pampc(LeafSystem):
 
     def __init__(self, config, tau_max: float, camera, perception: bool = True,
                  hold_steps: int = 10, perception_hold_s: float = 0.5,
-                 osqp_settings: dict | None = None, disturbance_time_constant: float = None):
+                 osqp_settings: dict | None = None, disturbance_time_constant: float = None,
+                 diagnostics: RunDiagnostics | None = None):
         super().__init__()
+        self.diagnostics = diagnostics if diagnostics is not None else RunDiagnostics()
         self.problem = PampcProblem.from_config(config, tau_max, camera, perception)
         self.solver = RtiSolver(self.problem, osqp_settings)
         self.perception = perception
@@ -81,6 +89,7 @@ class Pampc(LeafSystem):
         initial[self._nx + self._nu:self._nx + self._nu + CONTROL_SIZE] = hover_control()
         self._c0 = self._nx + self._nu
         self._state = self.DeclareDiscreteState(BasicVector(initial))
+        self._warm = self.DeclareDiscreteState(BasicVector(self.solver.warm_start_state()))
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self._period, offset_sec=0.0,
                                                 update=self._update)
         self.DeclareVectorOutputPort(
@@ -95,12 +104,6 @@ class Pampc(LeafSystem):
                 context.get_discrete_state(self._state).get_value()[:self._nx]
                 .reshape(N + 1, NX)[:, 0:3].ravel()),
             prerequisites_of_calc={self.xd_ticket()})
-        # Wall-clock records for summary.json and the benchmark (seconds).
-        self.step_times = []
-        self.iteration_times = []
-        self.linearisation_times = []
-        self.jacobian_times = []
-        self.failures = []          # (time, reason) of each step that did not solve
 
     def disturbance_estimate(self, context) -> np.ndarray:
         """The observer's acceleration disturbance a_W (3), zero when it is off."""
@@ -155,10 +158,14 @@ class Pampc(LeafSystem):
                 x_guess, u_guess = initial_guess(pb, estimate, data)
             if np.dot(estimate[6:10], x_guess[0, 6:10]) < 0.0:
                 estimate[6:10] *= -1.0         # the same attitude, on the solution's side
+            self.solver.set_warm_start_state(context.get_discrete_state(self._warm).get_value())
             result = self.solver.solve(estimate, x_guess, u_guess, data, self._iterations)
-            self.iteration_times.extend(result.iteration_times)
-            self.linearisation_times.extend(result.linearisation_times)
-            self.jacobian_times.extend(result.jacobian_times)
+            discrete_state.get_mutable_vector(self._warm).SetFromVector(
+                self.solver.warm_start_state())
+            d = self.diagnostics
+            d.extend(self, "iteration_s", result.iteration_times)
+            d.extend(self, "linearisation_s", result.linearisation_times)
+            d.extend(self, "jacobian_s", result.jacobian_times)
             if result.ok:
                 x_new, u_new = result.x, result.u
             else:
@@ -167,7 +174,7 @@ class Pampc(LeafSystem):
         if reason is None:
             failures, control = 0, u_new[0]
         else:
-            self.failures.append((t, reason))
+            self.diagnostics.record(self, "failures", (t, reason))
             failures += 1
             if warm and failures <= self._hold_steps:
                 x_new, u_new, control = x_guess, u_guess, u_guess[0]
@@ -190,4 +197,4 @@ class Pampc(LeafSystem):
             s_new = np.concatenate([s[:self._c0], control, [failures, 0.0, t]])
         s_new = np.concatenate([s_new, observer])
         discrete_state.get_mutable_vector(self._state).SetFromVector(s_new)
-        self.step_times.append(time.perf_counter() - start)
+        self.diagnostics.record(self, "step_s", time.perf_counter() - start)

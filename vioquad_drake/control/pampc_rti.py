@@ -61,6 +61,11 @@ def _csc_with_permutation(rows, cols, shape):
     return M, perm
 
 
+def _live_rho(solver: osqp.OSQP) -> float:
+    # osqp's Python `settings` keep the rho given to setup; the live one is the C solver's.
+    return float(solver._solver.get_settings().rho)
+
+
 class RtiSolver:
     """The persistent OSQP workspace and the RTI iterations over it."""
 
@@ -91,6 +96,25 @@ class RtiSolver:
         self.solver.setup(self._P, q, self._A, l, up, **settings)
         self._y = np.zeros(self.n_con)
         self._zero = np.zeros(self.n_var)
+
+    # ---- what one solve leaves for the next ------------------------------------------------------
+
+    def warm_start_state(self) -> np.ndarray:
+        """[y (n_con), rho]: the multipliers the next QP starts from and OSQP's step size rho
+        (adaptive: it persists from one solve to the next). Both change the next result."""
+        return np.append(self._y, _live_rho(self.solver))
+
+    def set_warm_start_state(self, warm) -> None:
+        """Start the next solve from `warm` (as `warm_start_state` gave it). A caller that keeps
+        it in its Context makes each solve a function of that Context, whatever this workspace
+        solved last, up to rounding in OSQP's rescaling of the updated data."""
+        warm = np.asarray(warm, dtype=float)
+        if warm.shape != (self.n_con + 1,):
+            raise ValueError(f"RtiSolver: a warm start state has {self.n_con + 1} values "
+                             f"(multipliers and rho), got shape {warm.shape}")
+        self._y = warm[:-1].copy()
+        if warm[-1] != _live_rho(self.solver):
+            self.solver.update_settings(rho=float(warm[-1]))
 
     # ---- fixed sparsity ----------------------------------------------------------------------
 

@@ -12,6 +12,10 @@ the IMU rate latches it into the state (so outputs are functions of the context)
 update at `setpoint_rate_hz` runs `offboard_policy.policy_step` and sends SET_ATTITUDE_TARGET
 (type_mask 128, thrust through the thrust map) and COMMAND_LONGs. Diagram time t is the flight
 clock minus `epoch` (set by `vioquad fly` when the run starts).
+
+The run's report (the policy's events, the setpoints sent) goes to the `diagnostics` logger
+(core.diagnostics): it decides nothing, and a run on a live link cannot be re-run from a copy
+of its Context anyway.
 """
 
 import dataclasses
@@ -20,6 +24,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from vioquad_drake.core.diagnostics import RunDiagnostics
 from vioquad_drake.hardware import frames_ned
 from vioquad_drake.core.port_types import CONTROL_SIZE, STATE_SIZE, VEHICLE_COMMAND_SIZE, \
     VehicleStatus
@@ -105,8 +110,10 @@ def status_from(tel, link_ok: bool) -> VehicleStatus:
 class MavlinkVehicle(LeafSystem):
     """See the module docstring. `link` is a started `MavlinkLink`."""
 
-    def __init__(self, config, link, latch: LatchConfig, imu_rate_hz: float = 200.0):
+    def __init__(self, config, link, latch: LatchConfig, imu_rate_hz: float = 200.0,
+                 diagnostics: RunDiagnostics | None = None):
         super().__init__()
+        self.diagnostics = diagnostics if diagnostics is not None else RunDiagnostics()
         self._config = config
         self.link = link
         self._latch = latch
@@ -143,8 +150,15 @@ class MavlinkVehicle(LeafSystem):
             "vehicle_status", lambda: AbstractValue.Make(VehicleStatus()),
             lambda c, out: out.set_value(c.get_abstract_state(self._status).get_value()),
             prerequisites_of_calc={self.abstract_state_ticket(self._status)})
-        self.events = []                          # (diagram time, text) of the policy
-        self.setpoints_sent = 0
+
+    @property
+    def events(self) -> list:
+        """(diagram time, text) of the policy's events in this run (from `diagnostics`)."""
+        return self.diagnostics.values(self, "policy_events")
+
+    @property
+    def setpoints_sent(self) -> int:
+        return len(self.diagnostics.values(self, "setpoint_t"))
 
     def flight_time(self, context) -> float:
         return context.get_time() + self.epoch
@@ -181,12 +195,12 @@ class MavlinkVehicle(LeafSystem):
             rates_frd = frames_ned.flu_to_frd(out.setpoint[1:4])
             thrust = 0.0 if not out.setpoint[0] > 0 else self._thrust_map.thrust(out.setpoint[0])
             link.send_setpoint(t_flight, thrust, rates_frd)
-            self.setpoints_sent += 1
+            self.diagnostics.record(self, "setpoint_t", context.get_time())
         for name in out.requests:
             command, params = COMMANDS[name]
             link.command(command, params, name=name)
         for text in out.events:
-            self.events.append((round(context.get_time(), 3), text))
+            self.diagnostics.record(self, "policy_events", (round(context.get_time(), 3), text))
             link.event(text)
 
     def _publish_odometry(self, context):
@@ -196,7 +210,8 @@ class MavlinkVehicle(LeafSystem):
         if np.all(np.isfinite(x)) and np.linalg.norm(x[6:10]) > 0.5:
             self.link.send_odometry(self.flight_time(context), x)
 
-    def summary_fields(self) -> dict:
+    def summary_fields(self, root_context) -> dict:
+        """For summary.json (run_outputs): the link's counters and this run's report."""
         latency = self.link.latency_s()
         return {"mavlink_setpoints_sent": self.setpoints_sent,
                 "mavlink_odometry_sent": self.link.odometry_sent,

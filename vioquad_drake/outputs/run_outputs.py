@@ -1,4 +1,13 @@
-"""Writing a run's outputs: summary.json, log.npz, flight.png, scenario.yaml, the replay."""
+"""Writing a run's outputs: summary.json, log.npz, flight.png, scenario.yaml, the replay.
+
+Systems add their own parts through two optional hooks, called with the final root Context
+of the run (each system finds its own with `GetMyContextFromRoot`):
+- `summary_fields(root_context) -> dict`: figures for summary.json (metrics.compute_summary
+  takes the keys it knows);
+- `write_figures(root_context, arrays, out)`: files of their own in `out`.
+What a system decided comes from the Context; wall times and reports from the `diagnostics`
+logger (core.diagnostics) the system records into.
+"""
 
 import json
 from pathlib import Path
@@ -9,23 +18,26 @@ from vioquad_drake.config.scenario import dump_scenario
 from vioquad_drake.outputs.thesis_figures import write_figures as write_thesis_figures
 
 
-def run_extras(built) -> dict:
-    """Figures the components measured themselves (solve times, plan counts, ...)."""
+def run_extras(built, context) -> dict:
+    """Figures the components measured themselves (solve times, plan counts, ...), from the
+    final root `context` and the systems' diagnostics."""
     extra = {}
     controller = built.systems.get("controller")
-    if controller is not None and hasattr(controller, "step_times"):
-        extra["controller_step_s"] = list(controller.step_times)
+    diagnostics = getattr(controller, "diagnostics", None)
+    if diagnostics is not None:
+        extra["controller_step_s"] = diagnostics.values(controller, "step_s")
     for system in built.systems.values():
         report = getattr(system, "summary_fields", None)
         if callable(report):
-            extra.update(report())
+            extra.update(report(context))
     return extra
 
 
 def write_outputs(built, context, scenario, out: Path, wall_time_s: float, html=None,
                   meshcat=None) -> dict:
+    """`context`: the run's final root Context."""
     out.mkdir(parents=True, exist_ok=True)
-    extra = run_extras(built)
+    extra = run_extras(built, context)
     arrays = built.log.save_npz(context, out / "log.npz",
                                 extra={"controller_step_s": extra.get("controller_step_s", [])})
     summary = compute_summary(arrays, scenario, built.down_camera, wall_time_s, extra)
@@ -37,7 +49,7 @@ def write_outputs(built, context, scenario, out: Path, wall_time_s: float, html=
     for system in built.systems.values():
         writer = getattr(system, "write_figures", None)
         if callable(writer):
-            writer(arrays, out)
+            writer(context, arrays, out)
     if html is not None and meshcat is not None:
         Path(html).parent.mkdir(parents=True, exist_ok=True)
         Path(html).write_text(meshcat.StaticHtml())

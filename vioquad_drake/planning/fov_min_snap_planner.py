@@ -12,6 +12,10 @@ A periodic unrestricted update plans once each time the request's `seq` changes:
 - "hold": hover at the estimated position and yaw.
 
 A failed plan leaves the previous reference in place; `plan_status` says what happened.
+
+What it has planned so far is in the Context too (`plan_record`: the plans computed and the
+newest landing plan's start, for summary.json); the wall time of each plan goes to the
+`diagnostics` logger (`solve_ms`, core.diagnostics).
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from vioquad_drake.core.diagnostics import RunDiagnostics
 from vioquad_drake.core.port_types import (GOTO, GRAVITY, KIND_HOLD, KIND_LANDING, KIND_SEARCH,
                                       KIND_TAKEOFF, STATE_SIZE, PadEstimate, PlanRequest,
                                       PlanStatus)
@@ -45,18 +50,32 @@ def start_derivatives(reference, t: float):
     return acc[0].copy(), float(yaw_rate[0])
 
 
+@dataclasses.dataclass(frozen=True)
+class PlanRecord:
+    """What the planner has planned in this Context: the plans computed (search and landing,
+    failed ones included) and the start time of the newest successful landing plan onto the
+    pad (aborts in place excluded), None before one."""
+    solves: int = 0
+    last_landing_plan_t: float | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class _Solve:
+    ms: float                             # wall time of the plan
+    landing_t0: float | None = None       # a successful landing plan onto the pad: its start
+
+
 class FovMinSnapPlanner(LeafSystem):
     """The FOV-constrained min-snap planner (see the module docstring)."""
 
     def __init__(self, planner_config, search_config, camera, rest_height: float,
                  period_sec: float = 0.02, initial_position=(0.0, 0.0, 0.0),
-                 gravity: float = GRAVITY):
+                 gravity: float = GRAVITY, diagnostics: RunDiagnostics | None = None):
         super().__init__()
+        self.diagnostics = diagnostics if diagnostics is not None else RunDiagnostics()
         self._planner, self._search = planner_config, search_config
         self._camera, self._rest_height, self._gravity = camera, float(rest_height), gravity
         warm_up(planner_config)
-        self.solve_ms: list = []          # build + solve of every plan (search and landing)
-        self.landing_plans: list = []     # the LandingPlan of every landing request
         self._state_in = self.DeclareVectorInputPort("state_estimate", STATE_SIZE)
         self._pad_in = self.DeclareAbstractInputPort("pad_estimate",
                                                      AbstractValue.Make(PadEstimate()))
@@ -65,6 +84,7 @@ class FovMinSnapPlanner(LeafSystem):
         initial = HoverReference(np.asarray(initial_position, dtype=float))
         self._reference = self.DeclareAbstractState(AbstractValue.Make(initial))
         self._status = self.DeclareAbstractState(AbstractValue.Make(PlanStatus()))
+        self._record = self.DeclareAbstractState(AbstractValue.Make(PlanRecord()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_sec=period_sec, offset_sec=0.0,
                                                     update=self._update)
         self.DeclareAbstractOutputPort(
@@ -76,13 +96,17 @@ class FovMinSnapPlanner(LeafSystem):
             lambda c, out: out.set_value(c.get_abstract_state(self._status).get_value()),
             prerequisites_of_calc={self.abstract_state_ticket(self._status)})
 
-    def summary_fields(self) -> dict:
-        """Collected by run_outputs into summary.json."""
-        landed_plans = [p.t0 for p in self.landing_plans if p.success]
-        return {"last_landing_plan_t": landed_plans[-1] if landed_plans else None,
-                "planner_solves": len(self.solve_ms),
-                "planner_solve_ms_median": (float(np.median(self.solve_ms))
-                                            if self.solve_ms else None)}
+    def plan_record(self, context) -> PlanRecord:
+        return context.get_abstract_state(self._record).get_value()
+
+    def summary_fields(self, root_context) -> dict:
+        """For summary.json (run_outputs): from the Context of the diagram the planner is in,
+        and the plans' wall times from `diagnostics`."""
+        record = self.plan_record(self.GetMyContextFromRoot(root_context))
+        solve_ms = self.diagnostics.values(self, "solve_ms")
+        return {"last_landing_plan_t": record.last_landing_plan_t,
+                "planner_solves": record.solves,
+                "planner_solve_ms_median": float(np.median(solve_ms)) if solve_ms else None}
 
     def _update(self, context, state):
         request = self._request_in.Eval(context)
@@ -91,17 +115,29 @@ class FovMinSnapPlanner(LeafSystem):
             return
         t = context.get_time()
         current = context.get_abstract_state(self._reference).get_value()
-        reference, new_status = self.plan(t, request, self._state_in.Eval(context),
-                                          self._pad_in.Eval(context), current)
+        solves = []
+        reference, new_status = self._plan_guarded(t, request, self._state_in.Eval(context),
+                                                   self._pad_in.Eval(context), current, solves)
         if reference is not None:
             state.get_mutable_abstract_state(self._reference).set_value(reference)
         state.get_mutable_abstract_state(self._status).set_value(new_status)
+        if solves:
+            record = self.plan_record(context)
+            landings = [s.landing_t0 for s in solves if s.landing_t0 is not None]
+            state.get_mutable_abstract_state(self._record).set_value(PlanRecord(
+                solves=record.solves + len(solves),
+                last_landing_plan_t=landings[-1] if landings else record.last_landing_plan_t))
+            self.diagnostics.extend(self, "solve_ms", [s.ms for s in solves])
 
     def plan(self, t, request, x, pad, current):
-        """(new reference or None, PlanStatus): the planning step without a Context. Never
-        raises: a failure is a status with the reason."""
+        """(new reference or None, PlanStatus): the planning step without a Context (it records
+        nothing). Never raises: a failure is a status with the reason."""
+        return self._plan_guarded(t, request, x, pad, current, [])
+
+    def _plan_guarded(self, t, request, x, pad, current, solves: list):
+        """`plan`, appending a `_Solve` to `solves` for each plan computed."""
         try:
-            return self._plan(t, request, x, pad, current)
+            return self._plan(t, request, x, pad, current, solves)
         except Exception as e:  # noqa: BLE001 - the control loop must go on
             return None, PlanStatus(seq=request.seq, t=float(t), kind=request.kind,
                                     message=f"planner error: {type(e).__name__}: {e}")
@@ -124,7 +160,7 @@ class FovMinSnapPlanner(LeafSystem):
         return reference, PlanStatus(success=True, feasible=True, message=request.kind,
                                      duration=T, **base)
 
-    def _plan(self, t, request, x, pad, current):
+    def _plan(self, t, request, x, pad, current, solves: list):
         x = np.asarray(x, dtype=float)
         base = dict(seq=request.seq, t=float(t), kind=request.kind)
         if not np.all(np.isfinite(x)) or np.linalg.norm(x[6:10]) < 1e-6:
@@ -138,7 +174,7 @@ class FovMinSnapPlanner(LeafSystem):
         if request.kind == KIND_SEARCH:
             plan = plan_search(t, r, self._search, self._planner, yaw=yaw,
                                reverse=request.reverse, gravity=self._gravity)
-            self.solve_ms.append(plan.build_ms)
+            solves.append(_Solve(plan.build_ms))
             return plan.reference, PlanStatus(success=plan.success, feasible=plan.success,
                                               message=plan.message, solve_ms=plan.build_ms,
                                               duration=plan.duration, **base)
@@ -162,9 +198,9 @@ class FovMinSnapPlanner(LeafSystem):
                             config, self._camera, self._rest_height,
                             duration=request.duration, yaw_rate0=yaw_rate0,
                             gravity=self._gravity)
-        self.solve_ms.append((time.perf_counter() - start) * 1e3)
-        if request.target is None:   # plans onto the pad (not aborts in place)
-            self.landing_plans.append(plan)
+        ms = (time.perf_counter() - start) * 1e3
+        onto_pad = request.target is None and plan.success   # not an abort in place
+        solves.append(_Solve(ms, float(plan.t0) if onto_pad else None))
         return plan.reference, PlanStatus(
             success=plan.success, feasible=plan.feasible, message=plan.message,
             solve_ms=plan.build_ms + plan.solve_ms, max_fov_violation_px=plan.max_fov_violation_px,
