@@ -40,7 +40,8 @@ class HardwareVehicle(Diagram):
     open `link` (MavlinkLink). In SITL the cameras of `sensors` are rendered from the peer's
     truth; on hardware the drivers of vehicle.mavlink.cameras give them."""
 
-    def __init__(self, vehicle, world, pad, sensors, link, faults=None, seed: int = 0):
+    def __init__(self, vehicle, world, pad, sensors, link, faults=None, seed: int = 0,
+                 diagnostics=None):
         super().__init__()
         mc = vehicle.mavlink
         builder = DiagramBuilder()
@@ -56,7 +57,8 @@ class HardwareVehicle(Diagram):
                             ground_height=render.ground_height,
                             highest_surface=render.highest_surface())
         imu_rate = sensors.imu.rate_hz
-        core = builder.AddNamedSystem("mavlink", MavlinkVehicle(mc, link, latch, imu_rate))
+        core = builder.AddNamedSystem("mavlink", MavlinkVehicle(mc, link, latch, imu_rate,
+                                                                diagnostics=diagnostics))
         self.core = core
         builder.Connect(core.GetOutputPort("true_state"), render.GetInputPort("state"))
         for name in ("control", "vehicle_command", "state_estimate"):

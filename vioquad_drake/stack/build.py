@@ -19,6 +19,7 @@ from pydrake.systems.framework import DiagramBuilder, OutputPort
 
 from vioquad_drake.config.loader import ScenarioError
 from vioquad_drake.core.camera_model import CameraModel
+from vioquad_drake.core.diagnostics import RunDiagnostics
 from vioquad_drake.outputs.flight_log import FlightLog, PadEstimateSampler, ReferenceSampler
 from vioquad_drake.stack.missions import (MissionPorts, add_descent_override,
                                           add_scripted_mission, add_search_and_land)
@@ -47,7 +48,7 @@ def start_position(vehicle_config, rest_height: float) -> list:
     return [p[0], p[1], p[2] if len(p) == 3 else rest_height]
 
 
-def add_vehicle(builder, scenario, link=None) -> VehiclePorts:
+def add_vehicle(builder, scenario, link=None, diagnostics=None) -> VehiclePorts:
     """`vehicle.kind` sim: SimVehicle with the scenario's sensors and faults; mavlink: the
     autopilot over `link` (opened by `vioquad fly`; without one this is refused)."""
     s = scenario
@@ -61,7 +62,8 @@ def add_vehicle(builder, scenario, link=None) -> VehiclePorts:
                             "runs only under `vioquad fly`; use kind 'sim' for `vioquad sim`")
     from vioquad_drake.hardware.hardware_vehicle import HardwareVehicle
     vehicle = builder.AddNamedSystem("vehicle", HardwareVehicle(
-        s.vehicle, s.world, s.pad, s.sensors, link, faults=s.faults, seed=s.seed))
+        s.vehicle, s.world, s.pad, s.sensors, link, faults=s.faults, seed=s.seed,
+        diagnostics=diagnostics))
     return VehiclePorts(vehicle, vehicle.params, vehicle.GetOutputPort("true_state"),
                         mavlink=vehicle.core)
 
@@ -92,17 +94,18 @@ def add_state_estimator(builder, estimator, sensors, vehicle_config,
 
 
 def add_controller(builder, controller, params, camera: CameraModel, state_estimate,
-                   reference, pad_estimate=None):
+                   reference, pad_estimate=None, diagnostics=None):
     """`controller.kind`: geometric (the take-off baseline), pampc (4.20) or mpc (PAMPC without
     the perception cost); returns (system, its `control` port)."""
     if controller.kind == "geometric":
         from vioquad_drake.control.geometric_controller import GeometricController
         system = builder.AddNamedSystem("controller", GeometricController(
-            controller.geometric, params.tau_max))
+            controller.geometric, params.tau_max, diagnostics=diagnostics))
     else:
         from vioquad_drake.control.pampc import Pampc
         system = builder.AddNamedSystem("controller", Pampc(
-            controller.pampc, params.tau_max, camera, perception=controller.kind == "pampc"))
+            controller.pampc, params.tau_max, camera, perception=controller.kind == "pampc",
+            diagnostics=diagnostics))
         if pad_estimate is not None:
             builder.Connect(pad_estimate, system.GetInputPort("pad_estimate"))
     builder.Connect(state_estimate, system.GetInputPort("state_estimate"))
@@ -173,14 +176,18 @@ class BuiltDiagram:
     down_camera: Optional[CameraModel] = None
     overlay: object = None
     visualizer: object = None
+    diagnostics: Optional[RunDiagnostics] = None   # wall times and reports of the run
 
 
-def build_diagram(scenario, meshcat=None, link=None, euroc_dir=None) -> BuiltDiagram:
+def build_diagram(scenario, meshcat=None, link=None, euroc_dir=None,
+                  diagnostics: Optional[RunDiagnostics] = None) -> BuiltDiagram:
     """The scenario's diagram. `meshcat`: visualise there; `link`: the open MavlinkLink of a
-    `mavlink` vehicle; `euroc_dir`: also record the stereo pair, IMU and truth as EuRoC."""
+    `mavlink` vehicle; `euroc_dir`: also record the stereo pair, IMU and truth as EuRoC;
+    `diagnostics`: the run's logger of wall times and reports (a new one by default)."""
     s = scenario
+    diagnostics = diagnostics if diagnostics is not None else RunDiagnostics()
     builder = DiagramBuilder()
-    vehicle = add_vehicle(builder, s, link)
+    vehicle = add_vehicle(builder, s, link, diagnostics)
     camera = CameraModel.from_camera_config(s.sensors.down_camera)
     estimate = add_state_estimator(builder, s.estimator, s.sensors, s.vehicle, vehicle)
     if s.mission.kind == "scripted":
@@ -189,10 +196,10 @@ def build_diagram(scenario, meshcat=None, link=None, euroc_dir=None) -> BuiltDia
     else:
         mission = add_search_and_land(
             builder, s.mission, s.planner, s.search, s.pad, s.pad_estimator, s.sensors.imu,
-            s.vehicle, vehicle, estimate, camera)
+            s.vehicle, vehicle, estimate, camera, diagnostics)
     controller, control = add_controller(builder, s.controller, vehicle.params, camera,
                                          mission.state_estimate, mission.reference,
-                                         mission.pad_estimate)
+                                         mission.pad_estimate, diagnostics)
     if mission.supervisor is not None:
         control = add_descent_override(builder, s.mission, s.controller.pampc, vehicle.params,
                                        control, mission.mode, mission.state_estimate)
@@ -224,4 +231,5 @@ def build_diagram(scenario, meshcat=None, link=None, euroc_dir=None) -> BuiltDia
              "state_estimate": mission.state_estimate, "true_state": vehicle.true_state,
              "pad_estimate": mission.pad_estimate}
     return BuiltDiagram(diagram=diagram, systems=systems, ports=ports, log=log,
-                        down_camera=camera, overlay=overlay, visualizer=visualizer)
+                        down_camera=camera, overlay=overlay, visualizer=visualizer,
+                        diagnostics=diagnostics)

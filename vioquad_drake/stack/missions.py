@@ -48,7 +48,8 @@ def add_scripted_mission(builder, mission, planner, pad, params, state_estimate)
 
 
 def add_search_and_land(builder, mission, planner, search, pad, pad_estimator_config,
-                        imu_config, vehicle_config, vehicle, estimate, camera) -> MissionPorts:
+                        imu_config, vehicle_config, vehicle, estimate, camera,
+                        diagnostics=None) -> MissionPorts:
     """`vehicle`: the assembly's VehiclePorts; `estimate`: its EstimatorPorts; `camera`: the
     down camera's CameraModel."""
     from vioquad_drake.estimation.pad.landing_pad_estimator import LandingPadEstimator
@@ -89,7 +90,7 @@ def add_search_and_land(builder, mission, planner, search, pad, pad_estimator_co
 
     x0 = list(vehicle_config.initial_position[:2]) + [rest_height]
     planner_system = builder.AddNamedSystem("planner", FovMinSnapPlanner(
-        planner, search, camera, rest_height, initial_position=x0))
+        planner, search, camera, rest_height, initial_position=x0, diagnostics=diagnostics))
     builder.Connect(state, planner_system.GetInputPort("state_estimate"))
     builder.Connect(pad_estimate, planner_system.GetInputPort("pad_estimate"))
 
