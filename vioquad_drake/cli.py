@@ -2,7 +2,8 @@
 
 Each subcommand lives in `vioquad_drake/commands/<name>.py` with `add_arguments(parser)` and
 `run(args) -> int`; heavy imports stay inside `run` so that `vioquad --help` is quick.
-A bad scenario or argument prints one `error: ...` line and exits with 2.
+A bad scenario or argument prints one `error: ...` line and exits with 2; a run that fails
+(no heartbeat, a camera that does not open, ...) prints one and exits with 1.
 """
 
 import argparse
@@ -42,12 +43,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     from vioquad_drake.config.loader import ScenarioError
+    from vioquad_drake.core.errors import VioquadError
     args = build_parser().parse_args(argv)
     try:
         code = args._module.run(args)
     except ScenarioError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except VioquadError as e:      # valid input, failed run (link, device, solver, data)
+        print(f"error: {e}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

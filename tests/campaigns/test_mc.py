@@ -206,5 +206,6 @@ def test_mc_bad_input_is_one_clear_error(tmp_path, capsys, argv, message):
 
 def test_ray_backend_without_ray_says_how_to_install(tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)          # import ray -> ImportError
-    assert main(["mc", str(GT), "--out", str(tmp_path), "--backend", "ray", "--quiet"]) == 2
+    # Valid input, a package missing: a failed run (1), not a usage error (2).
+    assert main(["mc", str(GT), "--out", str(tmp_path), "--backend", "ray", "--quiet"]) == 1
     assert "pip install '.[ray]'" in capsys.readouterr().err

@@ -16,6 +16,7 @@ from vioquad_drake.hardware.camera_drivers import FrameGrabber, VideoCaptureCame
     open_capture
 from vioquad_drake.hardware.kalibr import Undistorter, load_camchain, stereo_rectifiers
 from vioquad_drake.config.loader import ScenarioError
+from vioquad_drake.core.errors import DeviceError, MissingDependencyError
 
 FISHEYE = {"camera_model": "pinhole", "distortion_model": "equidistant",
            "intrinsics": [460.0, 458.0, 641.0, 362.0], "resolution": [1280, 720],
@@ -157,14 +158,14 @@ def test_video_file_through_videocapture_as_a_leafsystem(tmp_path):
 
 
 def test_unavailable_camera_back_ends_fail_with_a_message():
-    with pytest.raises(ScenarioError, match="cannot open camera source"):
+    with pytest.raises(DeviceError, match="cannot open camera source"):
         open_capture("/nonexistent/video.avi", "vehicle.mavlink.cameras.down_source")
     if not has_gstreamer():
-        with pytest.raises(ScenarioError, match="GStreamer"):
+        with pytest.raises(MissingDependencyError, match="GStreamer"):
             open_capture("videotestsrc ! appsink", "vehicle.mavlink.cameras.down_source")
     try:
         import pyrealsense2  # noqa: F401  (installed: nothing to refuse)
     except ImportError:
         from vioquad_drake.hardware.realsense_d435i import import_pyrealsense2
-        with pytest.raises(ScenarioError, match="pyrealsense2"):
+        with pytest.raises(MissingDependencyError, match="pyrealsense2"):
             import_pyrealsense2()

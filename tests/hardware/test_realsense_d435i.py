@@ -5,7 +5,7 @@ pyrealsense2 is a clear error. The frame path itself is exercised only on hardwa
 import pytest
 
 from vioquad_drake.hardware.realsense_d435i import _DeviceClock, import_pyrealsense2
-from vioquad_drake.config.loader import ScenarioError
+from vioquad_drake.core.errors import MissingDependencyError
 
 
 def test_device_clock_maps_with_one_offset_never_before_arrival():
@@ -23,11 +23,11 @@ def test_device_clock_maps_with_one_offset_never_before_arrival():
     assert mapped[4] - mapped[3] == pytest.approx(device[4] - device[3])
 
 
-def test_missing_librealsense_is_a_scenario_error():
+def test_missing_librealsense_is_a_missing_dependency():
     try:
         import pyrealsense2  # noqa: F401
     except ImportError:
-        with pytest.raises(ScenarioError, match="pyrealsense2"):
+        with pytest.raises(MissingDependencyError, match="pyrealsense2"):
             import_pyrealsense2()
     else:
         pytest.skip("pyrealsense2 is installed: nothing to refuse")

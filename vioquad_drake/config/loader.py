@@ -17,9 +17,13 @@ from pathlib import Path
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 
+from vioquad_drake.core.errors import VioquadError
 
-class ScenarioError(Exception):
-    """A scenario that cannot be flown: one line naming the file, the key and the cause."""
+
+class ScenarioError(VioquadError):
+    """A scenario (or a command line) that cannot be flown: one line naming the file, the key
+    and the cause. Only for bad input; failures of a valid run have their types in
+    core.errors."""
 
 
 def field(default=None, *, default_factory=None, min=None, max=None, choices=None,

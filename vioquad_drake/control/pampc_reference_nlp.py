@@ -20,6 +20,7 @@ from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver, Solve
 from vioquad_drake.control.pampc_problem import (NU, NX, PERCEPTION_STATE_INDICES, HorizonData,
                                          PampcProblem, disturbance_increment, initial_guess,
                                          perception_residual, rk4_jacobians, total_cost)
+from vioquad_drake.core.errors import SolverError
 from vioquad_drake.core.rotations import aligned_reference_quaternions
 
 
@@ -134,7 +135,7 @@ def solve_reference_nlp(problem: PampcProblem, x_hat, data: HorizonData, x_init=
     else:
         raise ValueError(f"solver must be 'ipopt' or 'snopt', got {solver!r}")
     if not engine.available():
-        raise RuntimeError(f"{solver} is not available in this pydrake build")
+        raise SolverError(f"{solver} is not available in this pydrake build")
     start = time.perf_counter()
     result = engine.Solve(prog, None, options)
     elapsed = time.perf_counter() - start

@@ -53,9 +53,9 @@ def open_connection(url: str, source_system: int, source_component: int):
         try:
             import serial  # noqa: F401
         except ImportError:
-            from vioquad_drake.config.loader import ScenarioError
-            raise ScenarioError(f"key 'vehicle.mavlink.url': the serial link {url} needs "
-                                "pyserial (pip install -e '.[hardware]')")
+            from vioquad_drake.core.errors import MissingDependencyError
+            raise MissingDependencyError(f"key 'vehicle.mavlink.url': the serial link {url} "
+                                         "needs pyserial (pip install -e '.[hardware]')") from None
         conn = mavutil.mavlink_connection(device, baud=int(baud), **kwargs)
     else:
         conn = mavutil.mavlink_connection(url, **kwargs)

@@ -15,8 +15,10 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from vioquad_drake.core.errors import DatasetError
 
-class EurocError(ValueError):
+
+class EurocError(DatasetError):
     """A dataset that cannot be read; the message names the file and what was wrong."""
 
 
