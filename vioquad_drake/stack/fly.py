@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+from vioquad_drake.core.errors import LinkError
 from vioquad_drake.stack.simulate import SETTLE_AFTER_END_S, Progress
 
 MAX_SETTLE_S = 8.0          # after the mission ends, wait at most this long for PX4 to disarm
@@ -68,7 +69,6 @@ def wait_for_telemetry(link, timeout: float, need_truth: bool) -> bool:
 
 def preflight(link, config, lockstep: bool):
     """Idle setpoints (zero thrust, zero rates) for `preflight_stream_s` of the flight clock."""
-    from vioquad_drake.config.loader import ScenarioError
     rate = config.setpoint_rate_hz
     t_end = link.now() + config.preflight_stream_s
     next_send = link.now()
@@ -83,7 +83,7 @@ def preflight(link, config, lockstep: bool):
             if t_new is None:
                 link.mark_lost("lockstep: the peer's clock stopped")
             elif t_new - t > 0.25:
-                raise ScenarioError(f"key 'vehicle.mavlink.lockstep': the autopilot's clock "
+                raise LinkError(f"key 'vehicle.mavlink.lockstep': the autopilot's clock "
                                     f"jumped {t_new - t:.2f} s; it is not in lockstep (start "
                                     "tools/fake_px4.py with --lockstep)")
         else:
@@ -102,19 +102,18 @@ def land_now(link, timeout: float = 2.0):
 
 
 def connect(link, scenario):
-    """Heartbeat, stream rates and the first telemetry, or a clear error."""
-    from vioquad_drake.config.loader import ScenarioError
+    """Heartbeat, stream rates and the first telemetry, or a LinkError saying what is missing."""
     mc = scenario.vehicle.mavlink
     if not link.wait_link(mc.heartbeat_wait_s):
-        raise ScenarioError(f"no heartbeat from a flight controller at {link.url} within "
+        raise LinkError(f"no heartbeat from a flight controller at {link.url} within "
                             f"{mc.heartbeat_wait_s:g} s")
     link.request_message_rates(message_rates(scenario))
     if not wait_for_telemetry(link, 5.0, need_truth=mc.sitl):
-        raise ScenarioError(f"{link.url}: the autopilot sends no attitude/position/IMU"
+        raise LinkError(f"{link.url}: the autopilot sends no attitude/position/IMU"
                             + (" or HIL_STATE_QUATERNION" if mc.sitl else "")
                             + " (check the MAVLink stream rates)")
     if link.telemetry.armed:
-        raise ScenarioError("the vehicle is already armed: disarm it before `vioquad fly`")
+        raise LinkError("the vehicle is already armed: disarm it before `vioquad fly`")
 
 
 def advance(simulator, built, link, scenario, progress: bool):
