@@ -36,12 +36,13 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
+from vioquad_drake.core.errors import VioquadError
 from vioquad_drake.core.port_types import IMU_SIZE, STATE_SIZE, VioStatus
 from vioquad_drake.estimation.vio.vio_estimator import VioEstimator, VioParams
 from vioquad_drake.estimation.vio.stereo_front_end import StereoRig
 
 
-class VioContextError(RuntimeError):
+class VioContextError(VioquadError, RuntimeError):
     """A GtsamVio Context whose estimator is no longer its own (see the module docstring)."""
 
 
