@@ -259,10 +259,10 @@ class ProjectingFrontEnd:
 def scenario_stereo():
     """(CameraModel of the left camera, baseline, StereoRig) of the scenario's pair."""
     from vioquad_drake.config.scenario import StereoConfig
-    from vioquad_drake.estimation.vio.gtsam_vio import stereo_rig_from_scenario
+    from vioquad_drake.estimation.vio.gtsam_vio import stereo_rig_from_config
     from vioquad_drake.core.camera_model import CameraModel
     cfg = StereoConfig()
-    return CameraModel.from_camera_config(cfg.camera), cfg.baseline, stereo_rig_from_scenario(cfg)
+    return CameraModel.from_camera_config(cfg.camera), cfg.baseline, stereo_rig_from_config(cfg)
 
 
 def run_estimator(estimator, flight, duration, fps=30.0, images=None):

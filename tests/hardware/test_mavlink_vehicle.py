@@ -179,7 +179,7 @@ def test_mavlink_scenarios_load_and_never_build_outside_vioquad_fly():
 def fly_hover(tmp_path, *overrides):
     """hardware_hover.yaml against tools/fake_px4.py in its own process; the peer's ground
     truth (HIL_STATE_QUATERNION, `sitl`) is logged to judge the flight, nothing else changes."""
-    from vioquad_drake.commands.fly import fly
+    from vioquad_drake.stack.fly import fly
     scenario = hover_scenario("vehicle.mavlink.sitl=true", *overrides)
     summary, report = fly(scenario, tmp_path, spawn_peer=True, progress=False)
     log = np.load(tmp_path / "log.npz")
