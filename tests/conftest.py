@@ -32,9 +32,10 @@ def offline(vio_flight, tmp_path_factory):
     """`vioquad vio` over the recorded flight, replaying the online run's set-up."""
     import json
 
-    from tests.vio_flight_fixture import replay_args
     from vioquad_drake.cli import main
     from vioquad_drake.estimation.vio.trajectory_metrics import read_tum
+
+    from tests.vio_flight_fixture import replay_args
     tmp = tmp_path_factory.mktemp("vio_offline")
     out, report = tmp / "traj.txt", tmp / "report.json"
     assert main(["vio", str(vio_flight.euroc), "--out", str(out), "--json", str(report),

@@ -8,8 +8,8 @@ from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
-from vioquad_drake.vehicle.pose_renderer import add_camera_world, body_state, camera_only_sensors
 from vioquad_drake.config.scenario import Scenario
+from vioquad_drake.vehicle.pose_renderer import add_camera_world, body_state, camera_only_sensors
 
 R_DOWN = RotationMatrix(RollPitchYaw(math.pi, 0.0, 0.0))   # optical axis straight down
 

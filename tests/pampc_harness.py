@@ -11,12 +11,12 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (Adder, ConstantValueSource, ConstantVectorSource,
                                         LogVectorOutput, MatrixGain)
 
+from vioquad_drake.config.scenario import Scenario
 from vioquad_drake.core.camera_model import CameraModel
 from vioquad_drake.core.port_types import PadEstimate
+from vioquad_drake.core.rotations import yaw_to_quat
 from vioquad_drake.planning.landing_planner import plan_landing
 from vioquad_drake.vehicle.quadrotor_rate_model import QuadrotorRateModel
-from vioquad_drake.config.scenario import Scenario
-from vioquad_drake.core.rotations import yaw_to_quat
 from vioquad_drake.vehicle.world import pad_pose
 
 SCENARIO = Scenario()

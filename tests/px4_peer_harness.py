@@ -5,11 +5,11 @@ import contextlib
 import time
 from pathlib import Path
 
-from vioquad_drake.hardware.mavlink_link import MavlinkLink, local_port, mavlink
-from vioquad_drake.core.paths import DIAGRAMS_DIR
-from vioquad_drake.config.scenario import load_scenario
 from vioquad_drake._data.tools.fake_px4 import FakePx4
 from vioquad_drake._data.tools.px4_commander import Px4Params
+from vioquad_drake.config.scenario import load_scenario
+from vioquad_drake.core.paths import DIAGRAMS_DIR
+from vioquad_drake.hardware.mavlink_link import MavlinkLink, local_port, mavlink
 
 LOOPBACK_ANY_PORT = "udpin:127.0.0.1:0"
 

@@ -10,10 +10,10 @@ import json
 
 import numpy as np
 
+from vioquad_drake.config.scenario import Scenario, dump_scenario
 from vioquad_drake.core.camera_model import CameraModel
 from vioquad_drake.core.port_types import MODES, REFERENCE_KINDS, kind_code, mode_code
 from vioquad_drake.outputs.metrics import compute_summary
-from vioquad_drake.config.scenario import Scenario, dump_scenario
 
 T_LAND, T_TOUCH = 4.0, 7.0
 F, CX, CY = 317.07, 319.5, 239.5

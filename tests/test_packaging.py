@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from vioquad_drake.config.scenario import ScenarioError, Scenario, load_scenario
+from vioquad_drake.config.scenario import Scenario, ScenarioError, load_scenario
 from vioquad_drake.core.paths import (MODELS_DIR, ScenarioNotFound, find_scenario, resolve,
                                       scenario_names)
 

@@ -195,8 +195,8 @@ def write_euroc(root, flight: Flight, cameras, fps=30.0, world=None, T_BI=np.eye
 
 def default_stereo(distortion=None, width=752, height=480):
     """The scenario's stereo pair as two EuRoC cameras (optionally with radtan distortion)."""
-    from vioquad_drake.core.camera_model import CameraModel
     from vioquad_drake.config.scenario import StereoConfig
+    from vioquad_drake.core.camera_model import CameraModel
     cfg = StereoConfig()
     model = CameraModel.from_camera_config(cfg.camera)
     T_BC0 = model.X_BC.GetAsMatrix4()
@@ -259,8 +259,8 @@ class ProjectingFrontEnd:
 def scenario_stereo():
     """(CameraModel of the left camera, baseline, StereoRig) of the scenario's pair."""
     from vioquad_drake.config.scenario import StereoConfig
-    from vioquad_drake.estimation.vio.gtsam_vio import stereo_rig_from_config
     from vioquad_drake.core.camera_model import CameraModel
+    from vioquad_drake.estimation.vio.gtsam_vio import stereo_rig_from_config
     cfg = StereoConfig()
     return CameraModel.from_camera_config(cfg.camera), cfg.baseline, stereo_rig_from_config(cfg)
 

@@ -9,14 +9,15 @@ from pathlib import Path
 
 import pytest
 
-from tests import campaign_fakes
 from vioquad_drake.campaigns.campaign import (RESULTS_JSONL, Randomisation, ResultStore, aggregate,
-                                    metrics_table, pending_specs, plan_runs, runs_table,
-                                    table_view)
-from vioquad_drake.campaigns.executors import (CampaignProgress, LocalBackend, RayBackend,
-                                         init_ray, run_campaign)
-from vioquad_drake.core.paths import DIAGRAMS_DIR
+                                              metrics_table, pending_specs, plan_runs, runs_table,
+                                              table_view)
+from vioquad_drake.campaigns.executors import (CampaignProgress, LocalBackend, RayBackend, init_ray,
+                                               run_campaign)
 from vioquad_drake.config.loader import ScenarioError
+from vioquad_drake.core.paths import DIAGRAMS_DIR
+
+from tests import campaign_fakes
 
 GT = DIAGRAMS_DIR / "sim_landing_gt.yaml"
 HOVER = DIAGRAMS_DIR / "hover.yaml"

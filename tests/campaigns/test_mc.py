@@ -11,15 +11,16 @@ import numpy as np
 import pytest
 import yaml
 
-from tests import campaign_fakes
-from vioquad_drake.campaigns.campaign import (Randomisation, aggregate, flight_checks, judge, plan_runs,
-                                    randomise, run_streams, wilson_interval)
+from vioquad_drake.campaigns.campaign import (Randomisation, aggregate, flight_checks, judge,
+                                              plan_runs, randomise, run_streams, wilson_interval)
 from vioquad_drake.campaigns.executors import CampaignProgress
 from vioquad_drake.cli import build_parser, main
 from vioquad_drake.commands import mc
-from vioquad_drake.core.paths import DIAGRAMS_DIR
-from vioquad_drake.config.scenario import load_scenario
 from vioquad_drake.config.loader import ScenarioError
+from vioquad_drake.config.scenario import load_scenario
+from vioquad_drake.core.paths import DIAGRAMS_DIR
+
+from tests import campaign_fakes
 
 GT = DIAGRAMS_DIR / "sim_landing_gt.yaml"
 

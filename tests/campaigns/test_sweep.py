@@ -4,11 +4,12 @@ import json
 
 import pytest
 
-from tests import campaign_fakes
+from vioquad_drake.campaigns.sweep import grid, parse_params, split_values
 from vioquad_drake.cli import build_parser, main
 from vioquad_drake.commands import sweep as sweep_cmd
 from vioquad_drake.core.paths import DIAGRAMS_DIR
-from vioquad_drake.campaigns.sweep import grid, parse_params, split_values
+
+from tests import campaign_fakes
 
 GT = DIAGRAMS_DIR / "sim_landing_gt.yaml"
 

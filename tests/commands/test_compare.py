@@ -4,9 +4,10 @@ import json
 
 import pytest
 
-from tests.synthetic_runs import search_scenario, synthetic_arrays, write_run_dir
 from vioquad_drake.cli import main
 from vioquad_drake.outputs.thesis_figures import IMAGE_PLANE_PNG, PIXEL_DISTANCE_PNG
+
+from tests.synthetic_runs import search_scenario, synthetic_arrays, write_run_dir
 
 
 @pytest.fixture(scope="module")

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from vioquad_drake import cli
-from vioquad_drake.core.camera_model import CameraModel
-from vioquad_drake.outputs.plan_table import CSV_COLUMNS
-from vioquad_drake.core.rotations import quat_to_rotation
 from vioquad_drake.config.scenario import load_scenario
+from vioquad_drake.core.camera_model import CameraModel
 from vioquad_drake.core.paths import DEFAULT_SCENARIO
+from vioquad_drake.core.rotations import quat_to_rotation
+from vioquad_drake.outputs.plan_table import CSV_COLUMNS
 
 DESIGN_HEADER = ("t, x, y, z, yaw, vx, vy, vz, ax, ay, az, jx, jy, jz, qw, qx, qy, qz, wx, wy, "
                  "wz, tau, u_px, v_px").split(", ")

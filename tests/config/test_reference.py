@@ -3,8 +3,8 @@ writes now, and the keys it lists are the schema's own, checked against Drake's 
 default scenario and against the loader (not against the generator's walk)."""
 
 import dataclasses
-import typing
 import re
+import typing
 from pathlib import Path
 
 import pytest

@@ -5,8 +5,8 @@ import sys
 
 import pytest
 
-from vioquad_drake.core.paths import DIAGRAMS_DIR
 from vioquad_drake.config.scenario import ScenarioError, load_scenario
+from vioquad_drake.core.paths import DIAGRAMS_DIR
 
 
 @pytest.mark.parametrize("path", sorted(DIAGRAMS_DIR.glob("*.yaml")), ids=lambda p: p.name)

@@ -2,11 +2,13 @@
 
 import numpy as np
 
-from tests.closed_loop import fly_reference
-from vioquad_drake.control.geometric_controller import GeometricController, GeometricGains, geometric_control
+from vioquad_drake.config.scenario import Scenario
+from vioquad_drake.control.geometric_controller import (GeometricController, GeometricGains,
+                                                        geometric_control)
 from vioquad_drake.core.port_types import GRAVITY
 from vioquad_drake.core.references import FigureEightReference, HoverReference
-from vioquad_drake.config.scenario import Scenario
+
+from tests.closed_loop import fly_reference
 
 
 def make_geometric(vehicle):

@@ -5,13 +5,14 @@ import pytest
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 
-from tests.pampc_harness import (CAMERA, LANDING_START, TAU_MAX, default_landing_reference,
-                           fly_rate_model, model_state, pad_estimate, pampc_config,
-                           pixel_distances)
-from vioquad_drake.core.port_types import (GRAVITY, KIND_HOLD, KIND_LANDING, KIND_TAKEOFF,
-                                      PadEstimate)
 from vioquad_drake.control.pampc import Pampc, perception_active
+from vioquad_drake.core.port_types import (GRAVITY, KIND_HOLD, KIND_LANDING, KIND_TAKEOFF,
+                                           PadEstimate)
 from vioquad_drake.core.references import HoverReference
+
+from tests.pampc_harness import (CAMERA, LANDING_START, TAU_MAX, default_landing_reference,
+                                 fly_rate_model, model_state, pad_estimate, pampc_config,
+                                 pixel_distances)
 
 TOLERANCE = 1e-6      # OSQP's bound tolerance is cleared by the final clip
 

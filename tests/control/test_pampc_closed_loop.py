@@ -6,10 +6,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from tests.pampc_harness import (CAMERA, LANDING_START, SCENARIO, default_landing_reference,
-                           fly_sim_vehicle)
 from vioquad_drake.control.geometric_controller import GeometricController
 from vioquad_drake.control.pampc import Pampc
+
+from tests.pampc_harness import (CAMERA, LANDING_START, SCENARIO, default_landing_reference,
+                                 fly_sim_vehicle)
 
 
 def tracking_rms(reference, t, states) -> float:

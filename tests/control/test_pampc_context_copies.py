@@ -10,12 +10,13 @@ from pydrake.systems.analysis import InitializeParams, Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantValueSource, MatrixGain
 
-from tests.pampc_harness import (CAMERA, LANDING_START, REST_HEIGHT, SCENARIO, TAU_MAX,
-                                 model_state, pad_estimate)
 from vioquad_drake.control.pampc import Pampc
 from vioquad_drake.core.port_types import PlanRequest
 from vioquad_drake.planning.fov_min_snap_planner import FovMinSnapPlanner
 from vioquad_drake.vehicle.quadrotor_rate_model import QuadrotorRateModel
+
+from tests.pampc_harness import (CAMERA, LANDING_START, REST_HEIGHT, SCENARIO, TAU_MAX, model_state,
+                                 pad_estimate)
 
 T_COPY, T_REPLAN, T_COMPARE, T_FIRST_ON = 0.3, 0.6, 1.0, 1.6
 STEP = 0.02

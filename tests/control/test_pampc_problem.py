@@ -9,17 +9,18 @@ import pytest
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform, RotationMatrix
 
-from tests.pampc_harness import (CAMERA, TAU_MAX, default_landing_reference, pad_estimate,
-                           pampc_config)
 from vioquad_drake.control.pampc_problem import (DEPTH_FLOOR, NU, NX, HorizonData, PampcProblem,
-                                         discrete_jacobian_masks, horizon_data, initial_guess,
-                                         model_step, perception_residual, rk4_jacobians,
-                                         rollout, shift_solution, total_cost, trajectory_cost,
-                                         update_disturbance)
-from vioquad_drake.control.pampc_rti import RtiSolver
+                                                 discrete_jacobian_masks, horizon_data,
+                                                 initial_guess, model_step, perception_residual,
+                                                 rk4_jacobians, rollout, shift_solution, total_cost,
+                                                 trajectory_cost, update_disturbance)
 from vioquad_drake.control.pampc_reference_nlp import solve_reference_nlp
+from vioquad_drake.control.pampc_rti import RtiSolver
 from vioquad_drake.core.rate_model import rk4_step
 from vioquad_drake.core.rotations import quat_multiply
+
+from tests.pampc_harness import (CAMERA, TAU_MAX, default_landing_reference, pad_estimate,
+                                 pampc_config)
 
 
 def random_states(rng, n):
@@ -301,6 +302,7 @@ def test_thrust_bounds_that_cannot_hold_are_refused_with_the_key():
 def test_a_moving_pad_is_predicted_along_the_horizon(problem):
     """PadEstimate's constant-velocity model: the pad at node i is where it will be then."""
     from pydrake.math import RigidTransform
+
     from vioquad_drake.core.port_types import PadEstimate
     pad = PadEstimate(X_WA=RigidTransform([4.0, 4.0, 0.1]), v_W=np.array([0.3, -0.1, 0.0]),
                       t_last=0.9, visible=True, valid=True)

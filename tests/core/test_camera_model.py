@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
-from vioquad_drake.core.camera_model import CameraIntrinsics, CameraModel, down_camera_mount
 from vioquad_drake.config.scenario import Scenario
+from vioquad_drake.core.camera_model import CameraIntrinsics, CameraModel, down_camera_mount
 
 
 @pytest.fixture

@@ -8,12 +8,12 @@ import pytest
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 
+from vioquad_drake.config.scenario import Scenario
 from vioquad_drake.core.camera_model import CameraModel
 from vioquad_drake.core.flatness import flat_to_state
-from vioquad_drake.planning.landing_planner import plan_landing
 from vioquad_drake.core.rate_model import rate_model_dynamics
 from vioquad_drake.core.rotations import quat_to_rotation
-from vioquad_drake.config.scenario import Scenario
+from vioquad_drake.planning.landing_planner import plan_landing
 from vioquad_drake.planning.search_trajectory import plan_search
 
 G = 9.81

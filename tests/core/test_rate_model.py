@@ -66,6 +66,7 @@ def test_constant_body_rate_rotates_as_drake_says(omega):
     x = simulate_model(x0, np.concatenate([[GRAVITY], omega]), t)
     angle = np.linalg.norm(omega) * t
     from pydrake.common.eigen_geometry import AngleAxis
+
     # Body-fixed rates: R(t) = R0 * exp(t [omega]x).
     R_expected = R0 @ RotationMatrix(AngleAxis(angle, omega / np.linalg.norm(omega)))
     R_model = RotationMatrix(Quaternion(x[6:10] / np.linalg.norm(x[6:10])))

@@ -6,8 +6,8 @@ import pytest
 from vioquad_drake.core.port_types import GRAVITY
 from vioquad_drake.core.rate_model import rate_model_dynamics
 from vioquad_drake.core.references import (FigureEightReference, HoverReference,
-                                      boundary_value_reference, line_reference,
-                                      rest_to_rest_reference, septic_coefficients)
+                                           boundary_value_reference, line_reference,
+                                           rest_to_rest_reference, septic_coefficients)
 
 
 def numeric_derivative(ref, t, h=1e-5):

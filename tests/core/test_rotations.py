@@ -9,9 +9,8 @@ from pydrake.math import RollPitchYaw, RotationMatrix
 from vioquad_drake.core.rotations import (aligned_reference_quaternions, continuous_quaternions,
                                           nearest_rotation, quat_from_rotation_matrix,
                                           quat_multiply, quat_to_rotation, quat_to_yaw, rot_exp,
-                                          rot_log, rotation_matrix, rotation_to_quat,
-                                          rotation_yaw, skew, so3_left_jacobian, unit_quaternion,
-                                          yaw_to_quat)
+                                          rot_log, rotation_matrix, rotation_to_quat, rotation_yaw,
+                                          skew, so3_left_jacobian, unit_quaternion, yaw_to_quat)
 
 
 def random_quaternions(rng, n):

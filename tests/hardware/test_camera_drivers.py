@@ -12,11 +12,11 @@ import yaml
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from vioquad_drake.hardware.camera_drivers import FrameGrabber, VideoCaptureCamera, has_gstreamer, \
-    open_capture
-from vioquad_drake.hardware.kalibr import Undistorter, load_camchain, stereo_rectifiers
 from vioquad_drake.config.loader import ScenarioError
 from vioquad_drake.core.errors import DeviceError, MissingDependencyError
+from vioquad_drake.hardware.camera_drivers import (FrameGrabber, VideoCaptureCamera, has_gstreamer,
+                                                   open_capture)
+from vioquad_drake.hardware.kalibr import Undistorter, load_camchain, stereo_rectifiers
 
 FISHEYE = {"camera_model": "pinhole", "distortion_model": "equidistant",
            "intrinsics": [460.0, 458.0, 641.0, 362.0], "resolution": [1280, 720],

@@ -6,12 +6,14 @@ import dataclasses
 import numpy as np
 import pytest
 
-from tests.px4_peer_harness import hover_scenario
+from vioquad_drake.config.scenario import MavlinkConfig
 from vioquad_drake.core.port_types import GRAVITY
 from vioquad_drake.hardware.mavlink_link import Telemetry
-from vioquad_drake.hardware.mavlink_vehicle import LatchConfig, _FCU, _GEAR, _IMU, _TRUTH, latch_telemetry
+from vioquad_drake.hardware.mavlink_vehicle import (_FCU, _GEAR, _IMU, _TRUTH, LatchConfig,
+                                                    latch_telemetry)
 from vioquad_drake.hardware.offboard_policy import AutopilotView, PolicyState, policy_step
-from vioquad_drake.config.scenario import MavlinkConfig
+
+from tests.px4_peer_harness import hover_scenario
 
 CFG = MavlinkConfig()
 HOVER = np.array([GRAVITY, 0.0, 0.0, 0.0])
@@ -162,10 +164,10 @@ def test_telemetry_in_ned_frd_becomes_the_project_state_in_w():
 
 
 def test_mavlink_scenarios_load_and_never_build_outside_vioquad_fly():
-    from vioquad_drake.stack.build import build_diagram
-    from vioquad_drake.core.paths import DIAGRAMS_DIR
-    from vioquad_drake.config.scenario import load_scenario
     from vioquad_drake.config.loader import ScenarioError
+    from vioquad_drake.config.scenario import load_scenario
+    from vioquad_drake.core.paths import DIAGRAMS_DIR
+    from vioquad_drake.stack.build import build_diagram
     for name in ("hardware_hover", "hardware_landing", "sitl_landing"):
         scenario = load_scenario(DIAGRAMS_DIR / f"{name}.yaml")
         assert scenario.vehicle.kind == "mavlink"

@@ -4,8 +4,8 @@ pyrealsense2 is a clear error. The frame path itself is exercised only on hardwa
 
 import pytest
 
-from vioquad_drake.hardware.realsense_d435i import _DeviceClock, import_pyrealsense2
 from vioquad_drake.core.errors import MissingDependencyError
+from vioquad_drake.hardware.realsense_d435i import _DeviceClock, import_pyrealsense2
 
 
 def test_device_clock_maps_with_one_offset_never_before_arrival():

@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 import yaml
 
-from tests.ulog_synthetic import write_ulog
+from vioquad_drake._data.tools import fit_thrust_map
 from vioquad_drake.core.port_types import GRAVITY
 from vioquad_drake.hardware.thrust_map import ThrustMap
-from vioquad_drake._data.tools import fit_thrust_map
+
+from tests.ulog_synthetic import write_ulog
 
 TRUE_MAP = np.array([0.02, 0.045, -0.0009, 0.00003])   # increasing on [0, 40]
 RATE = 200.0

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from pydrake.math import RollPitchYaw, RotationMatrix
 
-from vioquad_drake.mission.descent_override import DescentOverride, level_descent_control
 from vioquad_drake.core.port_types import GRAVITY, mode_code
+from vioquad_drake.mission.descent_override import DescentOverride, level_descent_control
 
 
 def test_level_descent_control():

@@ -6,10 +6,11 @@ import json
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from vioquad_drake.core.port_types import (MODES, PadEstimate, PlanStatus, VehicleStatus, GRAVITY)
-from vioquad_drake.mission.landing_supervisor import LandingSupervisor
 from vioquad_drake.config.scenario import Scenario
-from vioquad_drake.mission.supervisor_logic import SOURCE_NOT_READY, SOURCE_PRIMARY, SupervisorConfig
+from vioquad_drake.core.port_types import GRAVITY, MODES, PadEstimate, PlanStatus, VehicleStatus
+from vioquad_drake.mission.landing_supervisor import LandingSupervisor
+from vioquad_drake.mission.supervisor_logic import (SOURCE_NOT_READY, SOURCE_PRIMARY,
+                                                    SupervisorConfig)
 
 
 def make():

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from vioquad_drake.core.port_types import GRAVITY, MODES
 from vioquad_drake.config.scenario import Scenario
+from vioquad_drake.core.port_types import GRAVITY, MODES
 from vioquad_drake.mission.scripted_mission import ScriptedMission, landing_end_state
 from vioquad_drake.mission.touchdown import TouchdownParams, touchdown_step
 

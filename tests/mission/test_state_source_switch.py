@@ -7,9 +7,9 @@ from pydrake.systems.analysis import Simulator
 from vioquad_drake.core.camera_model import down_camera_mount
 from vioquad_drake.core.port_types import GRAVITY, PadEstimate, PadRelative, VioStatus
 from vioquad_drake.mission.state_source_switch import (StateSourceSwitch, body_from_pad_relative,
-                                        integrate_gyro)
+                                                       integrate_gyro)
 from vioquad_drake.mission.supervisor_logic import (SOURCE_INERTIAL, SOURCE_NOT_READY,
-                                            SOURCE_PAD_RELATIVE, SOURCE_PRIMARY)
+                                                    SOURCE_PAD_RELATIVE, SOURCE_PRIMARY)
 
 X_BC = down_camera_mount()
 X_WA = RigidTransform(RollPitchYaw(0, 0, 1.2), [4.0, 4.0, 0.0])

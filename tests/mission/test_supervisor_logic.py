@@ -5,11 +5,12 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from vioquad_drake.core.port_types import GRAVITY, PadEstimate, PlanStatus, VehicleStatus
 from vioquad_drake.config.scenario import Scenario
-from vioquad_drake.mission.supervisor_logic import (SOURCE_INERTIAL, SOURCE_NOT_READY, SOURCE_PAD_RELATIVE,
-                                            SOURCE_PRIMARY, SupervisorConfig, SupervisorInputs,
-                                            SupervisorMemory, supervisor_step)
+from vioquad_drake.core.port_types import GRAVITY, PadEstimate, PlanStatus, VehicleStatus
+from vioquad_drake.mission.supervisor_logic import (SOURCE_INERTIAL, SOURCE_NOT_READY,
+                                                    SOURCE_PAD_RELATIVE, SOURCE_PRIMARY,
+                                                    SupervisorConfig, SupervisorInputs,
+                                                    SupervisorMemory, supervisor_step)
 
 DT = 0.02
 

@@ -5,10 +5,10 @@ import numpy as np
 from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.systems.analysis import Simulator
 
-from vioquad_drake.outputs.camera_frustum import frustum_segments
-from vioquad_drake.core.camera_model import CameraModel
-from vioquad_drake.stack.build import build_diagram
 from vioquad_drake.config.scenario import Scenario, scenario_from_text
+from vioquad_drake.core.camera_model import CameraModel
+from vioquad_drake.outputs.camera_frustum import frustum_segments
+from vioquad_drake.stack.build import build_diagram
 
 
 def test_frustum_rays_end_at_the_image_corners_and_ride_on_the_body():

@@ -6,9 +6,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
-from vioquad_drake.outputs.flight_log import FlightLog, ReferenceSampler
 from vioquad_drake.core.port_types import kind_code
 from vioquad_drake.core.references import line_reference
+from vioquad_drake.outputs.flight_log import FlightLog, ReferenceSampler
 
 
 def test_reference_sampler_and_log_round_trip(tmp_path):

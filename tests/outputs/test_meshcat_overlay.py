@@ -8,8 +8,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
-from vioquad_drake.outputs.meshcat_overlay import MeshcatOverlay
 from vioquad_drake.core.references import line_reference
+from vioquad_drake.outputs.meshcat_overlay import MeshcatOverlay
 
 
 @pytest.fixture(scope="module")

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
+from vioquad_drake.config.scenario import Scenario
 from vioquad_drake.core.camera_model import CameraModel
 from vioquad_drake.core.port_types import kind_code, mode_code
 from vioquad_drake.outputs.metrics import SUMMARY_KEYS, compute_summary
-from vioquad_drake.config.scenario import Scenario
 
 
 def synthetic_flight():

@@ -4,13 +4,14 @@ closed form (synthetic_runs.py)."""
 import numpy as np
 import pytest
 
-from tests.synthetic_runs import (CX, CY, F, expected_track, search_scenario, synthetic_arrays,
-                            write_run_dir)
-from vioquad_drake.core.camera_model import CameraModel
 from vioquad_drake.config.scenario import Scenario
+from vioquad_drake.core.camera_model import CameraModel
 from vioquad_drake.outputs.thesis_figures import (IMAGE_PLANE_PNG, PIXEL_DISTANCE_PNG, fov_box_px,
-                                          landing_image_track, load_log, load_run,
-                                          write_figures)
+                                                  landing_image_track, load_log, load_run,
+                                                  write_figures)
+
+from tests.synthetic_runs import (CX, CY, F, expected_track, search_scenario, synthetic_arrays,
+                                  write_run_dir)
 
 
 @pytest.mark.parametrize("d0", [0.3, 1.0])

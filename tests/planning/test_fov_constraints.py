@@ -10,11 +10,11 @@ import dataclasses
 import numpy as np
 import pytest
 
+from vioquad_drake.config.scenario import Scenario
 from vioquad_drake.core.camera_model import CameraModel, down_camera_mount
+from vioquad_drake.core.rotations import quat_to_rotation
 from vioquad_drake.planning.fov_constraints import check_plan, thesis_angles
 from vioquad_drake.planning.landing_planner import plan_landing
-from vioquad_drake.core.rotations import quat_to_rotation
-from vioquad_drake.config.scenario import Scenario
 
 PAD = np.array([4.0, 4.0, 0.0])
 PAD_YAW = 1.2

@@ -6,10 +6,10 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
 
+from vioquad_drake.config.scenario import Scenario
 from vioquad_drake.core.camera_model import CameraModel
 from vioquad_drake.core.port_types import PadEstimate, PlanRequest
 from vioquad_drake.planning.fov_min_snap_planner import FovMinSnapPlanner
-from vioquad_drake.config.scenario import Scenario
 
 PAD = np.array([4.0, 4.0, 0.0])
 

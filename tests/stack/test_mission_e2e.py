@@ -8,10 +8,10 @@ import json
 import numpy as np
 import pytest
 
-from vioquad_drake.stack.simulate import simulate
+from vioquad_drake.config.scenario import load_scenario
 from vioquad_drake.core.paths import DIAGRAMS_DIR
 from vioquad_drake.core.rotations import quat_to_rotation
-from vioquad_drake.config.scenario import load_scenario
+from vioquad_drake.stack.simulate import simulate
 
 
 @pytest.fixture(scope="module")

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from vioquad_drake.core.paths import DIAGRAMS_DIR
 from vioquad_drake.config.scenario import load_scenario
+from vioquad_drake.core.paths import DIAGRAMS_DIR
 
 # The scripted mission to the pad's known pose with the geometric controller, on PX4's
 # estimate, no cameras: the full search-and-land of sitl_landing.yaml takes ~30 s simulated

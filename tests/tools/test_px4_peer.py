@@ -10,13 +10,14 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from tests.px4_peer_harness import (Px4Params, arm, hover_scenario, link_and_peer, set_mode,
-                              stream_setpoints, wait_command, wait_for)
 from vioquad_drake.core.port_types import GRAVITY
 from vioquad_drake.hardware.mavlink_link import local_port, mavlink
 from vioquad_drake.hardware.mavlink_vehicle import LatchConfig, MavlinkVehicle
 from vioquad_drake.hardware.px4_modes import MAIN_OFFBOARD
 from vioquad_drake.hardware.thrust_map import ThrustMap
+
+from tests.px4_peer_harness import (Px4Params, arm, hover_scenario, link_and_peer, set_mode,
+                                    stream_setpoints, wait_command, wait_for)
 
 R = mavlink
 

@@ -4,9 +4,9 @@ like to a consumer (the previous frame and its capture time)."""
 import numpy as np
 import pytest
 
-from vioquad_drake.vehicle.image_faults import (apply_image_faults, frame_dropped, frame_rng,
-                                        motion_blur_kernel)
 from vioquad_drake.config.scenario import Scenario
+from vioquad_drake.vehicle.image_faults import (apply_image_faults, frame_dropped, frame_rng,
+                                                motion_blur_kernel)
 
 
 def test_noise_has_the_requested_std():

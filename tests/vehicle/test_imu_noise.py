@@ -11,8 +11,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, RandomSource, VectorLogSink
 
-from vioquad_drake.vehicle.imu_noise import NOISE_SIZE, ImuNoise, walk_step_std, white_noise_std
 from vioquad_drake.config.scenario import ImuBiasStep, ImuConfig, scenario_from_text
+from vioquad_drake.vehicle.imu_noise import NOISE_SIZE, ImuNoise, walk_step_std, white_noise_std
 
 RATE = 200.0
 

@@ -12,11 +12,11 @@ import pupil_apriltags
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
+from vioquad_drake.config.scenario import Scenario
 from vioquad_drake.core.pad_layout import (CELLS, PUPIL_FROM_OPENCV, load_pad_layout,
-                                      multiscale_layout)
+                                           multiscale_layout)
 from vioquad_drake.core.paths import MODELS_DIR, TOOLS_DIR
 from vioquad_drake.vehicle.render_rig import RenderRig
-from vioquad_drake.config.scenario import Scenario
 from vioquad_drake.vehicle.world import pad_pose
 
 PAD_DIR = MODELS_DIR / "landing_pad"

@@ -10,8 +10,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from vioquad_drake.vehicle.pad_motion import line_coordinate, path_offset
 from vioquad_drake.config.scenario import PadMotionConfig, scenario_from_text
+from vioquad_drake.vehicle.pad_motion import line_coordinate, path_offset
 from vioquad_drake.vehicle.world import pad_pose
 
 

@@ -6,8 +6,8 @@ import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.framework import DiagramBuilder
 
-from vioquad_drake.core.paths import DIAGRAMS_DIR
 from vioquad_drake.config.scenario import load_scenario
+from vioquad_drake.core.paths import DIAGRAMS_DIR
 from vioquad_drake.core.rotations import yaw_to_quat
 
 

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
+from vioquad_drake.config.loader import ScenarioError
+from vioquad_drake.config.scenario import Scenario, scenario_from_text
 from vioquad_drake.core.camera_model import DOWN_CAMERA_R_BC, CameraModel
 from vioquad_drake.core.pad_layout import load_pad_layout
 from vioquad_drake.core.paths import resolve
 from vioquad_drake.vehicle.render_rig import RenderRig
-from vioquad_drake.config.scenario import Scenario, scenario_from_text
-from vioquad_drake.config.loader import ScenarioError
 from vioquad_drake.vehicle.sensors import right_camera_config
 from vioquad_drake.vehicle.world import pad_pose
 

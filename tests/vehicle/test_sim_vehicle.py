@@ -6,8 +6,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from vioquad_drake.core.port_types import GRAVITY
 from vioquad_drake.config.scenario import Scenario
+from vioquad_drake.core.port_types import GRAVITY
 from vioquad_drake.vehicle.sim_vehicle import SimVehicle
 
 

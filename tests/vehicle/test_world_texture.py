@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
+from vioquad_drake.config.scenario import Scenario
 from vioquad_drake.core.paths import MODELS_DIR, TOOLS_DIR
 from vioquad_drake.vehicle.render_rig import RenderRig
-from vioquad_drake.config.scenario import Scenario
 from vioquad_drake.vehicle.world import pad_pose
 
 MIN_CORNERS = 150

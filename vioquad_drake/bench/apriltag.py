@@ -48,10 +48,10 @@ def search_poses(X_WA, n: int, rng, altitude: float = 1.5):
 
 
 def measure(n_pad: int, n_search: int, repeats: int) -> dict:
-    from vioquad_drake.vehicle.pose_renderer import PoseRenderer
-    from vioquad_drake.estimation.pad.tag_detection import to_gray
-    from vioquad_drake.estimation.pad.pad_tracker import PadTracker
     from vioquad_drake.config.scenario import Scenario
+    from vioquad_drake.estimation.pad.pad_tracker import PadTracker
+    from vioquad_drake.estimation.pad.tag_detection import to_gray
+    from vioquad_drake.vehicle.pose_renderer import PoseRenderer
     scenario = Scenario()
     renderer = PoseRenderer(scenario.vehicle, scenario.world, scenario.pad, scenario.sensors)
     camera, X_WA = renderer.camera_model, renderer.X_WA

@@ -29,8 +29,8 @@ def lawnmower_poses(n: int, altitude: float = 1.5):
 
 
 def render_times(frames: int) -> dict:
-    from vioquad_drake.vehicle.render_rig import RenderRig
     from vioquad_drake.config.scenario import load_scenario
+    from vioquad_drake.vehicle.render_rig import RenderRig
     s = load_scenario(DEFAULT_SCENARIO)
     rig = RenderRig(s.vehicle, s.world, s.pad, s.sensors)
     out = {}
@@ -47,8 +47,8 @@ def render_times(frames: int) -> dict:
 
 
 def scenario_rtf(duration: float, overrides) -> float:
-    from vioquad_drake.stack.simulate import simulate
     from vioquad_drake.config.scenario import load_scenario
+    from vioquad_drake.stack.simulate import simulate
     scenario = load_scenario(DEFAULT_SCENARIO, list(overrides) + [f"duration={duration}"])
     with tempfile.TemporaryDirectory() as tmp:
         return float(simulate(scenario, Path(tmp), progress=False)["realtime_factor"])

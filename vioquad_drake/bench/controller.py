@@ -48,11 +48,11 @@ def _print(key, stats):
 
 
 def run(results: dict, args):
-    from vioquad_drake.planning.landing_planner import plan_landing
-    from vioquad_drake.control.pampc_problem import (horizon_data, initial_guess, trajectory_cost)
-    from vioquad_drake.control.pampc_rti import RtiSolver
-    from vioquad_drake.control.pampc_reference_nlp import solve_reference_nlp
     from vioquad_drake.config.scenario import Scenario
+    from vioquad_drake.control.pampc_problem import horizon_data, initial_guess, trajectory_cost
+    from vioquad_drake.control.pampc_reference_nlp import solve_reference_nlp
+    from vioquad_drake.control.pampc_rti import RtiSolver
+    from vioquad_drake.planning.landing_planner import plan_landing
     from vioquad_drake.vehicle.sim_vehicle import SimVehicle
 
     scenario = Scenario()

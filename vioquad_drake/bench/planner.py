@@ -37,9 +37,9 @@ def measure(config, camera, rest_height, start, repeats: int):
 
 
 def run(results: dict, args):
+    from vioquad_drake.config.scenario import load_scenario
     from vioquad_drake.core.camera_model import CameraModel
     from vioquad_drake.core.paths import DEFAULT_SCENARIO
-    from vioquad_drake.config.scenario import load_scenario
     from vioquad_drake.planning.search_trajectory import plan_search
     scenario = load_scenario(DEFAULT_SCENARIO)
     camera = CameraModel.from_camera_config(scenario.sensors.down_camera)

@@ -8,8 +8,8 @@ from vioquad_drake.core.paths import DIAGRAMS_DIR
 
 
 def measure_rtf(scenario_path: Path, duration: float, overrides=()) -> float:
-    from vioquad_drake.stack.simulate import simulate
     from vioquad_drake.config.scenario import load_scenario
+    from vioquad_drake.stack.simulate import simulate
     scenario = load_scenario(scenario_path, list(overrides) + [f"duration={duration}"])
     with tempfile.TemporaryDirectory() as tmp:
         summary = simulate(scenario, Path(tmp), progress=False)

@@ -17,8 +17,8 @@ def measure(duration: float, scenario_path=DIAGRAMS_DIR / "vio_flight.yaml"):
     from pydrake.common import RandomGenerator
     from pydrake.systems.analysis import Simulator
 
-    from vioquad_drake.stack.build import build_diagram
     from vioquad_drake.config.scenario import load_scenario
+    from vioquad_drake.stack.build import build_diagram
     scenario = load_scenario(scenario_path, [f"duration={duration}"])
     built = build_diagram(scenario)
     simulator = Simulator(built.diagram)

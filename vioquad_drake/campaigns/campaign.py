@@ -139,8 +139,8 @@ def plan_runs(scenario_path, runs: int, campaign_seed: int, cfg: Randomisation, 
     """The campaign's RunSpecs. `cells`: a list of override lists (a sweep), else one cell.
     Randomisation is drawn from the scenario as each cell changes it; run i of every cell uses
     stream i (common random numbers: cells differ by their overrides, not by luck)."""
-    from vioquad_drake.config.scenario import load_scenario
     from vioquad_drake.config.loader import ScenarioError
+    from vioquad_drake.config.scenario import load_scenario
     from vioquad_drake.core.paths import ScenarioNotFound, find_scenario
     try:                 # by path, then among the packaged scenarios by name
         scenario_path = str(find_scenario(scenario_path).resolve())
@@ -238,6 +238,7 @@ class ResultStore:
         """Hold DIR's lock for a campaign: two drivers appending to one file would run the
         same runs twice. Released when the returned file is closed (or the process ends)."""
         import fcntl
+
         from vioquad_drake.config.loader import ScenarioError
         self.path.parent.mkdir(parents=True, exist_ok=True)
         f = open(self.path.with_suffix(".lock"), "w")

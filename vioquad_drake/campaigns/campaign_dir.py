@@ -12,9 +12,8 @@ import json
 import time
 from pathlib import Path
 
-from vioquad_drake.campaigns.campaign import (RESULTS_JSONL, Randomisation, ResultStore,
-                                              aggregate, metrics_table, pending_specs,
-                                              plan_runs, runs_table)
+from vioquad_drake.campaigns.campaign import (RESULTS_JSONL, Randomisation, ResultStore, aggregate,
+                                              metrics_table, pending_specs, plan_runs, runs_table)
 from vioquad_drake.campaigns.executors import make_backend, run_campaign, simulate_run
 
 MC_JSON, MC_MD = "mc.json", "mc.md"
@@ -132,7 +131,7 @@ def write_sweep_outputs(out_dir, settings: CampaignSettings, params, cells, reco
                         timing: dict) -> tuple:
     """sweep.md (one row per cell), the sweep plots and sweep.json (the campaign with its
     params, the cells, timing and every record); returns (the titled table, the plots)."""
-    from vioquad_drake.campaigns.sweep import plot_sweep, sweep_table   # matplotlib
+    from vioquad_drake.campaigns.sweep import plot_sweep, sweep_table  # matplotlib
     out = Path(out_dir)
     cell_results = sweep_cells(cells, records)
     out.mkdir(parents=True, exist_ok=True)

@@ -10,9 +10,8 @@ from pathlib import Path
 
 from vioquad_drake.campaigns.campaign import judge, run_metrics
 from vioquad_drake.outputs.thesis_figures import (IMAGE_PLANE_PNG, PIXEL_DISTANCE_PNG,
-                                                  landing_image_track, load_run,
-                                                  plot_image_plane, plot_pixel_distance,
-                                                  scenario_fov_box)
+                                                  landing_image_track, load_run, plot_image_plane,
+                                                  plot_pixel_distance, scenario_fov_box)
 
 COLUMNS = ("landed", "success", "landing_error_m", "touchdown_speed_mps", "time_to_land_s",
            "pad_in_view_fraction", "pad_pixel_dist_mean_px", "pad_pixel_dist_max_px",

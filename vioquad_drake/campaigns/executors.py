@@ -62,9 +62,9 @@ def deadline(seconds):
 def simulate_run(spec) -> dict:
     """The real run: simulate the scenario with the spec's overrides into spec.run_dir."""
     from vioquad_drake.campaigns.campaign import run_metrics
-    from vioquad_drake.stack.simulate import simulate
     from vioquad_drake.config.scenario import load_scenario, scenario_from_text
     from vioquad_drake.outputs.thesis_figures import load_log
+    from vioquad_drake.stack.simulate import simulate
     if spec.scenario_text:       # a cluster's workers need not share the driver's files
         scenario = scenario_from_text(spec.scenario_text, spec.overrides)
         if scenario.name == "unnamed":

@@ -33,6 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser):
 def parse_numbers(flag: str, text: str, counts, expected: str):
     """Comma-separated floats; ScenarioError naming the flag otherwise."""
     import numpy as np
+
     from vioquad_drake.config.loader import ScenarioError
     try:
         values = [float(v) for v in text.split(",")]
@@ -45,8 +46,9 @@ def parse_numbers(flag: str, text: str, counts, expected: str):
 
 def run(args) -> int:
     import numpy as np
-    from vioquad_drake.config.scenario import load_scenario
+
     from vioquad_drake.config.loader import ScenarioError
+    from vioquad_drake.config.scenario import load_scenario
     from vioquad_drake.outputs.plan_table import (SAMPLE_RATE_HZ, plan_for_scenario, plan_table,
                                                   write_plan_csv)
 

@@ -17,7 +17,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from vioquad_drake.core.diagnostics import RunDiagnostics
 from vioquad_drake.core.flatness import attitude_from_thrust
 from vioquad_drake.core.port_types import (CONTROL_SIZE, GRAVITY, GRAVITY_W, STATE_SIZE,
-                                      hover_control)
+                                           hover_control)
 from vioquad_drake.core.references import HoverReference
 from vioquad_drake.core.rotations import quat_to_rotation, quat_to_yaw
 

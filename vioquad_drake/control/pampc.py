@@ -27,12 +27,12 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from vioquad_drake.core.port_types import (CONTROL_SIZE, GRAVITY, KIND_LANDING, KIND_TAKEOFF,
-                                      STATE_SIZE, PadEstimate, hover_control)
 from vioquad_drake.control.pampc_problem import (NU, NX, PampcProblem, horizon_data, initial_guess,
-                                         shift_solution, update_disturbance)
+                                                 shift_solution, update_disturbance)
 from vioquad_drake.control.pampc_rti import RtiSolver
 from vioquad_drake.core.diagnostics import RunDiagnostics
+from vioquad_drake.core.port_types import (CONTROL_SIZE, GRAVITY, KIND_LANDING, KIND_TAKEOFF,
+                                           STATE_SIZE, PadEstimate, hover_control)
 from vioquad_drake.core.references import HoverReference
 from vioquad_drake.core.rotations import quat_to_rotation
 

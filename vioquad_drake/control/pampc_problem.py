@@ -23,7 +23,7 @@ import numpy as np
 from vioquad_drake.core.port_types import CONTROL_SIZE, GRAVITY, MODEL_STATE_SIZE
 from vioquad_drake.core.rate_model import rate_model_dynamics, rate_model_jacobians, rk4_step
 from vioquad_drake.core.rotations import (aligned_reference_quaternions, continuous_quaternions,
-                                         quat_to_rotation)
+                                          quat_to_rotation)
 
 NX = MODEL_STATE_SIZE
 NU = CONTROL_SIZE

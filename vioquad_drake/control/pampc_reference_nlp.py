@@ -18,8 +18,8 @@ from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoD
 from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver, SolverOptions
 
 from vioquad_drake.control.pampc_problem import (NU, NX, PERCEPTION_STATE_INDICES, HorizonData,
-                                         PampcProblem, disturbance_increment, initial_guess,
-                                         perception_residual, rk4_jacobians, total_cost)
+                                                 PampcProblem, disturbance_increment, initial_guess,
+                                                 perception_residual, rk4_jacobians, total_cost)
 from vioquad_drake.core.errors import SolverError
 from vioquad_drake.core.rotations import aligned_reference_quaternions
 

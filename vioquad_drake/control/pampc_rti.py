@@ -23,8 +23,9 @@ import osqp
 import scipy.sparse as sp
 
 from vioquad_drake.control.pampc_problem import (NU, NX, PERCEPTION_STATE_INDICES, HorizonData,
-                                         PampcProblem, discrete_jacobian_masks, disturbance_increment,
-                                         perception_residual, rk4_jacobians)
+                                                 PampcProblem, discrete_jacobian_masks,
+                                                 disturbance_increment, perception_residual,
+                                                 rk4_jacobians)
 from vioquad_drake.core.rotations import aligned_reference_quaternions
 
 DEFAULT_OSQP_SETTINGS = dict(eps_abs=1e-5, eps_rel=1e-5, max_iter=500, polishing=False,

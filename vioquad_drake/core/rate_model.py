@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vioquad_drake.core.port_types import GRAVITY, MODEL_STATE_SIZE, CONTROL_SIZE
+from vioquad_drake.core.port_types import CONTROL_SIZE, GRAVITY, MODEL_STATE_SIZE
 from vioquad_drake.core.rotations import quat_multiply
 
 

@@ -20,7 +20,6 @@ import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RotationMatrix
 
-
 # ---- vectorised numpy (hot paths) ---------------------------------------------------------
 
 def quat_to_rotation(q) -> np.ndarray:
@@ -137,7 +136,7 @@ def nearest_rotation(R) -> np.ndarray:
 
 def rot_exp(w) -> np.ndarray:
     """exp([w]x): rotation vector (3,) -> rotation matrix."""
-    import cv2   # here: the rest of core does not need OpenCV at import
+    import cv2  # here: the rest of core does not need OpenCV at import
     return cv2.Rodrigues(np.asarray(w, dtype=float).reshape(3, 1))[0]
 
 

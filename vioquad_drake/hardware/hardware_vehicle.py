@@ -14,9 +14,9 @@ a flight controller by accident.
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
+from vioquad_drake.config.loader import ScenarioError
 from vioquad_drake.hardware.mavlink_vehicle import LatchConfig, MavlinkVehicle
 from vioquad_drake.vehicle.render_world import RenderWorld
-from vioquad_drake.config.loader import ScenarioError
 
 _CORE_OUTPUTS = ("imu", "imu_time", "fcu_state", "vehicle_status", "true_state", "gear_contact",
                  "rotor_thrusts")

@@ -25,9 +25,9 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from vioquad_drake.core.diagnostics import RunDiagnostics
+from vioquad_drake.core.port_types import (CONTROL_SIZE, STATE_SIZE, VEHICLE_COMMAND_SIZE,
+                                           VehicleStatus)
 from vioquad_drake.hardware import frames_ned
-from vioquad_drake.core.port_types import CONTROL_SIZE, STATE_SIZE, VEHICLE_COMMAND_SIZE, \
-    VehicleStatus
 from vioquad_drake.hardware.mavlink_link import mavlink
 from vioquad_drake.hardware.offboard_policy import AutopilotView, PolicyState, policy_step
 from vioquad_drake.hardware.px4_modes import MAIN_OFFBOARD

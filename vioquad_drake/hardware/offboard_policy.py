@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+
 @dataclasses.dataclass
 class PolicyState:
     phase: str = "idle"                  # idle, entering, flying, motors_off, landing, lost

@@ -23,9 +23,9 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
-from vioquad_drake.hardware.drake_image import to_drake_image
 from vioquad_drake.config.loader import ScenarioError
 from vioquad_drake.core.errors import DeviceError, MissingDependencyError
+from vioquad_drake.hardware.drake_image import to_drake_image
 
 IR_SIZE, IR_FPS, ACCEL_HZ, GYRO_HZ = (848, 480), 30, 250, 200
 

@@ -11,10 +11,11 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from vioquad_drake.core.port_types import (CONTROL_SIZE, STATE_SIZE, VEHICLE_COMMAND_SIZE, PadEstimate,
-                                      PlanRequest, PlanStatus, VehicleStatus, mode_code)
+from vioquad_drake.core.port_types import (CONTROL_SIZE, STATE_SIZE, VEHICLE_COMMAND_SIZE,
+                                           PadEstimate, PlanRequest, PlanStatus, VehicleStatus,
+                                           mode_code)
 from vioquad_drake.mission.supervisor_logic import (SupervisorConfig, SupervisorInputs,
-                                            SupervisorMemory, supervisor_step)
+                                                    SupervisorMemory, supervisor_step)
 
 
 class LandingSupervisor(LeafSystem):

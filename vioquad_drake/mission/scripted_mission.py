@@ -10,10 +10,10 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from vioquad_drake.core.port_types import (CONTROL_SIZE, KIND_LANDING, KIND_SEARCH,
-                                      KIND_TAKEOFF, STATE_SIZE, VEHICLE_COMMAND_SIZE, mode_code)
-from vioquad_drake.core.references import (HoverReference, boundary_value_reference,
-                                      line_reference, rest_to_rest_reference, segment_duration)
+from vioquad_drake.core.port_types import (CONTROL_SIZE, KIND_LANDING, KIND_SEARCH, KIND_TAKEOFF,
+                                           STATE_SIZE, VEHICLE_COMMAND_SIZE, mode_code)
+from vioquad_drake.core.references import (HoverReference, boundary_value_reference, line_reference,
+                                           rest_to_rest_reference, segment_duration)
 from vioquad_drake.core.rotations import quat_to_yaw
 from vioquad_drake.mission.touchdown import TouchdownParams, touchdown_step
 from vioquad_drake.vehicle.world import pad_pose

@@ -20,8 +20,8 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from vioquad_drake.core.port_types import GRAVITY_W, IMU_SIZE, STATE_SIZE, PadEstimate, PadRelative
 from vioquad_drake.core.rotations import quat_multiply, quat_to_rotation
-from vioquad_drake.mission.supervisor_logic import (SOURCE_INERTIAL, SOURCE_NOT_READY, SOURCE_PAD_RELATIVE,
-                                            SOURCE_PRIMARY)
+from vioquad_drake.mission.supervisor_logic import (SOURCE_INERTIAL, SOURCE_NOT_READY,
+                                                    SOURCE_PAD_RELATIVE, SOURCE_PRIMARY)
 
 PAD_RELATIVE_FRESH_S = 0.3
 ALPHA, BETA = 0.5, 0.2   # alpha-beta gains per pad-relative frame

@@ -19,12 +19,12 @@ import dataclasses
 
 import numpy as np
 
-from vioquad_drake.core.port_types import (GOTO, KIND_LANDING, KIND_SEARCH, KIND_TAKEOFF, PadEstimate,
-                                      PlanRequest, PlanStatus, VehicleStatus)
+from vioquad_drake.core.port_types import (GOTO, KIND_LANDING, KIND_SEARCH, KIND_TAKEOFF,
+                                           PadEstimate, PlanRequest, PlanStatus, VehicleStatus)
 from vioquad_drake.core.references import segment_duration
 from vioquad_drake.core.rotations import quat_to_yaw
-from vioquad_drake.planning.time_allocation import thesis_duration
 from vioquad_drake.mission.touchdown import TouchdownParams, touchdown_step
+from vioquad_drake.planning.time_allocation import thesis_duration
 
 # State sources (StateSourceSwitch's `source` output).
 SOURCE_PRIMARY, SOURCE_PAD_RELATIVE, SOURCE_INERTIAL, SOURCE_NOT_READY = 0, 1, 2, 3

@@ -20,7 +20,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from vioquad_drake.outputs.metrics import landing_window, lands_on_pad, pad_image_track  # noqa: E402
+from vioquad_drake.outputs.metrics import (landing_window, lands_on_pad,  # noqa: E402
+                                           pad_image_track)
 
 IMAGE_PLANE_PNG = "image_plane.png"
 PIXEL_DISTANCE_PNG = "pixel_distance.png"
@@ -184,9 +185,9 @@ class RunDir:
 
 def load_run(run_dir) -> RunDir:
     """A `vioquad sim` output directory: log.npz, summary.json and scenario.yaml."""
-    from vioquad_drake.core.camera_model import CameraModel
-    from vioquad_drake.config.scenario import load_scenario
     from vioquad_drake.config.loader import ScenarioError
+    from vioquad_drake.config.scenario import load_scenario
+    from vioquad_drake.core.camera_model import CameraModel
     run_dir = Path(run_dir)
     for name in ("log.npz", "summary.json", "scenario.yaml"):
         if not (run_dir / name).is_file():

@@ -29,13 +29,12 @@ from pydrake.systems.framework import LeafSystem
 
 from vioquad_drake.core.diagnostics import RunDiagnostics
 from vioquad_drake.core.port_types import (GOTO, GRAVITY, KIND_HOLD, KIND_LANDING, KIND_SEARCH,
-                                      KIND_TAKEOFF, STATE_SIZE, PadEstimate, PlanRequest,
-                                      PlanStatus)
-from vioquad_drake.planning.landing_planner import plan_landing, warm_up
-from vioquad_drake.core.references import (HoverReference, boundary_value_reference,
-                                      segment_duration)
-from vioquad_drake.planning.search_trajectory import plan_search
+                                           KIND_TAKEOFF, STATE_SIZE, PadEstimate, PlanRequest,
+                                           PlanStatus)
+from vioquad_drake.core.references import HoverReference, boundary_value_reference, segment_duration
 from vioquad_drake.core.rotations import quat_to_yaw
+from vioquad_drake.planning.landing_planner import plan_landing, warm_up
+from vioquad_drake.planning.search_trajectory import plan_search
 
 
 def start_derivatives(reference, t: float):

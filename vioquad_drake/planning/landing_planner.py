@@ -38,11 +38,12 @@ from typing import Optional
 
 import numpy as np
 
-from vioquad_drake.planning import fov_constraints as fov
 from vioquad_drake.core.flatness import attitude_from_thrust, flat_to_state
 from vioquad_drake.core.port_types import GRAVITY, KIND_LANDING
-from vioquad_drake.planning.min_snap import Boundary, LocalRows, PiecewiseLayout, ReducedBasis, ReducedQp
 from vioquad_drake.core.references import PolynomialReference
+from vioquad_drake.planning import fov_constraints as fov
+from vioquad_drake.planning.min_snap import (Boundary, LocalRows, PiecewiseLayout, ReducedBasis,
+                                             ReducedQp)
 from vioquad_drake.planning.time_allocation import landing_duration
 
 K_R, K_PSI = 4, 2

@@ -21,8 +21,8 @@ import numpy as np
 from pydrake.trajectories import PiecewisePolynomial
 
 from vioquad_drake.core.port_types import GRAVITY, KIND_SEARCH
-from vioquad_drake.planning.min_snap import Boundary, min_snap_through
 from vioquad_drake.core.references import PolynomialReference
+from vioquad_drake.planning.min_snap import Boundary, min_snap_through
 
 K_R = 4
 REST_FACTOR = 2.2      # the first and last sub-segment of a leg start or end at rest

@@ -20,9 +20,9 @@ MAX_SETTLE_S = 8.0          # after the mission ends, wait at most this long for
 
 def start_peer(scenario, link, out: Path):
     """tools/fake_px4.py for this scenario, sending to our udpin port."""
-    from vioquad_drake.hardware.mavlink_link import local_port
-    from vioquad_drake.config.scenario import dump_scenario
     from vioquad_drake.config.loader import ScenarioError
+    from vioquad_drake.config.scenario import dump_scenario
+    from vioquad_drake.hardware.mavlink_link import local_port
     port = local_port(link.conn)
     if not link.url.startswith("udpin:127.0.0.1:") or port is None:
         raise ScenarioError(f"--spawn-peer needs vehicle.mavlink.url udpin:127.0.0.1:PORT, got "

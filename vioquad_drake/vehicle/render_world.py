@@ -14,11 +14,11 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
-from vioquad_drake.vehicle import world as world_module
 from vioquad_drake.config.loader import ScenarioError
+from vioquad_drake.vehicle import world as world_module
 from vioquad_drake.vehicle.sensors import add_cameras
 from vioquad_drake.vehicle.sim_vehicle import (add_vehicle_and_world, hide_from_own_cameras,
-                                       initial_body_pose, read_vehicle_params)
+                                               initial_body_pose, read_vehicle_params)
 
 
 class StateToPositions(LeafSystem):

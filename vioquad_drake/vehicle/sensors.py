@@ -36,10 +36,10 @@ from pydrake.systems.primitives import RandomSource, ZeroOrderHold
 from pydrake.systems.sensors import (Accelerometer, Gyroscope, ImageRgba8U, RgbdSensor,
                                      RgbdSensorAsync)
 
+from vioquad_drake.config.loader import ScenarioError
 from vioquad_drake.core.camera_model import CameraModel
 from vioquad_drake.vehicle.image_faults import FaultyFrameSampler, faults_active
 from vioquad_drake.vehicle.imu_noise import NOISE_SIZE, ImuNoise
-from vioquad_drake.config.loader import ScenarioError
 
 SKY = Rgba(0.78, 0.86, 0.95, 1.0)
 

@@ -18,20 +18,19 @@ from pydrake.geometry import Box, Role, Sphere
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import (AddMultibodyPlantSceneGraph,
-                                     DiscreteContactApproximation,
+from pydrake.multibody.plant import (AddMultibodyPlantSceneGraph, DiscreteContactApproximation,
                                      ExternallyAppliedSpatialForceMultiplexer, Propeller,
                                      PropellerInfo)
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LinearSystem, Saturation
 
-from vioquad_drake.core.port_types import GRAVITY, VEHICLE_COMMAND_SIZE, VehicleStatus
 from vioquad_drake.core.paths import add_project_packages
-from vioquad_drake.vehicle.body_rate_controller import BodyRateController
+from vioquad_drake.core.port_types import GRAVITY, VEHICLE_COMMAND_SIZE, VehicleStatus
 from vioquad_drake.core.state_conversion import drake_to_state
-from vioquad_drake.vehicle.wind_force import GustModel, WindForce
 from vioquad_drake.vehicle import world as world_module
+from vioquad_drake.vehicle.body_rate_controller import BodyRateController
 from vioquad_drake.vehicle.sensors import add_sensors
+from vioquad_drake.vehicle.wind_force import GustModel, WindForce
 
 
 @dataclasses.dataclass

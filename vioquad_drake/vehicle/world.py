@@ -22,9 +22,9 @@ from pydrake.multibody.tree import (FixedOffsetFrame, PdControllerGains, Prismat
 from pydrake.systems.primitives import ConstantVectorSource
 
 from vioquad_drake.core.pad_layout import load_pad_layout
-from vioquad_drake.vehicle.pad_motion import (PadPathSource, PadStateFromPlant, pad_top_height,
-                                      path_offset)
 from vioquad_drake.core.paths import add_project_packages, resolve
+from vioquad_drake.vehicle.pad_motion import (PadPathSource, PadStateFromPlant, pad_top_height,
+                                              path_offset)
 
 PAD_FRICTION = CoulombFriction(static_friction=0.9, dynamic_friction=0.8)
 PLATFORM_MASS = 20.0        # kg: heavy next to the 1.5 kg vehicle, so a landing barely moves it

@@ -9,11 +9,12 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.sensors import ImageRgba8U
 
-from tests.pad_scenes import (camera_over_pad, estimator_diagram, hover_state, make_scenario,
-                        yaw_error)
-from vioquad_drake.vehicle.pose_renderer import PoseRenderer, body_state
-from vioquad_drake.estimation.pad.landing_pad_estimator import LandingPadEstimator
 from vioquad_drake.config.scenario import OcclusionInterval
+from vioquad_drake.estimation.pad.landing_pad_estimator import LandingPadEstimator
+from vioquad_drake.vehicle.pose_renderer import PoseRenderer, body_state
+
+from tests.pad_scenes import (camera_over_pad, estimator_diagram, hover_state, make_scenario,
+                              yaw_error)
 
 
 def within_range_tolerance(p_est, p_true, p_camera):

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from vioquad_drake.estimation.pad.pad_filter import (ExponentialPadFilter, KalmanPadFilter, NoFilter,
-                                      make_filter)
 from vioquad_drake.config.scenario import PadEstimatorConfig
+from vioquad_drake.estimation.pad.pad_filter import (ExponentialPadFilter, KalmanPadFilter,
+                                                     NoFilter, make_filter)
 
 
 def pose(p, yaw=0.0):

@@ -7,12 +7,14 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
-from tests.pad_scenes import camera_over_pad, make_scenario, yaw_error
-from vioquad_drake.vehicle.pose_renderer import PoseRenderer
-from vioquad_drake.estimation.pad.tag_detection import (TagDetection, decimation_for_distance, gate_border,
-                                         gate_ids, make_backend, to_gray)
-from vioquad_drake.estimation.pad.pad_pose import solve_pad_pose
 from vioquad_drake.config.scenario import PadEstimatorConfig
+from vioquad_drake.estimation.pad.pad_pose import solve_pad_pose
+from vioquad_drake.estimation.pad.tag_detection import (TagDetection, decimation_for_distance,
+                                                        gate_border, gate_ids, make_backend,
+                                                        to_gray)
+from vioquad_drake.vehicle.pose_renderer import PoseRenderer
+
+from tests.pad_scenes import camera_over_pad, make_scenario, yaw_error
 
 MIN_PX = PadEstimatorConfig().min_decimated_tag_px
 HEIGHTS = (0.1, 0.2, 0.4, 0.7, 1.0, 1.5, 2.0, 2.5, 3.0)
@@ -196,6 +198,7 @@ def test_world_covariance_adds_the_camera_pose_error():
     """An isotropic camera attitude/position error, propagated through X_WA = X_WC X_CA by
     Monte Carlo, has the covariance `covariance_in_world` predicts (lever arm of the range)."""
     from pydrake.common.eigen_geometry import AngleAxis
+
     from vioquad_drake.estimation.pad.pad_pose import covariance_in_world
     X_WC = RigidTransform(RollPitchYaw(math.pi + 0.2, 0.1, 0.7), [1.0, 2.0, 2.5])
     X_CA = RigidTransform(RollPitchYaw(0.1, -0.2, 0.4), [0.3, -0.2, 2.4])

@@ -14,10 +14,11 @@ from pydrake.systems.primitives import ConstantValueSource, TrajectorySource
 from pydrake.systems.sensors import ImageRgba8U
 from pydrake.trajectories import PiecewisePolynomial
 
-from tests.vio_synthetic import lawnmower_flight, truth_at
 from vioquad_drake.estimation.vio.gtsam_vio import GtsamVio, VioContextError
 from vioquad_drake.estimation.vio.stereo_front_end import StereoRig
 from vioquad_drake.estimation.vio.vio_estimator import VioParams
+
+from tests.vio_synthetic import lawnmower_flight, truth_at
 
 FPS = 20.0
 START = (0.0, 0.0, 0.1)

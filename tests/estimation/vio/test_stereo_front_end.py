@@ -4,9 +4,10 @@
 import numpy as np
 import pytest
 
+from vioquad_drake.estimation.vio.stereo_front_end import (FrontEndParams, StereoFrontEnd,
+                                                           StereoRig, two_point_ransac)
+
 from tests.vio_synthetic import TexturedRoom, pixel_rays, scenario_stereo
-from vioquad_drake.estimation.vio.stereo_front_end import (FrontEndParams, StereoFrontEnd, StereoRig,
-                                        two_point_ransac)
 
 
 def rot_z(a):

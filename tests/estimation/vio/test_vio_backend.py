@@ -6,13 +6,15 @@ import gtsam
 import numpy as np
 import pytest
 
-from tests.vio_synthetic import (ProjectingFrontEnd, lawnmower_flight, room_landmarks, run_estimator,
-                           scenario_stereo, truth_at)
 from vioquad_drake.core.port_types import GRAVITY
 from vioquad_drake.core.rotations import quat_to_rotation, quat_to_yaw
-from vioquad_drake.estimation.vio.vio_backend import BackendParams, VioBackend, imu_params
-from vioquad_drake.estimation.vio.vio_estimator import VioEstimator, VioParams, gravity_aligned_rotation
 from vioquad_drake.estimation.vio.stereo_front_end import StereoFrame
+from vioquad_drake.estimation.vio.vio_backend import BackendParams, VioBackend, imu_params
+from vioquad_drake.estimation.vio.vio_estimator import (VioEstimator, VioParams,
+                                                        gravity_aligned_rotation)
+
+from tests.vio_synthetic import (ProjectingFrontEnd, lawnmower_flight, room_landmarks,
+                                 run_estimator, scenario_stereo, truth_at)
 
 DURATION = 12.0
 

@@ -24,11 +24,11 @@ from pydrake.math import RigidTransform, RotationMatrix
 
 from vioquad_drake.core.port_types import PadEstimate, PadRelative
 from vioquad_drake.core.rotations import rotation_matrix, unit_quaternion
-from vioquad_drake.estimation.pad.tag_detection import (decimation_for_distance, gate_border, gate_ids,
-                                         make_backend, to_gray)
 from vioquad_drake.estimation.pad.pad_filter import make_filter
 from vioquad_drake.estimation.pad.pad_pose import (covariance_in_world, normal_angle_from_vertical,
-                                    pad_centre_pixel, solve_pad_pose)
+                                                   pad_centre_pixel, solve_pad_pose)
+from vioquad_drake.estimation.pad.tag_detection import (decimation_for_distance, gate_border,
+                                                        gate_ids, make_backend, to_gray)
 
 RECENT_FIT_S = 0.5      # a fit this recent sets the decimation by its range
 

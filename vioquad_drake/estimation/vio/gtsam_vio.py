@@ -38,8 +38,8 @@ from pydrake.systems.sensors import ImageRgba8U
 
 from vioquad_drake.core.errors import VioquadError
 from vioquad_drake.core.port_types import IMU_SIZE, STATE_SIZE, VioStatus
-from vioquad_drake.estimation.vio.vio_estimator import VioEstimator, VioParams
 from vioquad_drake.estimation.vio.stereo_front_end import StereoRig
+from vioquad_drake.estimation.vio.vio_estimator import VioEstimator, VioParams
 
 
 class VioContextError(VioquadError, RuntimeError):

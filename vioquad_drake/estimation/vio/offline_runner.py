@@ -10,8 +10,8 @@ import dataclasses
 import cv2
 import numpy as np
 
-from vioquad_drake.estimation.vio.euroc_dataset import EurocDataset, EurocError
 from vioquad_drake.core.rotations import quat_to_yaw
+from vioquad_drake.estimation.vio.euroc_dataset import EurocDataset, EurocError
 from vioquad_drake.estimation.vio.vio_estimator import VioEstimator, VioParams
 
 
