@@ -16,7 +16,7 @@ $(STAMP): $(BIN)/python pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/vioquad sim diagrams/sim_landing.yaml --out out --html out/replay.html
+	$(BIN)/vioquad sim diagrams/sim_landing.yaml --out out --html out/replay.html --mcap out/run.mcap
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

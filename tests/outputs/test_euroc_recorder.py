@@ -16,7 +16,9 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from vioquad_drake import cli
+from vioquad_drake.estimation.vio.euroc_dataset import EurocDataset
 from vioquad_drake.outputs.euroc_recorder import add_euroc_recorder
+from vioquad_drake.outputs.sim_clock import SIM_EPOCH_NS
 from vioquad_drake.vehicle.render_rig import RenderRig
 from vioquad_drake.config.scenario import scenario_from_text
 
@@ -69,7 +71,7 @@ def test_layout_and_rates_are_as_claimed(dataset):
     stamps = np.array([int(r[0]) for r in imu])
     assert len(imu[0]) == 7
     assert np.all(np.diff(stamps) == round(1e9 / imu_yaml["rate_hz"]))
-    assert stamps[0] == 0 and len(stamps) >= SECONDS * imu_yaml["rate_hz"]
+    assert stamps[0] == SIM_EPOCH_NS and len(stamps) >= SECONDS * imu_yaml["rate_hz"]
     np.testing.assert_array_equal(np.array(imu_yaml["T_BS"]["data"]).reshape(4, 4), np.eye(4))
     gt = read_csv(root / "state_groundtruth_estimate0" / "data.csv")
     assert len(gt[0]) == 17
@@ -83,9 +85,13 @@ def test_layout_and_rates_are_as_claimed(dataset):
         assert len(rows) == math.floor(SECONDS * cal["rate_hz"]) + 1 or \
             len(rows) == math.floor(SECONDS * cal["rate_hz"])
         for stamp, name in rows:
-            assert name == f"{stamp}.png"
+            assert name == f"{stamp}.png" and len(stamp) == 19
             image = cv2.imread(str(root / cam / "data" / name), cv2.IMREAD_UNCHANGED)
             assert image.shape == (480, 752) and image.dtype == np.uint8
+        # names sort as the stamps do (tools glob the folder and sort it)
+        files = sorted(p.name for p in (root / cam / "data").iterdir())
+        assert files == [name for _, name in rows]
+        assert cam_stamps[0] == SIM_EPOCH_NS                  # the first frame at t = 0
         assert cal["resolution"] == [752, 480]
         assert cal["camera_model"] == "pinhole"
         assert cal["distortion_coefficients"] == [0.0, 0.0, 0.0, 0.0]
@@ -108,9 +114,10 @@ def test_calibration_is_the_camera_models(dataset):
 
 
 def ground_truth(root):
-    gt = np.array([[float(v) for v in r] for r in read_csv(
-        root / "state_groundtruth_estimate0" / "data.csv")])
-    return gt[:, 0].astype(np.int64), gt[:, 1:]
+    rows = read_csv(root / "state_groundtruth_estimate0" / "data.csv")
+    # stamps as integers: a float of a 19-digit stamp is off by up to 128 ns
+    return (np.array([int(r[0]) for r in rows], np.int64),
+            np.array([[float(v) for v in r[1:]] for r in rows]))
 
 
 def pose(row) -> RigidTransform:
@@ -144,7 +151,7 @@ def test_imu_and_ground_truth_agree_with_the_physics(dataset):
     root, _ = dataset
     imu = np.array([[float(v) for v in r] for r in read_csv(root / "imu0" / "data.csv")])
     stamps, gt = ground_truth(root)
-    t = stamps * 1e-9
+    t = (stamps - SIM_EPOCH_NS) * 1e-9
     late = t > 0.1              # after the rotors' thrust has decayed
     # Free fall: zero specific force, the spin about z (gyro first, then accel, in EuRoC order).
     np.testing.assert_allclose(imu[late, 1:4].mean(axis=0), [0.0, 0.0, SPIN], atol=3e-3)
@@ -159,6 +166,21 @@ def test_imu_and_ground_truth_agree_with_the_physics(dataset):
     rate = np.gradient(np.unwrap(yaw), t)[late][1:-1]
     np.testing.assert_allclose(rate, SPIN, atol=1e-3)
     assert np.abs(gt[:, 10:16]).max() < 0.05
+
+
+def test_the_reader_puts_the_export_on_the_simulation_clock(dataset):
+    """`vioquad vio`'s reader: seconds from the first IMU sample, which is simulation time 0;
+    the ground truth back as the body's poses."""
+    root, _ = dataset
+    ds = EurocDataset(root.parent)
+    assert ds.t0_ns == SIM_EPOCH_NS
+    t_cam = ds.seconds(ds.cameras[0].stamps_ns)
+    np.testing.assert_allclose(t_cam, np.arange(len(t_cam)) / ds.cameras[0].rate_hz, atol=1e-9)
+    assert [t for t, _, _ in ds.stereo_pairs()] == list(t_cam)
+    t_gt, p, _ = ds.body_poses()
+    stamps, gt = ground_truth(root)
+    np.testing.assert_allclose(t_gt, (stamps - SIM_EPOCH_NS) * 1e-9, atol=1e-12)
+    np.testing.assert_allclose(p, gt[:, 0:3], atol=1e-12)
 
 
 def test_command_line_records_a_run(tmp_path):

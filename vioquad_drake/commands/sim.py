@@ -2,9 +2,9 @@
 
 Writes DIR/summary.json (every key of docs/DESIGN.md), DIR/log.npz (time series of true state,
 estimate, control, reference and mode), DIR/flight.png, DIR/scenario.yaml (the scenario as
-flown, overrides applied) and, with --html, a self-contained Meshcat replay. Progress goes to
-stderr when it is a terminal. The run stops at --duration, or 2 s after the mission ends
-(landed or aborted).
+flown, overrides applied), with --html a self-contained Meshcat replay and with --mcap an
+MCAP log for Foxglove. Progress goes to stderr when it is a terminal. The run stops at
+--duration, or 2 s after the mission ends (landed or aborted).
 """
 
 import argparse
@@ -31,6 +31,9 @@ def add_arguments(parser: argparse.ArgumentParser):
     parser.add_argument("--record-euroc", metavar="DIR",
                         help="also write the stereo images, IMU and ground truth as a EuRoC "
                              "ASL dataset in DIR/mav0 (vioquad_drake/outputs/euroc_recorder.py)")
+    parser.add_argument("--mcap", metavar="FILE",
+                        help="also write the run as MCAP for Foxglove: poses, images, tags, "
+                             "plans, MPC horizon, events and signals (outputs/mcap_log.py)")
 
 
 def load(args):
@@ -69,7 +72,8 @@ def run(args) -> int:
     summary = simulate(scenario, out, meshcat=meshcat,
                        html=Path(args.html) if args.html else None,
                        realtime_rate=rate, progress=show_progress(args),
-                       record_euroc=Path(args.record_euroc) if args.record_euroc else None)
+                       record_euroc=Path(args.record_euroc) if args.record_euroc else None,
+                       mcap=Path(args.mcap) if args.mcap else None)
     print(json.dumps({k: summary[k] for k in ("scenario", "sim_time_s", "realtime_factor",
                                               "landed", "landing_error_m",
                                               "touchdown_speed_mps")}, indent=None))

@@ -2,7 +2,9 @@
 real EuRoC MAV sequence) and write the trajectory in the TUM format (`timestamp tx ty tz qx
 qy qz qw`, the body frame in W, one pose per processed stereo frame; timestamps in seconds as
 in the dataset's nanosecond stamps). Where the dataset has ground truth, prints the ATE RMSE
-after SE(3) (Umeyama) alignment, the unaligned ATE, final and yaw drift, and the RPE.
+after SE(3) (Umeyama) alignment, after position + yaw alignment and unaligned (the report's
+`vio_ate_se3_rmse_m`, `vio_ate_posyaw_rmse_m`, `vio_ate_rmse_m`, as in a run's summary.json),
+final and yaw drift, and the RPE.
 
 The estimator is the one the LeafSystem runs, with the scenario's `estimator.vio` settings
 (`--scenario`, `--set estimator.vio.KEY=VALUE`) and the dataset's IMU noise (imu0/sensor.yaml).
@@ -105,8 +107,9 @@ def run(args) -> int:
           f"({report['backend_ms']['p95']:.1f} p95) per keyframe" if report["backend_ms"] else "")
     metrics = report.get("metrics")
     if metrics is not None:
-        print(f"ATE RMSE {metrics['ate_rmse_m']:.4f} m (SE3-aligned), "
-              f"{metrics['ate_rmse_unaligned_m']:.4f} m unaligned; final drift "
+        print(f"ATE RMSE {metrics['vio_ate_se3_rmse_m']:.4f} m SE(3)-aligned, "
+              f"{metrics['vio_ate_posyaw_rmse_m']:.4f} m position+yaw-aligned, "
+              f"{metrics['vio_ate_rmse_m']:.4f} m unaligned; final drift "
               f"{metrics['final_drift_m']:.3f} m = {100 * metrics['final_drift_fraction']:.2f} % "
               f"of {metrics['distance_m']:.1f} m; yaw drift {metrics['yaw_drift_deg']:.2f} deg")
         if "rpe_trans_rmse_m" in metrics:

@@ -436,6 +436,12 @@ class VisualizationConfig:
     publish_hz: float = field(30.0, min=1.0, max=240.0, doc="Meshcat and replay frames, Hz")
     trail_hz: float = field(10.0, min=0.5, max=100.0, doc="overlay trails and plans, Hz")
     log_hz: float = field(100.0, min=1.0, max=1000.0, doc="log.npz sample rate, Hz")
+    mcap_image_decimation: int = field(3, min=1, max=1000,
+                                       doc="MCAP log (--mcap): every Nth down camera frame")
+    mcap_stereo_decimation: int = field(10, min=1, max=1000,
+                                        doc="MCAP log: every Nth stereo pair (grey, as the VIO "
+                                            "sees it)")
+    mcap_jpeg_quality: int = field(70, min=10, max=100, doc="MCAP log: JPEG quality of its images")
 
 
 @dataclasses.dataclass
@@ -458,7 +464,7 @@ class Scenario:
     mission: MissionConfig = field(default_factory=MissionConfig, doc="what the vehicle does")
     faults: FaultsConfig = field(default_factory=FaultsConfig, doc="simulated faults")
     visualization: VisualizationConfig = field(default_factory=VisualizationConfig,
-                                               doc="Meshcat and logging rates")
+                                               doc="Meshcat, logging and MCAP rates")
 
     def validate(self):
         """Checks across fields; a ValueError names the key."""

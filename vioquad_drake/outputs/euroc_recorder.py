@@ -11,7 +11,9 @@ DIR/mav0/
   body.yaml
 Conventions: R = W (ENU, z up, gravity -9.81 z, origin on the ground below take-off);
 B = S of the IMU = the vehicle body (FLU, origin at the centre of mass); timestamps are
-simulation time in integer nanoseconds (round(t * 1e9), starting at 0). The IMU reads
+simulation time in integer nanoseconds from the fixed epoch of sim_clock.py (SIM_EPOCH_NS +
+round(t * 1e9): 19 digits, as the real EuRoC's, so the image names sort in time order), the
+same in every data.csv. The IMU reads
 specific force (+9.81 on z at rest). Ground truth is the plant state sampled at the IMU's
 sample instants (the same state the IMU sample was computed from); images are those captured
 at their timestamps (the pose the camera had then).
@@ -28,12 +30,9 @@ from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
 from vioquad_drake.core.port_types import IMU_SIZE, STATE_SIZE
+from vioquad_drake.outputs.sim_clock import SIM_EPOCH_NS, stamp_ns
 
 CAMERAS = (("cam0", "stereo_left"), ("cam1", "stereo_right"))
-
-
-def stamp_ns(t: float) -> int:
-    return int(round(t * 1e9))
 
 
 def _matrix_yaml(T) -> str:
@@ -71,7 +70,7 @@ GROUND_TRUTH_YAML = ("# General sensor definitions.\nsensor_type: visual-inertia
                      "# Sensor extrinsics wrt. the body-frame.\n" + _matrix_yaml(np.eye(4)))
 BODY_YAML = ("comment: 'The body frame B: the vehicle body, FLU (x forward, y left, z up), origin at "
              "the centre of mass; the IMU frame. R is the world W: ENU, z up, gravity -9.81 m/s^2 "
-             "along z. Timestamps: simulation time, ns.'\n")
+             f"along z. Timestamps: ns, {SIM_EPOCH_NS} at simulation time 0.'\n")
 IMU_HEADER = ("#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
               "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]\n")
 GT_HEADER = ("#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], "

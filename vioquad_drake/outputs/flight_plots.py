@@ -22,6 +22,29 @@ def _shade_modes(ax, t_mode, modes, t_end):
         ax.axvspan(t0, t1, color=cmap(idx[s] % 20), alpha=0.12, lw=0)
 
 
+JUMP_M = 0.05     # a reference sample this far from the previous one starts a new piece
+
+
+def reference_pieces(t_ref, ref, t_mode, modes) -> list:
+    """Index arrays of the logged reference, one per reference flown: a new piece where the
+    kind changes or the reference jumps (a plan replaced by one that starts elsewhere); nothing
+    after the mission ended (landed or aborted), when no reference is flown."""
+    if not len(t_ref):
+        return []
+    end = np.inf
+    if len(t_mode):
+        ended = np.flatnonzero(np.isin(modes[:, 0].astype(int),
+                                       [MODES.index("landed"), MODES.index("aborted")]))
+        if len(ended):
+            end = t_mode[ended[0]]
+    keep = np.flatnonzero(t_ref <= end)
+    if not len(keep):
+        return []
+    kind, p = ref[keep, 0], ref[keep, 1:4]
+    new = (np.diff(kind) != 0) | (np.linalg.norm(np.diff(p, axis=0), axis=1) > JUMP_M)
+    return np.split(keep, np.flatnonzero(new) + 1)
+
+
 def plot_flight(arrays: dict, path, title: str = ""):
     t, X = arrays["true_state"]
     t_ref, ref = arrays["reference"]
@@ -29,10 +52,13 @@ def plot_flight(arrays: dict, path, title: str = ""):
     t_u, U = arrays["control"]
     estimate = arrays.get("state_estimate")
     fig, axes = plt.subplots(5, 1, figsize=(10, 11), sharex=True)
+    pieces = reference_pieces(t_ref, ref, t_mode, modes)
     for i, name in enumerate("xyz"):
         ax = axes[i]
         _shade_modes(ax, t_mode, modes, t[-1] if len(t) else 0.0)
-        ax.plot(t_ref, ref[:, 1 + i], "k--", lw=1, label="reference")
+        for k, piece in enumerate(pieces):
+            ax.plot(t_ref[piece], ref[piece, 1 + i], "k--", lw=1,
+                    label="reference" if k == 0 else None)
         ax.plot(t, X[:, i], "r", lw=1.2, label="true")
         if estimate is not None and not np.shares_memory(estimate[1], X):
             t_e, E = estimate

@@ -2,7 +2,9 @@
 (estimation.vio.offline_runner): the estimator's settings from a scenario, the trajectory in the
 TUM format (`timestamp tx ty tz qx qy qz qw`, the body in W, timestamps in seconds of the
 dataset's clock) and the run's report (poses, initialisation, keyframes, resets, health, the
-front end's and back end's wall times, and ATE / RPE where the dataset has ground truth)."""
+front end's and back end's wall times, and where the dataset has ground truth the ATEs under
+the names of a run's summary.json, `vio_ate_rmse_m` (unaligned), `vio_ate_se3_rmse_m` and
+`vio_ate_posyaw_rmse_m` (estimation.vio.trajectory_metrics), and the RPE)."""
 
 import json
 from pathlib import Path
@@ -31,7 +33,7 @@ def offline_vio_settings(scenario, scenario_sensors: bool = False, imu_only: boo
 
 def write_trajectory(path, result) -> None:
     """The run's poses as a TUM trajectory file."""
-    write_tum(path, result.stamps_ns * 1e-9, result.states[:, 0:3], result.states[:, 6:10])
+    write_tum(path, result.stamps_ns, result.states[:, 0:3], result.states[:, 6:10])
 
 
 def offline_vio_report(dataset_path, dataset, result) -> dict:

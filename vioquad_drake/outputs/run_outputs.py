@@ -16,6 +16,7 @@ from vioquad_drake.outputs.metrics import compute_summary
 from vioquad_drake.outputs.flight_plots import plot_flight
 from vioquad_drake.config.scenario import dump_scenario
 from vioquad_drake.outputs.thesis_figures import write_figures as write_thesis_figures
+from vioquad_drake.outputs.vio_trajectory import write_vio_trajectories
 
 
 def run_extras(built, context) -> dict:
@@ -40,6 +41,7 @@ def write_outputs(built, context, scenario, out: Path, wall_time_s: float, html=
     extra = run_extras(built, context)
     arrays = built.log.save_npz(context, out / "log.npz",
                                 extra={"controller_step_s": extra.get("controller_step_s", [])})
+    extra.update(write_vio_trajectories(built, context, arrays, out))   # groundtruth.tum
     summary = compute_summary(arrays, scenario, built.down_camera, wall_time_s, extra)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     (out / "scenario.yaml").write_text(dump_scenario(scenario))

@@ -5,7 +5,8 @@
     mission   = add_scripted_mission(...)   or add_search_and_land(...) (stack/missions.py)
     control   = add_controller(...)         geometric, MPC or PAMPC
     control   = add_descent_override(...)   the search-and-land mission's blind descent
-    connect the loop; add_flight_log(...); add_meshcat(...); add_euroc_recorder(...)
+    connect the loop; add_flight_log(...); add_meshcat(...); add_euroc_recorder(...);
+    add_mcap_log(...); add_replay_view(...) (outputs/replay_view.py)
 
 Each `add_*` takes the config sections it needs and returns the ports it provides (a small
 frozen dataclass); nothing is mutated after it returns. The order of the calls is the order the
@@ -165,6 +166,55 @@ def add_meshcat(builder, meshcat, visualization, pad_size: float, with_estimate:
     return visualizer, overlay
 
 
+def add_mcap_log(builder, path, visualization, pad_size: float, with_estimate: bool,
+                 vehicle: VehiclePorts, mission: MissionPorts, control,
+                 estimate: EstimatorPorts, controller=None):
+    """The MCAP log of the run (outputs/mcap_log.py) on whatever of these the diagram has:
+    truth, estimate, control, reference, mode, the cameras, the pad estimator's estimate and
+    tags, the planner's plan status, the VIO's status and the MPC's horizon."""
+    from vioquad_drake.outputs.mcap_log import REQUIRED, McapLog
+    pad_estimator = mission.systems.get("pad_estimator")
+    planner = mission.systems.get("planner")
+    horizon = (controller.GetOutputPort("horizon")
+               if controller is not None and controller.HasOutputPort("horizon") else None)
+    ports = {"true_state": vehicle.true_state, "true_pad_state": vehicle.port("true_pad_state"),
+             "control": control, "mode": mission.mode, "reference": mission.reference,
+             # the reference at the current time, as add_flight_log samples it for log.npz
+             "reference_sample": builder.GetSubsystemByName("reference_sampler")
+             .get_output_port(),
+             "rotor_thrusts": vehicle.port("rotor_thrusts"),
+             "gear_contact": vehicle.port("gear_contact"),
+             "state_estimate": mission.state_estimate if with_estimate else None,
+             "pad_estimate": mission.pad_estimate,
+             "tag_detections": pad_estimator.GetOutputPort("tag_detections")
+             if pad_estimator is not None else None,
+             "plan_status": planner.GetOutputPort("plan_status") if planner is not None else None,
+             "vio_status": estimate.vio.GetOutputPort("vio_status")
+             if estimate.vio is not None else None}
+    ports = {name: port for name, port in ports.items() if port is not None}
+    cameras = {prefix: model for prefix, model in getattr(vehicle.system, "camera_models",
+                                                          {}).items()
+               if vehicle.port(f"{prefix}_image") is not None}
+    pad_ids = ([tag.id for tag in pad_estimator.tracker.layout.tags]
+               if pad_estimator is not None else [])
+    log = builder.AddNamedSystem("mcap_log", McapLog(
+        path, 1.0 / visualization.log_hz, inputs=[n for n in ports if n not in REQUIRED],
+        cameras=cameras, horizon_size=horizon.size() // 3 if horizon is not None else 0,
+        pad_ids=pad_ids, pad_size=pad_size,
+        image_decimation={"down": visualization.mcap_image_decimation,
+                          "stereo_left": visualization.mcap_stereo_decimation,
+                          "stereo_right": visualization.mcap_stereo_decimation},
+        grey=("stereo_left", "stereo_right"), jpeg_quality=visualization.mcap_jpeg_quality))
+    for name, port in ports.items():
+        builder.Connect(port, log.GetInputPort(name))
+    for prefix in cameras:
+        for suffix in ("_image", "_image_time"):
+            builder.Connect(vehicle.port(prefix + suffix), log.GetInputPort(prefix + suffix))
+    if horizon is not None:
+        builder.Connect(horizon, log.GetInputPort("horizon"))
+    return log
+
+
 @dataclasses.dataclass
 class BuiltDiagram:
     """A built scenario diagram and the handles a run needs: its systems by role, the ports
@@ -180,10 +230,11 @@ class BuiltDiagram:
 
 
 def build_diagram(scenario, meshcat=None, link=None, euroc_dir=None,
-                  diagnostics: Optional[RunDiagnostics] = None) -> BuiltDiagram:
+                  diagnostics: Optional[RunDiagnostics] = None, mcap_path=None) -> BuiltDiagram:
     """The scenario's diagram. `meshcat`: visualise there; `link`: the open MavlinkLink of a
     `mavlink` vehicle; `euroc_dir`: also record the stereo pair, IMU and truth as EuRoC;
-    `diagnostics`: the run's logger of wall times and reports (a new one by default)."""
+    `diagnostics`: the run's logger of wall times and reports (a new one by default);
+    `mcap_path`: also write the run as MCAP there (systems["mcap"]; finish() it after)."""
     s = scenario
     diagnostics = diagnostics if diagnostics is not None else RunDiagnostics()
     builder = DiagramBuilder()
@@ -225,6 +276,13 @@ def build_diagram(scenario, meshcat=None, link=None, euroc_dir=None,
     if euroc_dir is not None:
         from vioquad_drake.outputs.euroc_recorder import add_euroc_recorder
         systems["euroc"] = add_euroc_recorder(builder, vehicle.system, s.sensors, euroc_dir)
+    if mcap_path is not None:
+        systems["mcap"] = add_mcap_log(builder, mcap_path, s.visualization, s.pad.size,
+                                       s.estimator.kind != "ground_truth", vehicle, mission,
+                                       control, estimate, controller)
+    if meshcat is not None:   # the replay's first view; the walls under their own path
+        from vioquad_drake.outputs.replay_view import add_replay_view
+        add_replay_view(builder, meshcat, s, vehicle.system)
     diagram = builder.Build()
     diagram.set_name(f"vioquad_{s.name}")
     ports = {"control": control, "reference": mission.reference, "mode": mission.mode,

@@ -35,8 +35,9 @@ class Progress:
 
 def simulate(scenario, out: Path, meshcat=None, html: Path | None = None,
              realtime_rate: float = 0.0, progress: bool = True,
-             record_euroc: Path | None = None) -> dict:
-    """Build, simulate and write the outputs of one run; returns the summary."""
+             record_euroc: Path | None = None, mcap: Path | None = None) -> dict:
+    """Build, simulate and write the outputs of one run; returns the summary. `mcap`: also
+    write the run there as MCAP (outputs/mcap_log.py)."""
     from pydrake.common import RandomGenerator
     from pydrake.systems.analysis import Simulator
 
@@ -44,7 +45,7 @@ def simulate(scenario, out: Path, meshcat=None, html: Path | None = None,
     from vioquad_drake.outputs.run_outputs import write_outputs
     from vioquad_drake.stack.build import build_diagram
 
-    built = build_diagram(scenario, meshcat=meshcat, euroc_dir=record_euroc)
+    built = build_diagram(scenario, meshcat=meshcat, euroc_dir=record_euroc, mcap_path=mcap)
     simulator = Simulator(built.diagram)
     simulator.set_target_realtime_rate(realtime_rate)
     context = simulator.get_mutable_context()
@@ -81,4 +82,8 @@ def simulate(scenario, out: Path, meshcat=None, html: Path | None = None,
     if meshcat is not None:
         meshcat.StopRecording()
         meshcat.PublishRecording()
-    return write_outputs(built, context, scenario, out, wall, html=html, meshcat=meshcat)
+    summary = write_outputs(built, context, scenario, out, wall, html=html, meshcat=meshcat)
+    if "mcap" in built.systems:
+        from vioquad_drake.config.scenario import dump_scenario
+        built.systems["mcap"].finish(summary, dump_scenario(scenario))
+    return summary

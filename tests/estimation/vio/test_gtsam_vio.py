@@ -65,8 +65,10 @@ def test_accuracy_on_the_rendered_search_flight(offline):
     (t, p, q), report = offline
     m = report["metrics"]
     assert m["distance_m"] > 12.0 and m["duration_s"] > 28.0
-    assert m["ate_rmse_m"] < 0.05
-    assert m["ate_rmse_unaligned_m"] < 0.05           # in W as initialised, no alignment
+    assert m["vio_ate_se3_rmse_m"] < 0.05
+    assert m["vio_ate_rmse_m"] < 0.05                 # in W as initialised, no alignment
+    # aligning on 4 degrees of freedom fits no better than on 6, and no worse than none
+    assert m["vio_ate_se3_rmse_m"] <= m["vio_ate_posyaw_rmse_m"] <= m["vio_ate_rmse_m"]
     assert m["final_drift_fraction"] < 0.01
     assert abs(m["yaw_drift_deg"]) < 1.0
     assert report["resets"] == 0 and report["healthy_fraction"] > 0.95
@@ -87,7 +89,8 @@ def test_vision_is_used_imu_only_is_10x_worse(vio_flight, offline, tmp_path, cap
     _, report = offline
     _, imu_report, _ = run_cli(tmp_path, capsys, vio_flight.euroc, "imu", "--imu-only",
                                *replay_args(vio_flight))
-    assert imu_report["metrics"]["ate_rmse_m"] > 10 * report["metrics"]["ate_rmse_m"]
+    assert (imu_report["metrics"]["vio_ate_se3_rmse_m"]
+            > 10 * report["metrics"]["vio_ate_se3_rmse_m"])
 
 
 @slow
@@ -97,7 +100,7 @@ def test_ten_percent_of_frames_dropped(vio_flight, offline, tmp_path, capsys):
                                           "--drop-fraction", "0.1", "--seed", "3",
                                           *replay_args(vio_flight))
     assert len(t) < 0.93 * report["poses"]
-    assert dropped["metrics"]["ate_rmse_m"] < 2 * report["metrics"]["ate_rmse_m"]
+    assert dropped["metrics"]["vio_ate_se3_rmse_m"] < 2 * report["metrics"]["vio_ate_se3_rmse_m"]
     assert "ATE RMSE" in printed and "RPE" in printed
 
 
@@ -129,7 +132,7 @@ def test_euroc_reader_distortion_imu_axes_and_margins(tmp_path, capsys):
     assert ds.seconds(ds.cameras[0].stamps_ns[0]) == pytest.approx(0.4, abs=2e-3)
     (t, p, q), report, printed = run_cli(tmp_path, capsys, tmp_path / "ds", "syn")
     assert "ATE RMSE" in printed
-    assert report["metrics"]["ate_rmse_unaligned_m"] < 0.05
+    assert report["metrics"]["vio_ate_rmse_m"] < 0.05
     assert abs(report["metrics"]["yaw_drift_deg"]) < 1.0
     t_gt, p_gt, q_gt = ds.body_poses()
     p_true, _, inside = interpolate_poses(t - ds.t0_ns * 1e-9, t_gt, p_gt, q_gt)

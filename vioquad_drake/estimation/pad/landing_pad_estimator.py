@@ -10,6 +10,8 @@ estimate). Outputs:
   image alone (the VIO-failure fallback); visible as above.
 - `pad_pixel` (3): [u, v, valid] of the detected pad centre (pixels, (0, 0) = centre of the
   top-left pixel); valid 1 only for the newest processed frame, else the last pixel.
+- `tag_detections` (`TagDetections`): every tag decoded in the newest processed frame, for logs
+  and viewers (nothing reads it to decide).
 
 One periodic unrestricted update every `update_period` (default 10 ms) samples the state
 estimate into a short history and, when `down_image_time` has advanced, processes that frame
@@ -44,6 +46,15 @@ class EstimatorState:
                               self.last_result)
 
 
+@dataclasses.dataclass(frozen=True)
+class TagDetections:
+    """The newest processed frame's decoded tags (pad or not, before the gates), its capture
+    time (-1 before the first frame) and what the tracker made of it (FrameResult.status)."""
+    capture_time: float = -1.0
+    detections: tuple = ()          # tag_detection.TagDetection
+    status: str = ""
+
+
 class LandingPadEstimator(LeafSystem):
     """See the module docstring. `layout`: the PadLayout at the pad's size; `camera`: the down
     camera's CameraModel (intrinsics and mount X_BC); `config`: PadEstimatorConfig."""
@@ -69,6 +80,9 @@ class LandingPadEstimator(LeafSystem):
                                        self._calc_relative, prerequisites_of_calc=ticket)
         self.DeclareVectorOutputPort("pad_pixel", 3, self._calc_pixel,
                                      prerequisites_of_calc=ticket)
+        self.DeclareAbstractOutputPort("tag_detections",
+                                       lambda: AbstractValue.Make(TagDetections()),
+                                       self._calc_detections, prerequisites_of_calc=ticket)
 
     @classmethod
     def from_configs(cls, config, pad, camera: CameraModel, image_model=None):
@@ -109,3 +123,8 @@ class LandingPadEstimator(LeafSystem):
 
     def _calc_pixel(self, context, output):
         output.SetFromVector(self.estimator_state(context).tracker.pixel)
+
+    def _calc_detections(self, context, output):
+        r = self.estimator_state(context).last_result
+        output.set_value(TagDetections() if r is None else TagDetections(
+            r.capture_time, tuple(r.detections), r.status))
