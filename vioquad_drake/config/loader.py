@@ -271,3 +271,8 @@ def load_typed(schema, path=None, text: str | None = None, overrides=(), default
         except ValueError as e:
             raise ScenarioError(f"{label}: {e}")
     return result
+
+
+def list_default(*values):
+    """A dataclass default_factory for a list field: each instance gets its own list."""
+    return lambda: list(values)

@@ -115,9 +115,10 @@ def add_controller(builder, controller, params, camera: CameraModel, state_estim
 
 
 def add_flight_log(builder, visualization, frame_fps: float, vehicle: VehiclePorts,
-                   mission: MissionPorts, control) -> FlightLog:
+                   mission: MissionPorts, control):
     """The logged signals of log.npz: control, reference, mode, estimate; the truth when there
-    is one; the pad estimate when a mission estimates the pad."""
+    is one; the pad estimate when a mission estimates the pad. Returns (FlightLog, the sampled
+    reference port, which the MCAP log shares)."""
     sampler = builder.AddNamedSystem("reference_sampler", ReferenceSampler())
     builder.Connect(mission.reference, sampler.get_input_port())
     ports = {"control": control, "reference": sampler.get_output_port(), "mode": mission.mode,
@@ -130,8 +131,9 @@ def add_flight_log(builder, visualization, frame_fps: float, vehicle: VehiclePor
         pad_sampler = builder.AddNamedSystem("pad_estimate_sampler", PadEstimateSampler())
         builder.Connect(mission.pad_estimate, pad_sampler.get_input_port())
         ports["pad_estimate"] = pad_sampler.get_output_port()
-    return FlightLog.add_to(builder, ports, 1.0 / visualization.log_hz, 1.0 / frame_fps,
-                            vehicle.true_state)
+    log = FlightLog.add_to(builder, ports, 1.0 / visualization.log_hz, 1.0 / frame_fps,
+                           vehicle.true_state)
+    return log, sampler.get_output_port()
 
 
 def add_meshcat(builder, meshcat, visualization, pad_size: float, with_estimate: bool,
@@ -168,7 +170,7 @@ def add_meshcat(builder, meshcat, visualization, pad_size: float, with_estimate:
 
 def add_mcap_log(builder, path, visualization, pad_size: float, with_estimate: bool,
                  vehicle: VehiclePorts, mission: MissionPorts, control,
-                 estimate: EstimatorPorts, controller=None):
+                 estimate: EstimatorPorts, reference_sample, controller=None):
     """The MCAP log of the run (outputs/mcap_log.py) on whatever of these the diagram has:
     truth, estimate, control, reference, mode, the cameras, the pad estimator's estimate and
     tags, the planner's plan status, the VIO's status and the MPC's horizon."""
@@ -180,8 +182,7 @@ def add_mcap_log(builder, path, visualization, pad_size: float, with_estimate: b
     ports = {"true_state": vehicle.true_state, "true_pad_state": vehicle.port("true_pad_state"),
              "control": control, "mode": mission.mode, "reference": mission.reference,
              # the reference at the current time, as add_flight_log samples it for log.npz
-             "reference_sample": builder.GetSubsystemByName("reference_sampler")
-             .get_output_port(),
+             "reference_sample": reference_sample,
              "rotor_thrusts": vehicle.port("rotor_thrusts"),
              "gear_contact": vehicle.port("gear_contact"),
              "state_estimate": mission.state_estimate if with_estimate else None,
@@ -261,8 +262,8 @@ def build_diagram(scenario, meshcat=None, link=None, euroc_dir=None,
         # PX4 gets our estimate as external vision, unless the estimate is PX4's own.
         builder.Connect(mission.state_estimate, vehicle.system.GetInputPort("state_estimate"))
 
-    log = add_flight_log(builder, s.visualization, s.sensors.down_camera.fps, vehicle, mission,
-                         control)
+    log, reference_sample = add_flight_log(builder, s.visualization, s.sensors.down_camera.fps,
+                                           vehicle, mission, control)
     visualizer = overlay = None
     if meshcat is not None:
         visualizer, overlay = add_meshcat(
@@ -279,7 +280,7 @@ def build_diagram(scenario, meshcat=None, link=None, euroc_dir=None,
     if mcap_path is not None:
         systems["mcap"] = add_mcap_log(builder, mcap_path, s.visualization, s.pad.size,
                                        s.estimator.kind != "ground_truth", vehicle, mission,
-                                       control, estimate, controller)
+                                       control, estimate, reference_sample, controller)
     if meshcat is not None:   # the replay's first view; the walls under their own path
         from vioquad_drake.outputs.replay_view import add_replay_view
         add_replay_view(builder, meshcat, s, vehicle.system)
