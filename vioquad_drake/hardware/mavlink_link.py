@@ -112,6 +112,15 @@ class Telemetry:
         default_factory=lambda: collections.deque(maxlen=64))   # (t, 13-state ENU/FLU)
 
 
+def receive_wait(now: float, next_heartbeat: float, next_timesync: float, link_deadline: float,
+                 timesync_on: bool) -> float:
+    """How long the receive thread may sleep in select(), s: until the next thing it must do,
+    at most 20 ms. TIMESYNC counts only when it is sent (not in lockstep): a deadline left in
+    the past would spin the loop, which then holds the GIL against the simulator's callbacks."""
+    due = min(next_heartbeat, next_timesync if timesync_on else next_heartbeat, link_deadline)
+    return float(np.clip(due - now, 0.0, 0.02))
+
+
 class MavlinkLink:
     """A MAVLink connection to one autopilot. See the module docstring."""
 
@@ -339,10 +348,10 @@ class MavlinkLink:
                 next_timesync = mono + 1.0 / self.config.timesync_rate_hz
             self._service_commands(mono)
             self._check_link()
-            wait = min(next_heartbeat, next_timesync if self.link_ok else next_heartbeat,
-                       self._link_deadline()) - time.monotonic()
+            wait = receive_wait(time.monotonic(), next_heartbeat, next_timesync,
+                                self._link_deadline(), self.link_ok and not self.lockstep)
             try:
-                readable, _, _ = select.select([fd], [], [], float(np.clip(wait, 0.0, 0.02)))
+                readable, _, _ = select.select([fd], [], [], wait)
             except (OSError, ValueError):
                 break                        # the socket was closed under us
             if readable:
