@@ -143,6 +143,11 @@ class VioStatus:
     resets: int = 0                   # smoother resets after a degenerate system
     landmarks: int = 0                # smart factors (>= 2 views) in the window
     t_initialised: float | None = None
+    # The smoother's marginals at the newest keyframe, of the body B of `state_estimate`
+    # (None: unknown): pose 6x6 in B's tangent space [rotation, translation] (GTSAM's Pose3
+    # order, right perturbation), velocity 3x3 in W.
+    pose_covariance: object = None
+    velocity_covariance: object = None
 
 
 @dataclasses.dataclass

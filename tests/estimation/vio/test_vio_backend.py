@@ -194,3 +194,43 @@ def test_gross_outliers_do_not_break_the_estimate(flight):
     times, states, statuses = run_estimator(est, flight, 8.0)
     assert np.all(np.isfinite(states))
     assert np.sqrt(np.mean(position_errors(flight, times, states) ** 2)) < 0.08
+
+
+def test_marginals_grow_without_vision_and_a_reset_clears_them():
+    """IMU factors alone: the newest keyframe's position marginal widens keyframe by keyframe
+    (dead reckoning); after a reset it is unknown (None), never the old one."""
+    backend = _started_backend()
+    stds = []
+    for k in range(1, 5):
+        assert backend.add_keyframe(0.3 * k, _hover_pim(backend, 0.3), NO_FEATURES)
+        cov = backend.pose_covariance
+        assert cov.shape == (6, 6) and np.allclose(cov, cov.T, atol=1e-12)
+        assert np.all(np.linalg.eigvalsh(cov) > 0)
+        stds.append(np.sqrt(np.diag(cov)[3:6]))
+        assert backend.velocity_covariance.shape == (3, 3)
+    assert np.all(np.diff(np.array(stds), axis=0) > 0)
+    backend.add_keyframe(1.2, backend.new_pim(), NO_FEATURES)       # reset
+    assert backend.resets == 1 and backend.pose_covariance is None
+
+
+def test_body_covariance_is_the_imu_marginal_carried_through_the_mount():
+    """The body's pose is T_WI T_IB: perturb the IMU pose by xi_I on the right and read the
+    body's right perturbation xi_B = Log(T_WB^-1 T_WB'); the linear map must be the one the
+    estimator applies to the marginal."""
+    _, _, rig = scenario_stereo()
+    R_BI = gtsam.Rot3.RzRyRx(0.1, -0.2, 0.3)
+    T_BI = gtsam.Pose3(R_BI, [0.03, -0.01, 0.1])
+    est = VioEstimator(rig, VioParams(), T_BI=T_BI.matrix())
+    T_WI = gtsam.Pose3(gtsam.Rot3.RzRyRx(0.2, 0.1, -1.0), [1.0, 2.0, 3.0])
+    T_WB = T_WI.compose(T_BI.inverse())
+    J = np.zeros((6, 6))
+    for i in range(6):
+        xi = np.zeros(6)
+        xi[i] = 1e-6
+        moved = T_WI.compose(gtsam.Pose3.Expmap(xi)).compose(T_BI.inverse())
+        J[:, i] = gtsam.Pose3.Logmap(T_WB.between(moved)) / 1e-6
+    Sigma_I = np.diag([1e-4, 4e-4, 9e-4, 1e-2, 4e-2, 9e-2])
+    Sigma_I[0, 4] = Sigma_I[4, 0] = 5e-4
+    est.backend.pose_covariance, est.backend.velocity_covariance = Sigma_I, np.eye(3)
+    np.testing.assert_allclose(est.body_covariances()["pose_covariance"], J @ Sigma_I @ J.T,
+                               rtol=1e-5, atol=1e-12)

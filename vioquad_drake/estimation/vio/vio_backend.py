@@ -104,6 +104,10 @@ class VioBackend:
         self.bias = gtsam.imuBias.ConstantBias()
         self.landmarks_in_graph = 0
         self.last_error = ""
+        # Marginals of the newest keyframe (None until one): pose in the IMU's tangent space
+        # [rotation, translation] (GTSAM's Pose3 order), velocity in W.
+        self.pose_covariance = None
+        self.velocity_covariance = None
 
     def new_pim(self) -> gtsam.PreintegratedCombinedMeasurements:
         return gtsam.PreintegratedCombinedMeasurements(self.pim_params, self.bias)
@@ -146,6 +150,7 @@ class VioBackend:
         last good state if the prediction itself is not finite; `frame` is the new first."""
         self.resets += 1
         self.last_error = reason
+        self.pose_covariance = self.velocity_covariance = None
         if not _finite_nav(nav):
             nav = self.nav
         self.start(t, nav, self.bias, widen=10.0)
@@ -191,7 +196,15 @@ class VioBackend:
         self._forget_marginalised()
         self.k, self.t = k1, float(t)
         self.nav, self.bias = gtsam.NavState(pose, velocity), bias
+        self._marginals(k1)
         return True
+
+    def _marginals(self, k: int):
+        try:
+            self.pose_covariance = np.array(self.smoother.marginalCovariance(X(k)))
+            self.velocity_covariance = np.array(self.smoother.marginalCovariance(V(k)))
+        except RuntimeError:          # an indeterminate marginal: say unknown, not stale
+            self.pose_covariance = self.velocity_covariance = None
 
     def observe_first(self, frame):
         """The first keyframe's views (keyframe 0 has priors, no IMU factor): recorded so that

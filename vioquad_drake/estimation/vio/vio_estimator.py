@@ -307,5 +307,16 @@ class VioEstimator:
                          healthy=bool(self.initialised and (not self.p.vision or b.healthy())),
                          tracked_features=int(self.tracked), keyframes=int(self.keyframes),
                          last_update_ms=float(self.last_frame_ms), resets=int(b.resets),
-                         landmarks=int(b.landmarks_in_graph), t_initialised=self.t_init)
+                         landmarks=int(b.landmarks_in_graph), t_initialised=self.t_init,
+                         **self.body_covariances())
+
+    def body_covariances(self) -> dict:
+        """The backend's IMU marginals moved to the body: T_WB = T_WI T_IB, so a right
+        perturbation xi_I of the IMU's pose is Ad(T_BI) xi_I of the body's."""
+        b = self.backend
+        if b.pose_covariance is None or b.velocity_covariance is None:
+            return {}
+        Ad = gtsam.Pose3(self.T_BI).AdjointMap()
+        return {"pose_covariance": Ad @ b.pose_covariance @ Ad.T,
+                "velocity_covariance": np.array(b.velocity_covariance)}
 
