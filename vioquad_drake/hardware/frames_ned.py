@@ -127,3 +127,56 @@ def geodetic_to_ned(lat_deg, lon_deg, alt_m, home: GeoHome = GeoHome()) -> np.nd
     x = k * (np.cos(lat0) * np.sin(lat) - np.sin(lat0) * np.cos(lat) * cos_d_lon) * EARTH_RADIUS_M
     y = k * np.cos(lat) * np.sin(lon - lon0) * EARTH_RADIUS_M
     return np.array([x, y, home.alt_m - alt_m])
+
+
+# ---- covariances of external-vision ODOMETRY -------------------------------------------------
+
+def _upper_triangle(M) -> list:
+    """A 6x6 matrix as MAVLink's 21-element row-major upper triangle."""
+    return [float(M[i, j]) for i in range(6) for j in range(i, 6)]
+
+
+def upper_triangle_to_matrix(values) -> np.ndarray:
+    """MAVLink's 21-element upper triangle -> the symmetric 6x6 matrix."""
+    M = np.zeros((6, 6))
+    rows, cols = np.triu_indices(6)
+    M[rows, cols] = values
+    M[cols, rows] = values
+    return M
+
+
+def euler_rate_matrix(q_NF) -> np.ndarray:
+    """d[roll, pitch, yaw] / d(omega_F) for R_NF = Rz(yaw) Ry(pitch) Rx(roll) perturbed on the
+    right by a small body (FRD) rotation."""
+    R = rotation_matrix(q_NF).matrix()
+    roll, pitch = np.arctan2(R[2, 1], R[2, 2]), np.arcsin(np.clip(-R[2, 0], -1.0, 1.0))
+    sr, cr, tp, cp = np.sin(roll), np.cos(roll), np.tan(pitch), np.cos(pitch)
+    return np.array([[1.0, sr * tp, cr * tp], [0.0, cr, -sr], [0.0, sr / cp, cr / cp]])
+
+
+def odometry_covariances(state_enu, pose_cov_B, velocity_cov_W):
+    """(pose_covariance, velocity_covariance) of ODOMETRY (21 each) from marginals of the body.
+
+    `pose_cov_B`: 6x6 in B's tangent space [rotation, translation] (GTSAM's Pose3 order: the
+    pose is T_WB Exp(xi), so a translation error is in B's axes), `velocity_cov_W`: 3x3 of v_W.
+    Out: pose as LOCAL_FRD [x y z roll pitch yaw] (the frame of `state_to_ned`; Euler angles of
+    q_NF, to first order), velocity as BODY_FRD [vx vy vz] (v_F = R_FN v_N: the attitude's
+    uncertainty enters as [v_B]x omega), angular speeds unknown (NaN: the smoother has no rate
+    marginal)."""
+    state = np.asarray(state_enu, dtype=float)
+    R_WB = rotation_matrix(state[6:10]).matrix()
+    q_NF = quat_enu_flu_to_ned_frd(state[6:10])
+    J = np.zeros((6, 6))
+    J[0:3, 3:6] = R_NW @ R_WB
+    # R_NF Exp(R_BF omega_B): R_BF is a rotation (pi about x) and its own inverse.
+    J[3:6, 0:3] = euler_rate_matrix(q_NF) @ R_BF
+    pose = J @ np.asarray(pose_cov_B, dtype=float) @ J.T
+    v_B = R_WB.T @ state[3:6]
+    v_cross = np.array([[0.0, -v_B[2], v_B[1]], [v_B[2], 0.0, -v_B[0]],
+                        [-v_B[1], v_B[0], 0.0]])
+    cov_rot = np.asarray(pose_cov_B, dtype=float)[0:3, 0:3]
+    cov_vB = R_WB.T @ np.asarray(velocity_cov_W, dtype=float) @ R_WB + v_cross @ cov_rot @ v_cross.T
+    velocity = np.zeros((6, 6))
+    velocity[0:3, 0:3] = R_BF @ cov_vB @ R_BF
+    velocity[3:6, 3:6] = np.nan
+    return _upper_triangle(pose), _upper_triangle(velocity)

@@ -4,7 +4,8 @@ SimVehicle's port names, so that a scenario swaps one for the other.
 Outputs: `imu`, `fcu_state`, `vehicle_status`, `true_state`, `gear_contact`, `rotor_thrusts`,
 `query_object` (the render world, posed from `true_state`), `true_pad_state` (the scenario's
 pad), and the camera images: rendered from the render world in SITL, from the camera drivers
-(vehicle.mavlink.cameras) on hardware. Inputs: `control`, `vehicle_command`, `state_estimate`.
+(vehicle.mavlink.cameras) on hardware. Inputs: `control`, `vehicle_command`, `state_estimate`,
+`vio_status`.
 
 The link is opened by `vioquad fly` and handed to the assembly (`stack.build.build_diagram(...,
 link=...)`); building a `mavlink` scenario without one is refused, so that nothing ever talks to
@@ -61,7 +62,7 @@ class HardwareVehicle(Diagram):
                                                                 diagnostics=diagnostics))
         self.core = core
         builder.Connect(core.GetOutputPort("true_state"), render.GetInputPort("state"))
-        for name in ("control", "vehicle_command", "state_estimate"):
+        for name in ("control", "vehicle_command", "state_estimate", "vio_status"):
             builder.ExportInput(core.GetInputPort(name), name)
         drivers = {}
         if not mc.sitl and mc.cameras.enabled():

@@ -260,15 +260,20 @@ class MavlinkLink:
         now = self.now()
         return 0.0 if now - self.last_setpoint > STREAM_GAP_S else now - self.stream_start
 
-    def send_odometry(self, t: float, state_enu):
-        """`state_estimate` as external-vision ODOMETRY (LOCAL_FRD pose, BODY_FRD velocity)."""
+    def send_odometry(self, t: float, state_enu, pose_covariance=None, velocity_covariance=None,
+                      reset_counter: int = 0, quality: int = 0):
+        """`state_estimate` as external-vision ODOMETRY (LOCAL_FRD pose, BODY_FRD velocity);
+        covariances as MAVLink's 21-element upper triangles (None: unknown, first entry NaN)."""
         s = frames_ned.state_to_ned(state_enu)
-        nan_cov = [float("nan")] + [0.0] * 20          # first entry NaN: covariance unknown
+        nan_cov = [float("nan")] + [0.0] * 20
         self._send(self.conn.mav.odometry_send, int(max(t, 0.0) * 1e6),
                    mavlink.MAV_FRAME_LOCAL_FRD, mavlink.MAV_FRAME_BODY_FRD,
                    *[float(v) for v in s.position], [float(v) for v in s.quaternion],
                    *[float(v) for v in s.velocity_body()], *[float(v) for v in s.rates],
-                   nan_cov, nan_cov, 0, mavlink.MAV_ESTIMATOR_TYPE_VIO, 0)
+                   list(pose_covariance) if pose_covariance is not None else nan_cov,
+                   list(velocity_covariance) if velocity_covariance is not None else nan_cov,
+                   int(reset_counter) & 0xFF, mavlink.MAV_ESTIMATOR_TYPE_VIO,
+                   int(np.clip(quality, -1, 100)))
         self.odometry_sent += 1
 
     def send_system_time(self, t: float):

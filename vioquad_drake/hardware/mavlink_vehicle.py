@@ -1,7 +1,9 @@
 """`MavlinkVehicle`: PX4 over MAVLink as a LeafSystem, the drop-in for SimVehicle's ports.
 
 In: `control` [tau, omega_B FLU], `vehicle_command` [arm, offboard, land], `state_estimate` (13,
-optional: when connected it goes to PX4 as external-vision ODOMETRY at `odometry_rate_hz`).
+optional: when connected it goes to PX4 as external-vision ODOMETRY at `odometry_rate_hz`),
+`vio_status` (optional: the VIO's resets and marginals for ODOMETRY's reset_counter,
+covariances and quality).
 Out: `imu` (HIGHRES_IMU, FLU), `fcu_state` (PX4's own estimate: ATTITUDE_QUATERNION +
 LOCAL_POSITION_NED or ODOMETRY, in W), `vehicle_status` (HEARTBEAT, EXTENDED_SYS_STATE,
 SYS_STATUS), and for logs and metrics `true_state` (SITL: HIL_STATE_QUATERNION ground truth;
@@ -26,7 +28,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from vioquad_drake.core.diagnostics import RunDiagnostics
 from vioquad_drake.core.port_types import (CONTROL_SIZE, STATE_SIZE, VEHICLE_COMMAND_SIZE,
-                                           VehicleStatus)
+                                           VehicleStatus, VioStatus)
 from vioquad_drake.hardware import frames_ned
 from vioquad_drake.hardware.mavlink_link import mavlink
 from vioquad_drake.hardware.offboard_policy import AutopilotView, PolicyState, policy_step
@@ -101,6 +103,30 @@ def latch_telemetry(tel, t_flight: float, lockstep: bool, cfg: LatchConfig, prev
     return out
 
 
+QUALITY_BEST_STD_M, QUALITY_WORST_STD_M = 0.01, 1.0
+
+
+def odometry_extras(state_enu, status) -> dict:
+    """What ODOMETRY says beside the state, from the VIO's `vio_status` (None: no VIO):
+    covariances in PX4's frames, reset_counter (the VIO's resets; PX4 re-anchors its fusion
+    when it changes) and quality (-1 failed: not initialised or unhealthy; 0 unknown; else
+    100 at a position std <= 1 cm falling log-linearly to 1 at >= 1 m)."""
+    if status is None:
+        return {}
+    out = {"reset_counter": int(status.resets)}
+    if not (status.initialised and status.healthy):
+        return {**out, "quality": -1}
+    if status.pose_covariance is None or status.velocity_covariance is None:
+        return {**out, "quality": 0}
+    pose, velocity = frames_ned.odometry_covariances(state_enu, status.pose_covariance,
+                                                     status.velocity_covariance)
+    std = float(np.sqrt(max(np.max(np.diag(status.pose_covariance)[3:6]), 0.0)))
+    span = np.log(QUALITY_WORST_STD_M / QUALITY_BEST_STD_M)
+    frac = np.clip(np.log(QUALITY_WORST_STD_M / max(std, 1e-9)) / span, 0.0, 1.0)
+    return {**out, "pose_covariance": pose, "velocity_covariance": velocity,
+            "quality": int(round(1 + 99 * frac))}
+
+
 def status_from(tel, link_ok: bool) -> VehicleStatus:
     return VehicleStatus(armed=tel.armed, mode=tel.mode,
                          landed=tel.landed_state == LANDED_ON_GROUND, link_ok=link_ok,
@@ -122,6 +148,8 @@ class MavlinkVehicle(LeafSystem):
         self._control = self.DeclareVectorInputPort("control", CONTROL_SIZE)
         self._command = self.DeclareVectorInputPort("vehicle_command", VEHICLE_COMMAND_SIZE)
         self._estimate = self.DeclareVectorInputPort("state_estimate", STATE_SIZE)
+        self._vio_status = self.DeclareAbstractInputPort("vio_status",
+                                                         AbstractValue.Make(VioStatus()))
         initial = np.full(_LATCH_SIZE, np.nan)
         initial[_GEAR], initial[_ROTORS], initial[_IMU_TIME] = 1.0, 0.0, -np.inf
         self._latched = self.DeclareDiscreteState(BasicVector(initial))
@@ -208,7 +236,9 @@ class MavlinkVehicle(LeafSystem):
             return
         x = self._estimate.Eval(context)
         if np.all(np.isfinite(x)) and np.linalg.norm(x[6:10]) > 0.5:
-            self.link.send_odometry(self.flight_time(context), x)
+            status = (self._vio_status.Eval(context) if self._vio_status.HasValue(context)
+                      else None)
+            self.link.send_odometry(self.flight_time(context), x, **odometry_extras(x, status))
 
     def summary_fields(self, root_context) -> dict:
         """For summary.json (run_outputs): the link's counters and this run's report."""

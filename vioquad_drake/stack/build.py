@@ -261,6 +261,9 @@ def build_diagram(scenario, meshcat=None, link=None, euroc_dir=None,
     if vehicle.mavlink is not None and s.estimator.kind != "fcu":
         # PX4 gets our estimate as external vision, unless the estimate is PX4's own.
         builder.Connect(mission.state_estimate, vehicle.system.GetInputPort("state_estimate"))
+        if estimate.vio is not None:     # ODOMETRY's reset counter, covariances and quality
+            builder.Connect(estimate.vio.GetOutputPort("vio_status"),
+                            vehicle.system.GetInputPort("vio_status"))
 
     log, reference_sample = add_flight_log(builder, s.visualization, s.sensors.down_camera.fps,
                                            vehicle, mission, control)
