@@ -24,6 +24,7 @@ still act when the interface is gone) until answers come back.
 import argparse
 import copy
 import math
+import os
 import select
 import sys
 import threading
@@ -56,7 +57,7 @@ class FakePx4:
     Attributes the tests read: `commander` (mode, armed, log), `commands` (t, command,
     confirmation, result), `truth` (t, 13-state), `odometry_in`, `setpoints_in`."""
 
-    def __init__(self, scenario, url="udpout:127.0.0.1:14540", lockstep=False, tick=0.005,
+    def __init__(self, scenario, url="udpout:127.0.0.1:14540", lockstep=False, tick=0.004,
                  sync=0.01, lockstep_timeout=3.0, params=None, drop_commands=0, battery_v=16.2,
                  battery_drain_v_per_s=0.0, system_id=1, verbose=False):
         from pydrake.systems.analysis import Simulator
@@ -64,6 +65,9 @@ class FakePx4:
         from pydrake.common import RandomGenerator
         sim_scenario = copy.deepcopy(scenario)
         sim_scenario.vehicle.kind = "sim"
+        # Physics at the peer's tick (PX4 SITL's 250 Hz), not finer: the peer must keep real
+        # time on a loaded machine, as an autopilot with a CPU of its own would.
+        sim_scenario.vehicle.time_step = max(sim_scenario.vehicle.time_step, tick)
         self.vehicle = SimVehicle(sim_scenario.vehicle, sim_scenario.world, sim_scenario.pad,
                                   sensors=imu_only(sim_scenario.sensors),
                                   faults=sim_scenario.faults, seed=sim_scenario.seed)
@@ -373,7 +377,16 @@ def main(argv=None) -> int:
     parser.add_argument("--set", dest="overrides", action="append", default=[])
     parser.add_argument("--fail-act-t", type=float, default=5.0, help="COM_FAIL_ACT_T, s")
     parser.add_argument("--verbose", action="store_true")
+    parser.add_argument("--priority", type=int, help="nice value for this process (negative "
+                        "needs root): the peer stands in for a flight controller with a CPU of "
+                        "its own, so that load beside the interface does not slow it")
     args = parser.parse_args(argv)
+    if args.priority is not None:
+        try:
+            os.setpriority(os.PRIO_PROCESS, 0, args.priority)
+        except OSError as e:
+            print(f"[fake_px4] cannot set priority {args.priority} ({e}): the peer shares the "
+                  "CPU with the interface", file=sys.stderr, flush=True)
     from vioquad_drake.config.scenario import load_scenario
     scenario = load_scenario(args.scenario, args.overrides)
     peer = FakePx4(scenario, url=args.url, lockstep=args.lockstep, sync=args.sync,

@@ -35,6 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser):
                         help="start tools/fake_px4.py on 127.0.0.1 (SITL without PX4)")
     parser.add_argument("--meshcat", action="store_true", help="serve Meshcat live (prints URL)")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    parser.add_argument("--inject-stall", metavar="T,S", help="real time: stall the diagram "
+                        "for S s at diagram time T (tests skip-ahead and the handover)")
 
 
 def run(args) -> int:
@@ -52,12 +54,23 @@ def run(args) -> int:
         from pydrake.geometry import Meshcat, MeshcatParams
         meshcat = Meshcat(MeshcatParams(host="localhost"))
         print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
+    stall = None
+    if args.inject_stall:
+        try:
+            stall = tuple(float(v) for v in args.inject_stall.split(","))
+            assert len(stall) == 2 and stall[1] >= 0
+        except (ValueError, AssertionError):
+            raise ScenarioError(f"--inject-stall: expected T,S (seconds), got "
+                                f"{args.inject_stall!r}") from None
     from vioquad_drake.stack.fly import fly
     summary, report = fly(scenario, out, spawn_peer=args.spawn_peer, meshcat=meshcat,
-                          progress=show_progress(args))
+                          progress=show_progress(args), stall=stall)
     print(json.dumps({**{k: summary[k] for k in ("scenario", "sim_time_s", "landed",
                                                  "landing_error_m", "touchdown_speed_mps")},
-                      **{k: report[k] for k in ("latency_ms", "lag_max_s", "link_lost_at")}}))
+                      **{k: report[k] for k in ("latency_ms", "lag_max_s", "lag_p95_s",
+                                                "setpoint_rate_hz", "setpoint_rate_min_1s_hz",
+                                                "setpoint_gap_max_s", "link_lost_at")},
+                      "skips": len(report["skips"]), "handovers": report["handovers"]}))
     return 0
 
 

@@ -38,6 +38,13 @@ class MavlinkConfig:
                                     doc="our state estimate to PX4 as ODOMETRY, Hz")
     setpoint_timeout_s: float = field(0.2, min=0.01, doc="a control older than this is not "
                                       "sent (PX4's offboard-loss failsafe acts), s")
+    skip_ahead_s: float = field(0.1, min=0.005, doc="real time: the diagram this far behind "
+                                "the wall clock skips ahead to it (stale work dropped), s")
+    stall_handover_s: float = field(0.7, min=0.05, doc="real time: no setpoint from the diagram "
+                                    "this long in OFFBOARD hands over to PX4; below PX4's "
+                                    "COM_OF_LOSS_T (1 s default), s")
+    stall_handover_mode: str = field("hold", choices=("hold", "land"),
+                                     doc="what PX4 is asked to do on that handover")
     link_timeout_s: float = field(3.0, min=0.1, doc="no heartbeat this long: link lost, s")
     low_battery_v: float = field(0.0, min=0.0, doc="LAND below this voltage (0: off)")
     command_timeout_s: float = field(0.5, min=0.01, doc="resend a COMMAND_LONG without ACK after")

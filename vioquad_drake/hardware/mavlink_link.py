@@ -151,6 +151,7 @@ class MavlinkLink:
         self.setpoint_ages = collections.deque(maxlen=4096)     # now - the setpoint's stamp
         self.stream_start = self.last_setpoint = -np.inf   # flight clock, what went out
         self.odometry_sent = 0
+        self.sender = None                           # real time: a started SetpointSender
         self._commands = {}                          # command id -> CommandHandle in flight
         self._queued = collections.defaultdict(collections.deque)
         self._running = False

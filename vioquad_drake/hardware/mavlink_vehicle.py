@@ -11,8 +11,10 @@ hardware: the same as `fcu_state`, there being no truth), `gear_contact`, `rotor
 
 Nothing here blocks: `MavlinkLink`'s receive thread fills the telemetry; a periodic update at
 the IMU rate latches it into the state (so outputs are functions of the context), a periodic
-update at `setpoint_rate_hz` runs `offboard_policy.policy_step` and sends SET_ATTITUDE_TARGET
-(type_mask 128, thrust through the thrust map) and COMMAND_LONGs. Diagram time t is the flight
+update at `setpoint_rate_hz` runs `offboard_policy.policy_step` and sends COMMAND_LONGs and the
+SET_ATTITUDE_TARGET (type_mask 128, thrust through the thrust map): in lockstep itself, in real
+time by offering it to the link's `SetpointSender`, whose thread streams the newest offer at a
+fixed rate whatever the diagram is doing. Diagram time t is the flight
 clock minus `epoch` (set by `vioquad fly` when the run starts).
 
 The run's report (the policy's events, the setpoints sent) goes to the `diagnostics` logger
@@ -219,11 +221,16 @@ class MavlinkVehicle(LeafSystem):
         new_policy, out = policy_step(policy, view, self._command.Eval(context),
                                       self._control.Eval(context), t_flight, self._config)
         state.get_mutable_abstract_state(self._policy).set_value(new_policy)
+        setpoint = None
         if out.setpoint is not None:
             rates_frd = frames_ned.flu_to_frd(out.setpoint[1:4])
             thrust = 0.0 if not out.setpoint[0] > 0 else self._thrust_map.thrust(out.setpoint[0])
-            link.send_setpoint(t_flight, thrust, rates_frd)
+            setpoint = (thrust, rates_frd)
             self.diagnostics.record(self, "setpoint_t", context.get_time())
+        if link.sender is not None:          # real time: the sender thread streams it
+            link.sender.offer(t_flight, setpoint)
+        elif setpoint is not None:
+            link.send_setpoint(t_flight, *setpoint)
         for name in out.requests:
             command, params = COMMANDS[name]
             link.command(command, params, name=name)

@@ -12,6 +12,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from vioquad_drake.core.errors import LinkError
 from vioquad_drake.stack.simulate import SETTLE_AFTER_END_S, Progress
 
@@ -32,7 +34,7 @@ def start_peer(scenario, link, out: Path):
     path.write_text(dump_scenario(scenario))
     # The packaged peer: the same from a checkout and from an installed wheel.
     command = [sys.executable, "-m", "vioquad_drake._data.tools.fake_px4", str(path),
-               "--url", f"udpout:127.0.0.1:{port}", "--verbose"]
+               "--url", f"udpout:127.0.0.1:{port}", "--verbose", "--priority", "-10"]
     if scenario.vehicle.mavlink.lockstep:
         command.append("--lockstep")
     return subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=(out / "peer.log").open("w"))
@@ -116,16 +118,36 @@ def connect(link, scenario):
         raise LinkError("the vehicle is already armed: disarm it before `vioquad fly`")
 
 
-def advance(simulator, built, link, scenario, progress: bool):
-    """The run: real time (lag measured), or lockstep on the peer's clock; until the duration,
-    the mission's end (and PX4's disarm), or a lost link. Returns (t, wall s, lags)."""
+def busy_stall(seconds: float):
+    """An injected stall of the diagram's thread: busy (holding the GIL as a slow Python step
+    would), not asleep."""
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        pass
+
+
+def skip_ahead(simulator, t_to: float):
+    """Drop the diagram's stale work: move its clock to `t_to` without running the periodic
+    events in between (the next ones latch the newest telemetry); continuous state is kept."""
+    from pydrake.systems.analysis import InitializeParams
+    simulator.get_mutable_context().SetTime(t_to)
+    simulator.Initialize(InitializeParams(suppress_initialization_events=True))
+
+
+STEP_S = 0.02               # real time: the diagram advances in steps this long
+
+
+def advance(simulator, built, link, scenario, progress: bool, stall=None):
+    """The run: real time (skip-ahead when behind, lag measured), or lockstep on the peer's
+    clock; until the duration, the mission's end (and PX4's disarm), or a lost link.
+    `stall`: (diagram time, seconds) of one injected stall. Returns (t, wall s, lags, skips)."""
     from vioquad_drake.core.port_types import MODES
     mc = scenario.vehicle.mavlink
     core = built.systems["mavlink"]
     context = simulator.get_mutable_context()
     bar = Progress(scenario.duration, progress)
     terminal = {MODES.index("landed"), MODES.index("aborted")}
-    mode_port, ended_at, t, lags, printed, warned = built.ports["mode"], None, 0.0, [], 0, -1e9
+    mode_port, ended_at, t, lags, skips, printed = built.ports["mode"], None, 0.0, [], [], 0
     wall_start = time.perf_counter()
     while t < scenario.duration - 1e-9:
         if mc.lockstep:
@@ -137,13 +159,24 @@ def advance(simulator, built, link, scenario, progress: bool):
             t = min(peer_t - core.epoch, scenario.duration)
             simulator.AdvanceTo(t)
         else:
-            t = min(t + 0.05, scenario.duration)
-            simulator.AdvanceTo(t)
+            behind = link.now() - core.epoch - t
+            if behind > mc.skip_ahead_s:
+                t_to = min(link.now() - core.epoch, scenario.duration)
+                skips.append((round(t, 3), round(t_to - t, 3)))
+                link.event(f"the diagram fell {t_to - t:.2f} s behind real time: skipped ahead")
+                skip_ahead(simulator, t_to)
+                t = t_to
+            t_next = min(t + STEP_S, scenario.duration)
+            ahead = t_next - (link.now() - core.epoch)
+            if ahead > 0:
+                time.sleep(ahead)                      # pace to the wall clock
+            simulator.AdvanceTo(t_next)
+            t = t_next
+            if stall is not None and t >= stall[0]:
+                link.event(f"injected stall of {stall[1]:g} s")
+                busy_stall(stall[1])
+                stall = None
             lags.append(link.now() - core.epoch - t)
-            if lags[-1] > mc.setpoint_timeout_s and time.monotonic() - warned > 5.0:
-                warned = time.monotonic()
-                link.event(f"the diagram lags {lags[-1]:.2f} s behind real time: setpoints "
-                           "older than setpoint_timeout_s are withheld")
         bar.update(t)
         printed = _print_events(link, printed, progress)
         if (not mc.lockstep and not link.link_ok and link.link_lost_time is not None
@@ -159,19 +192,20 @@ def advance(simulator, built, link, scenario, progress: bool):
     wall = time.perf_counter() - wall_start
     bar.update(t, force=True)
     bar.done()
-    return t, wall, lags
+    return t, wall, lags, skips
 
 
 def fly(scenario, out: Path, spawn_peer: bool = False, meshcat=None, progress: bool = True,
-        link=None):
+        link=None, stall=None):
     """Connect, fly and write the outputs of one run; returns (summary, fly report). `link`: an
-    already started MavlinkLink to use (and close) instead of opening the scenario's URL."""
-    import numpy as np
+    already started MavlinkLink to use (and close) instead of opening the scenario's URL;
+    `stall`: (diagram time, seconds) of one injected stall of the diagram (real time)."""
     from pydrake.common import RandomGenerator
     from pydrake.systems.analysis import Simulator
 
     from vioquad_drake.config.loader import ScenarioError
     from vioquad_drake.hardware.mavlink_link import MavlinkLink
+    from vioquad_drake.hardware.setpoint_sender import SetpointSender
     from vioquad_drake.outputs.run_outputs import write_outputs
     from vioquad_drake.stack.build import build_diagram
 
@@ -179,25 +213,37 @@ def fly(scenario, out: Path, spawn_peer: bool = False, meshcat=None, progress: b
     if mc.lockstep and not mc.sitl:
         raise ScenarioError("key 'vehicle.mavlink.lockstep': needs vehicle.mavlink.sitl: true "
                             "(only a simulator can run in lockstep)")
+    if not mc.lockstep and not mc.skip_ahead_s < mc.setpoint_timeout_s < mc.stall_handover_s:
+        raise ScenarioError(
+            f"keys 'vehicle.mavlink.skip_ahead_s' ({mc.skip_ahead_s:g}), 'setpoint_timeout_s' "
+            f"({mc.setpoint_timeout_s:g}), 'stall_handover_s' ({mc.stall_handover_s:g}): "
+            "need skip_ahead_s < setpoint_timeout_s < stall_handover_s")
     link = link if link is not None else MavlinkLink(mc, lockstep=mc.lockstep).start()
     peer = start_peer(scenario, link, out) if spawn_peer else None
     try:
         connect(link, scenario)
         built = build_diagram(scenario, meshcat=meshcat, link=link)
         core = built.systems["mavlink"]
-        preflight(link, mc, mc.lockstep)
         simulator = Simulator(built.diagram)
-        simulator.set_target_realtime_rate(0.0 if mc.lockstep else 1.0)
+        simulator.set_target_realtime_rate(0.0)      # lockstep: the peer's clock; else ours
         context = simulator.get_mutable_context()
         built.diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
+        preflight(link, mc, mc.lockstep)
+        if not mc.lockstep:     # from here the stream comes from the sender's thread
+            sys.setswitchinterval(0.001)   # the diagram's thread yields the GIL sooner
+            link.sender = SetpointSender(link, mc)
+            link.sender.offer(link.now(), (0.0, (0.0, 0.0, 0.0)))
+            link.sender.start()
         core.epoch = link.now()
         simulator.Initialize()
         try:
-            t, wall, lags = advance(simulator, built, link, scenario, progress)
+            t, wall, lags, skips = advance(simulator, built, link, scenario, progress, stall)
         except KeyboardInterrupt:
             land_now(link)
             raise
     finally:
+        if link.sender is not None:
+            link.sender.stop()
         link.close()
         if peer is not None:
             peer.terminate()
@@ -213,14 +259,27 @@ def fly(scenario, out: Path, spawn_peer: bool = False, meshcat=None, progress: b
         "lag_max_s": float(np.max(lags)) if lags else None,
         "lag_p95_s": float(np.percentile(lags, 95)) if lags else None,
         "lag_final_s": float(lags[-1]) if lags else None,
-        "setpoints_sent": len(sent),
-        "setpoint_rate_hz": (float((len(sent) - 1) / (sent[-1] - sent[0]))
-                             if len(sent) > 1 else None),
+        "skips": skips, "handovers": [] if link.sender is None else link.sender.handovers,
+        "setpoints_sent": len(sent), **setpoint_stream_figures(sent),
         "odometry_sent": link.odometry_sent, "link_lost_at": link.link_lost_time,
         "events": link.events, "policy_events": core.events,
     }
     (out / "fly.json").write_text(json.dumps(report, indent=2) + "\n")
     return summary, report
+
+
+def setpoint_stream_figures(sent) -> dict:
+    """The stream as PX4 saw it (wall times of the sends): mean rate, the lowest rate over any
+    1 s window and the longest gap."""
+    sent = np.asarray(sent, dtype=float)
+    if len(sent) < 2:
+        return {"setpoint_rate_hz": None, "setpoint_rate_min_1s_hz": None,
+                "setpoint_gap_max_s": None}
+    in_window = np.searchsorted(sent, sent + 1.0) - np.arange(len(sent))
+    full = sent + 1.0 <= sent[-1]
+    return {"setpoint_rate_hz": float((len(sent) - 1) / (sent[-1] - sent[0])),
+            "setpoint_rate_min_1s_hz": float(np.min(in_window[full])) if np.any(full) else None,
+            "setpoint_gap_max_s": float(np.max(np.diff(sent)))}
 
 
 def _print_events(link, printed: int, progress: bool) -> int:
