@@ -26,7 +26,7 @@ def plans():
     and the first part of the search lawnmower."""
     sc = Scenario()
     camera = CameraModel.from_camera_config(sc.sensors.down_camera)
-    config = dataclasses.replace(sc.planner, fov=True, fov_method="guaranteed")
+    config = dataclasses.replace(sc.planner, fov=True, fov_method="sampled")
     landing = plan_landing(0.0, PAD + [-0.3, 0.2, 1.5], [-1.0, 0.0, 0.0], [-0.5, 0.0, 0.0], 0.0,
                            PAD, 1.2, np.zeros(3), config, camera, 0.1)
     assert landing.success, landing.message

@@ -8,6 +8,8 @@ scenario's camera mount, and the camera model's projection and in-image test."""
 import dataclasses
 
 import numpy as np
+
+from vioquad_drake.config.planner_config import planner_half_angles
 import pytest
 
 from vioquad_drake.config.scenario import Scenario
@@ -19,7 +21,7 @@ from vioquad_drake.planning.landing_planner import plan_landing
 PAD = np.array([4.0, 4.0, 0.0])
 PAD_YAW = 1.2
 REST_HEIGHT = 0.1
-METHODS = ("none", "thesis", "guaranteed")
+METHODS = ("none", "thesis", "sampled")
 
 # Moving away from the pad at 1 m/s (as when a search line passes it), offsets on both axes.
 STARTS = {
@@ -36,7 +38,7 @@ STARTS = {
 
 def config_for(scenario, method):
     return dataclasses.replace(scenario.planner, fov=method != "none",
-                               fov_method="guaranteed" if method == "none" else method)
+                               fov_method="sampled" if method == "none" else method)
 
 
 def pixels_outside(plan, camera, rate_hz=200.0):
@@ -73,7 +75,7 @@ def results(scenario, camera):
 
 @pytest.mark.parametrize("name", list(STARTS))
 def test_guaranteed_keeps_the_pad_in_view_where_unconstrained_loses_it(results, camera, name):
-    free, guaranteed = results[name, "none"], results[name, "guaranteed"]
+    free, guaranteed = results[name, "none"], results[name, "sampled"]
     assert free.success
     assert pixels_outside(free, camera)[0] > 0.0, "the unconstrained plan keeps the pad: not a test"
     assert guaranteed.success and guaranteed.feasible, guaranteed.message
@@ -114,7 +116,7 @@ def test_thesis_constraints_hold_at_the_knots_when_active(scenario, camera):
     acc = ref.position.derivative(2).vector_values(knots).T
     theta0 = thesis_angles(r0 + camera.p_BC, PAD)       # level start: camera below the body
     theta = theta0[None, :] * (1 - np.arange(1, m) / m)[:, None]
-    bound = np.tan(np.array([cfg.alpha_x, cfg.alpha_y]) - np.abs(theta)) * (acc[:, 2:3] + 9.81)
+    bound = np.tan(np.array(planner_half_angles(cfg, camera.intrinsics)) - np.abs(theta)) * (acc[:, 2:3] + 9.81)
     assert np.all(np.abs(acc[:, :2]) <= bound * (1 + 1e-3) + 1e-4)
     assert p.max_fov_violation_px == pytest.approx(pixels_outside(p, camera)[0], rel=1e-3)
     free = plan_landing(0.0, r0, v0, np.zeros(3), 0.0, PAD, 0.0, np.zeros(3),
@@ -131,14 +133,14 @@ def test_thesis_camera_mount(scenario):
                       down_camera_mount((0.108, 0.0, 0.0)))
     r0, v0 = STARTS["C: +0.3,-0.2 m, away along +x"][:2]
     p = plan_landing(0.0, r0, v0, np.zeros(3), 0.0, PAD, PAD_YAW, np.zeros(3),
-                     config_for(sc, "guaranteed"), cam, REST_HEIGHT)
+                     config_for(sc, "sampled"), cam, REST_HEIGHT)
     assert p.success, p.message
     assert pixels_outside(p, cam)[0] == 0.0
     np.testing.assert_allclose(p.reference.position_many([p.reference.t_end])[0][:2], PAD[:2],
                                atol=1e-9)
 
 
-@pytest.mark.parametrize("method", ["guaranteed", "thesis"])
+@pytest.mark.parametrize("method", ["sampled", "thesis"])
 def test_infeasible_starts_are_flagged_without_exceptions(scenario, camera, method):
     cfg = config_for(scenario, method)
     cases = {

@@ -89,7 +89,7 @@ def knot_jumps(pp, max_order):
 @pytest.fixture(scope="module")
 def constrained(scenario, camera):
     """A guaranteed plan whose FOV rows bind (moving away from the pad at 1 m/s)."""
-    config = dataclasses.replace(scenario.planner, fov=True, fov_method="guaranteed")
+    config = dataclasses.replace(scenario.planner, fov=True, fov_method="sampled")
     p = plan_landing(0.0, PAD + [-0.3, -0.3, 1.5], [-1.0, 0.0, 0.0], np.zeros(3), 0.0, PAD, 1.2,
                      np.zeros(3), config, camera, REST_HEIGHT)
     assert p.success and p.solves >= 1, p.message

@@ -20,10 +20,11 @@ from pydrake.systems.sensors import CameraConfig
 
 from vioquad_drake.config.loader import ScenarioError, field, list_default, load_typed
 from vioquad_drake.config.mavlink_config import HardwareCamerasConfig, MavlinkConfig
+from vioquad_drake.config.planner_config import PlannerConfig, planner_half_angles
 from vioquad_drake.core.paths import ScenarioNotFound, find_scenario
 
 __all__ = ["Scenario", "load_scenario", "ScenarioError", "dump_scenario", "MavlinkConfig",
-           "HardwareCamerasConfig"]
+           "HardwareCamerasConfig", "PlannerConfig"]
 
 
 _vec = list_default
@@ -186,37 +187,6 @@ class SearchConfig:
 
 
 # ---- planning and control -----------------------------------------------------------------------
-
-@dataclasses.dataclass
-class PlannerConfig:
-    order: int = field(7, min=5, max=12, doc="polynomial order n of each segment")
-    segments: int = field(8, min=1, max=40, doc="segments m of a landing plan")
-    fov: bool = field(True, doc="FOV constraints in the landing plan")
-    fov_method: str = field("guaranteed", choices=("guaranteed", "thesis"),
-                            doc="guaranteed: convex inner cones; thesis: (4.15)-(4.16)")
-    alpha_x: float = field(0.5925, min=0.05, max=1.5,
-                           doc="FOV half-angle across the image height, rad")
-    alpha_y: float = field(0.70, min=0.05, max=1.5,
-                           doc="FOV half-angle across the image width, rad")
-    fov_samples: int = field(40, min=4, max=400, doc="guaranteed: FOV sample times per plan")
-    fov_calibrate: bool = field(True, doc="guaranteed: per-sample budgets from the exact "
-                                "projection of the previous iterate (false: the strict 1-norm "
-                                "cone at min alpha)")
-    s_base: float = field(0.43, min=0.01, doc="time allocation s_avg = s_base exp(-mu v_z), m/s")
-    mu: float = field(0.45, doc="time allocation: the vertical speed's weight, s/m")
-    t_min: float = field(1.0, min=0.1, doc="shortest landing plan, s")
-    v_max: float = field(1.5, min=0.1, doc="a plan lasts at least lateral distance / v_max, m/s")
-    a_max: float = field(3.0, min=0.1, doc="and at least |v_xy| / a_max, m/s^2")
-    v_land: float = field(0.3, min=0.05, max=2.0, doc="descent speed at and after the end, m/s")
-    end_height_margin: float = field(0.05, min=0.0, max=1.0,
-                                     doc="plan ends h_r + this above the pad, m")
-    max_climb: float = field(2.5, min=0.0, doc="a landing plan climbing more than this above "
-                             "its start is refused (the mission recentres instead), m")
-    regen_fraction: float = field(0.6, min=0.1, max=1.0,
-                                  doc="replan after this fraction of the plan's duration")
-    regen_min_tdur: float = field(0.6, min=0.0,
-                                  doc="replan only while the thesis's t_dur exceeds this, s")
-
 
 @dataclasses.dataclass
 class PampcConfig:
@@ -429,6 +399,10 @@ class Scenario:
             raise ValueError("key 'estimator.kind': 'ground_truth' needs vehicle.kind 'sim'")
         if self.planner.segments * (self.planner.order + 1) > 400:
             raise ValueError("key 'planner.segments': too many coefficients (segments * (order+1) > 400)")
+        if self.sensors.down_camera_enabled:
+            from vioquad_drake.core.camera_model import CameraIntrinsics
+            planner_half_angles(self.planner,
+                                CameraIntrinsics.from_camera_config(self.sensors.down_camera))
         for i, occ in enumerate(self.faults.tag_occlusions):
             if occ.end < occ.start:
                 raise ValueError(f"key 'faults.tag_occlusions[{i}]': end before start")

@@ -178,6 +178,9 @@ class PlanStatus:
     kind: str = KIND_HOLD
     duration: float = 0.0
     t_dur: float = 0.0                # landing: the thesis's unfloored time allocation
+    refused_family: str = ""          # a refused landing plan: the constraint family that failed
+    current_plan_valid: bool = False  # a refused regeneration: the plan being flown still keeps
+                                      # the pad in view with the newest pad estimate
 
 
 # Mission modes, logged as their index. Both the scripted mission and LandingSupervisor use

@@ -271,13 +271,14 @@ def supervisor_step(mem: SupervisorMemory, inp: SupervisorInputs, cfg: Superviso
             _set_mode(mem, t, "landing", "VIO healthy again")
         height = camera_height_above_pad(inp, cfg)
         if arrived is False:
-            if not inp.plan.feasible and mode == "landing" and height > PAD_LOST_MIN_HEIGHT:
-                # The pad left the FOV box (a moving pad turned back, a gust): the plan being
-                # flown no longer leads to it. Recentre above it and plan again.
+            if (not inp.plan.current_plan_valid and mode == "landing"
+                    and height > PAD_LOST_MIN_HEIGHT):
+                # No new plan, and the one being flown no longer keeps the pad in view with
+                # the newest estimate (a moving pad turned back, a gust): recentre, plan again.
                 _retry_or_abort(mem, inp, cfg, _recenter,
-                                f"regeneration infeasible: {inp.plan.message}")
+                                f"regeneration failed: {inp.plan.message}")
                 return mem
-            mem.plan_t = t        # a solver failure: fly on, try again later
+            mem.plan_t = t        # the current plan is still valid (or too low to matter): fly on
         if _check_touchdown(mem, inp, cfg, dt, "landed"):
             return mem
         lost = t - mem.last_pad_time > cfg.pad_lost_timeout

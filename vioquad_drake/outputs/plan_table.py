@@ -9,10 +9,11 @@ from pathlib import Path
 
 import numpy as np
 
+from vioquad_drake.config.planner_config import flight_envelope
 from vioquad_drake.core.camera_model import CameraModel
 from vioquad_drake.core.rotations import quat_to_rotation
 from vioquad_drake.planning.landing_planner import plan_landing
-from vioquad_drake.vehicle.rest_height import model_rest_height
+from vioquad_drake.vehicle.rest_height import model_mass, model_rest_height
 
 CSV_COLUMNS = ["t", "x", "y", "z", "yaw", "vx", "vy", "vz", "ax", "ay", "az", "jx", "jy", "jz",
                "qw", "qx", "qy", "qz", "wx", "wy", "wz", "tau", "u_px", "v_px"]
@@ -35,8 +36,15 @@ def plan_for_scenario(scenario, start, yaw: float, pad_position, pad_yaw: float,
     state[:len(start)] = start
     plan = plan_landing(0.0, state[0:3], state[3:6], state[6:9], yaw, pad_position, pad_yaw,
                         np.zeros(3), config, camera, model_rest_height(scenario.vehicle.model),
-                        duration=duration)
+                        duration=duration, envelope=scenario_envelope(scenario))
     return plan, camera
+
+
+def scenario_envelope(scenario):
+    """The FlightEnvelope the scenario's PAMPC imposes (the planner's thrust and rate bounds)."""
+    mass = model_mass(scenario.vehicle.model)
+    return flight_envelope(scenario.controller.pampc,
+                           4 * scenario.vehicle.rotors.max_thrust / mass)
 
 
 def plan_table(plan, camera, pad_position, pad_velocity=(0.0, 0.0, 0.0)):

@@ -146,7 +146,8 @@ def scenario_fov_box(scenario, intrinsics):
     planner = scenario.planner
     if not planner.fov or scenario.mission.kind != "search_and_land":
         return None
-    return fov_box_px(intrinsics, planner.alpha_x, planner.alpha_y)
+    from vioquad_drake.config.planner_config import planner_half_angles
+    return fov_box_px(intrinsics, *planner_half_angles(planner, intrinsics))
 
 
 def write_figures(arrays: dict, camera_model, scenario, out: Path) -> list:

@@ -27,12 +27,14 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from vioquad_drake.config.planner_config import planner_half_angles
 from vioquad_drake.core.diagnostics import RunDiagnostics
 from vioquad_drake.core.port_types import (GOTO, GRAVITY, KIND_HOLD, KIND_LANDING, KIND_SEARCH,
                                            KIND_TAKEOFF, STATE_SIZE, PadEstimate, PlanRequest,
                                            PlanStatus)
 from vioquad_drake.core.references import HoverReference, boundary_value_reference, segment_duration
-from vioquad_drake.core.rotations import quat_to_yaw
+from vioquad_drake.core.rotations import quat_to_rotation, quat_to_yaw
+from vioquad_drake.planning.fov_constraints import check_plan
 from vioquad_drake.planning.landing_planner import plan_landing, warm_up
 from vioquad_drake.planning.search_trajectory import plan_search
 
@@ -69,8 +71,15 @@ class FovMinSnapPlanner(LeafSystem):
 
     def __init__(self, planner_config, search_config, camera, rest_height: float,
                  period_sec: float = 0.02, initial_position=(0.0, 0.0, 0.0),
-                 gravity: float = GRAVITY, diagnostics: RunDiagnostics | None = None):
+                 gravity: float = GRAVITY, diagnostics: RunDiagnostics | None = None,
+                 envelope=None, heading_symmetry: int = 1):
+        """`envelope`: the FlightEnvelope the controller imposes (config.planner_config
+        .flight_envelope), None for none; `heading_symmetry`: the pad layout's rotational
+        symmetry (flyability.layout_symmetry)."""
         super().__init__()
+        self._envelope, self._symmetry = envelope, int(heading_symmetry)
+        # Bad half-angles are bad input: refused here, not at the first plan.
+        planner_half_angles(planner_config, camera.intrinsics)
         self.diagnostics = diagnostics if diagnostics is not None else RunDiagnostics()
         self._planner, self._search = planner_config, search_config
         self._camera, self._rest_height, self._gravity = camera, float(rest_height), gravity
@@ -196,11 +205,47 @@ class FovMinSnapPlanner(LeafSystem):
         plan = plan_landing(t, r, v, a0, yaw, pad_position, pad_yaw, pad_velocity,
                             config, self._camera, self._rest_height,
                             duration=request.duration, yaw_rate0=yaw_rate0,
-                            gravity=self._gravity)
+                            gravity=self._gravity, envelope=self._envelope,
+                            heading_symmetry=self._symmetry)
         ms = (time.perf_counter() - start) * 1e3
         onto_pad = request.target is None and plan.success   # not an abort in place
         solves.append(_Solve(ms, float(plan.t0) if onto_pad else None))
+        valid, message = False, plan.message
+        if plan.success:
+            # The certificate rides with the reference (state in the Context), for re-checks.
+            plan.reference.certificate = plan.certificate
+        elif request.target is None and getattr(current, "kind", None) == KIND_LANDING:
+            valid, why = current_plan_still_valid(current, t, pad_position, pad_velocity,
+                                                  self._camera, config)
+            message = f"{plan.message}; the plan being flown {why}"
         return plan.reference, PlanStatus(
-            success=plan.success, feasible=plan.feasible, message=plan.message,
+            success=plan.success, feasible=plan.feasible, message=message,
             solve_ms=plan.build_ms + plan.solve_ms, max_fov_violation_px=plan.max_fov_violation_px,
-            duration=plan.duration, t_dur=plan.t_dur, **base)
+            duration=plan.duration, t_dur=plan.t_dur, refused_family=plan.refused_family,
+            current_plan_valid=valid, **base)
+
+
+def current_plan_still_valid(reference, t: float, pad_position, pad_velocity, camera,
+                             config) -> tuple:
+    """(valid, why) of the landing reference being flown, with the pad centre now at
+    `pad_position`: a certified plan's rows re-evaluated with it (they are affine in the pad
+    position) on the segments not yet over; any other plan by the exact projection of the
+    rest of it at 100 Hz."""
+    cert = getattr(reference, "certificate", None)
+    if cert is not None:
+        margin = cert.margin(pad_position, t)
+        ok = bool(margin > 0)
+        return ok, (f"{'still' if ok else 'no longer'} certifies with the new pad estimate "
+                    f"(row margin {margin:.4f})")
+    end = reference.t0 + reference.duration
+    if end <= t:
+        return False, "is over"
+    times = np.linspace(t, end, max(int((end - t) * 100.0) + 1, 2))
+    x, _ = reference.sample_many(times)
+    pads = np.asarray(pad_position, dtype=float) + np.outer(times - t, pad_velocity)
+    alpha_x, alpha_y = planner_half_angles(config, camera.intrinsics)
+    excess = check_plan(camera, times, pads, x[:, 0:3], quat_to_rotation(x[:, 6:10]),
+                        alpha_x, alpha_y).max_box_excess
+    ok = bool(excess <= 0)
+    return ok, (f"{'still keeps' if ok else 'no longer keeps'} the pad in the alpha box at 100 Hz "
+                f"(largest excess {excess:.3f} rad)")

@@ -284,9 +284,10 @@ class ReducedBasis:
         x = self.x0 if z is None else self.x0 + np.asarray(z).reshape(self.dims, -1) @ self.N.T
         return x.reshape(self.dims, self.layout.segments, self.layout.n_coef)
 
-    def reduce(self, rows: LocalRows):
+    def reduce(self, rows: LocalRows, return_scale: bool = False):
         """LocalRows over the coefficients -> G z <= h over z, rows normalised to unit length
-        (OSQP's ADMM is happiest with comparable rows)."""
+        (OSQP's ADMM is happiest with comparable rows); with `return_scale` also each row's
+        length before (residuals / scale are in the units of OSQP's tolerance)."""
         r = self.N.shape[1]
         Nseg = self._N3[rows.seg]                                # (R, n+1, r)
         G = np.empty((len(rows), self.dims * r))
@@ -297,6 +298,8 @@ class ReducedBasis:
             h -= np.einsum("ri,ri->r", rows.coef[:, d, :], x0[d, rows.seg])
         scale = np.linalg.norm(G, axis=1)
         scale = np.where(scale > 1e-12, scale, 1.0)
+        if return_scale:
+            return G / scale[:, None], h / scale, scale
         return G / scale[:, None], h / scale
 
 

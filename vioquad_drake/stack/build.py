@@ -19,6 +19,7 @@ from typing import Optional
 from pydrake.systems.framework import DiagramBuilder, OutputPort
 
 from vioquad_drake.config.loader import ScenarioError
+from vioquad_drake.config.planner_config import flight_envelope
 from vioquad_drake.core.camera_model import CameraModel
 from vioquad_drake.core.diagnostics import RunDiagnostics
 from vioquad_drake.outputs.flight_log import FlightLog, PadEstimateSampler, ReferenceSampler
@@ -248,7 +249,8 @@ def build_diagram(scenario, meshcat=None, link=None, euroc_dir=None,
     else:
         mission = add_search_and_land(
             builder, s.mission, s.planner, s.search, s.pad, s.pad_estimator, s.sensors.imu,
-            s.vehicle, vehicle, estimate, camera, diagnostics)
+            s.vehicle, vehicle, estimate, camera, diagnostics,
+            envelope=flight_envelope(s.controller.pampc, vehicle.params.tau_max))
     controller, control = add_controller(builder, s.controller, vehicle.params, camera,
                                          mission.state_estimate, mission.reference,
                                          mission.pad_estimate, diagnostics)

@@ -49,9 +49,10 @@ def add_scripted_mission(builder, mission, planner, pad, params, state_estimate)
 
 def add_search_and_land(builder, mission, planner, search, pad, pad_estimator_config,
                         imu_config, vehicle_config, vehicle, estimate, camera,
-                        diagnostics=None) -> MissionPorts:
+                        diagnostics=None, envelope=None) -> MissionPorts:
     """`vehicle`: the assembly's VehiclePorts; `estimate`: its EstimatorPorts; `camera`: the
-    down camera's CameraModel."""
+    down camera's CameraModel; `envelope`: the controller's FlightEnvelope, which the planner's
+    plans keep."""
     from vioquad_drake.estimation.pad.landing_pad_estimator import LandingPadEstimator
     from vioquad_drake.mission.landing_supervisor import LandingSupervisor
     from vioquad_drake.mission.state_source_switch import StateSourceSwitch
@@ -89,8 +90,13 @@ def add_search_and_land(builder, mission, planner, search, pad, pad_estimator_co
     builder.Connect(pad_estimator.GetOutputPort("pad_relative"), switch.GetInputPort("pad_relative"))
 
     x0 = list(vehicle_config.initial_position[:2]) + [rest_height]
+    from vioquad_drake.core.pad_layout import load_pad_layout
+    from vioquad_drake.core.paths import resolve
+    from vioquad_drake.planning.flyability import layout_symmetry
+    symmetry = layout_symmetry(load_pad_layout(resolve(pad.layout), pad_size=pad.size).tags)
     planner_system = builder.AddNamedSystem("planner", FovMinSnapPlanner(
-        planner, search, camera, rest_height, initial_position=x0, diagnostics=diagnostics))
+        planner, search, camera, rest_height, initial_position=x0, diagnostics=diagnostics,
+        envelope=envelope, heading_symmetry=symmetry))
     builder.Connect(state, planner_system.GetInputPort("state_estimate"))
     builder.Connect(pad_estimate, planner_system.GetInputPort("pad_estimate"))
 

@@ -19,3 +19,17 @@ def model_rest_height(model_url: str) -> float:
     body = plant.GetBodyByName("base_link", model)
     plant.Finalize()
     return -lowest_collision_point(plant, scene_graph, body)
+
+
+def model_mass(model_url: str) -> float:
+    """Mass of the body `base_link` of the model at `model_url`, kg (tau_max = rotors x their
+    thrust limit / mass), without building the simulated vehicle."""
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from vioquad_drake.core.paths import add_project_packages
+    plant = MultibodyPlant(0.0)
+    parser = Parser(plant)
+    add_project_packages(parser)
+    (model,) = parser.AddModels(url=model_url)
+    return float(plant.GetBodyByName("base_link", model).default_mass())

@@ -1,0 +1,202 @@
+"""The certified FOV method of the landing QP: budgets, rows of `fov_certificate`, OSQP, and the
+acceptance of a plan only when its rows hold in float64 with a margin beyond the solver's
+tolerance (docs/FOV_CERTIFICATE.md).
+
+Per plan: the certified segments (all, or all but the last when the body-over-pad end cannot be
+certified, see `fov_certificate.switch_height`); the start's own tilt and line of sight (the
+first Bernstein coefficient of a segment is the start value: a start outside the budget is
+refused at once); the split of alpha - kappa between tilt and line of sight per segment from
+what the unconstrained plan uses; then the QP over the rows, tightened by TIGHTEN, at most
+len(SPLITS) + 1 splits. The unconstrained optimum is the answer when it already meets the rows
+with the margin (it is then the QP's optimum).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from math import cos, pi
+
+import numpy as np
+
+from vioquad_drake.planning import fov_certificate as fc
+
+TIGHTEN = 6e-3         # rows are imposed this much inside (unit rows in whitened coordinates)
+ACCEPT_MARGIN = 2.5e-3  # and must hold by this much in float64: more than OSQP's eps_abs 2e-3
+BETA_FLOOR = 0.04      # rad: smallest tilt budget of a segment
+START_ROOM = 0.01      # rad: budget left above the start's own tilt / line of sight
+SPLITS = (0.3, 0.55)
+GENERATION_SLACK = 0.05  # rows the unconstrained plan meets by less than this start in the QP
+GENERATION_TOL = 1e-3    # a row a solution breaks by more than this joins the QP
+MAX_GENERATION_ROUNDS = 6   # further tilt shares of the budget tried after the usage-based split
+
+
+@dataclasses.dataclass(frozen=True)
+class Certificate:
+    """What an accepted certified plan's rows were built from, to re-check them against a new
+    pad estimate (the rows are affine in the pad position) while the plan is flown."""
+    layout: object
+    C: np.ndarray
+    segments: tuple
+    beta: np.ndarray
+    gamma: np.ndarray
+    geometry: fc.CertificateGeometry
+    pad_velocity: np.ndarray
+    thrust: tuple
+    gravity: float
+    K: int
+    pieces: int
+    t0: float
+
+    def margin(self, pad_position, t: float, scale_rows=None) -> float:
+        """Smallest margin (rows' value below their bound, in the pad-row units m and
+        m/s^2 scaled by their length) of the rows of the segments not yet over at time t,
+        with the pad centre at `pad_position` at time t: > 0 the plan still certifies."""
+        L = self.layout
+        pad_t0 = np.asarray(pad_position, dtype=float) - self.pad_velocity * (t - self.t0)
+        rest = tuple(k for k in self.segments if L.breaks[k + 1] > t)
+        if not rest:
+            return float("inf")
+        pads = pad_t0 + np.outer(L.breaks[:-1] - self.t0, self.pad_velocity)
+        rows = fc.certificate_rows(L, rest, self.beta, self.gamma, self.geometry, pads,
+                                   self.pad_velocity, self.thrust, self.gravity, K=self.K,
+                                   pieces=self.pieces)
+        norm = np.linalg.norm(rows.rows.coef.reshape(len(rows.rows.ub), -1), axis=1)
+        return float(np.min(-rows.residual(self.C) / np.maximum(norm, 1e-12)))
+
+
+@dataclasses.dataclass
+class CertifiedResult:
+    C: np.ndarray | None
+    message: str
+    certified_until: float = float("nan")   # t_switch: the end of the certified interval
+    family: str = ""                        # the refused constraint family, if refused
+    margin: float = float("nan")            # smallest row margin of the accepted plan
+    certificate: Certificate | None = None
+
+
+def _cone_angles(acc, w_xy, depth, M, gravity, K):
+    """(tilt, line of sight) in the K-gon measure of the rows, at one time."""
+    N = fc.normals(K)
+    cK = cos(pi / K)
+    thrust = acc[2] + gravity
+    tilt = np.arctan2(np.max(N @ acc[:2]) / cK, thrust) if thrust > 0 else pi / 2
+    sight = np.arctan2(np.max(N @ w_xy) / cK + M, depth) if depth > 0 else pi / 2
+    return float(tilt), float(sight)
+
+
+def certified_plan(prob, C0, solve, geometry: fc.CertificateGeometry, thrust, end_height):
+    """-> CertifiedResult. `prob` the landing planner's problem, `C0` the unconstrained optimum,
+    `solve` its solver, `thrust` (tau_min, tau_max), `end_height` the body's end height above
+    the pad."""
+    cfg, L, g = prob.config, prob.layout, prob.gravity
+    K, pieces = int(cfg.fov_normals), int(cfg.fov_subdivisions)
+    total = geometry.alpha - geometry.kappa
+    m = L.segments
+    end_ok = fc.end_sight_angle(geometry, end_height) + BETA_FLOOR <= total
+    certified = list(range(m if end_ok else m - 1))
+    if not certified:
+        return CertifiedResult(None, "certified: one segment ends over the pad below the switch "
+                               "height, nothing left to certify (use more segments)",
+                               family=fc.SIGHT)
+    t_switch = float(L.breaks[len(certified)])
+    where = "to the end" if end_ok else f"to t_switch = t0 + {t_switch - prob.t0:.2f} s"
+
+    # The start: its tilt and line of sight are the first coefficients of segment 0's rows.
+    r0 = L.evaluate(C0, [prob.t0], 0)[0]
+    a0 = L.evaluate(C0, [prob.t0], 2)[0]
+    pad0 = prob.pads([prob.t0])[0]
+
+    def start_angles(beta):
+        M, d = geometry.offset_bound(beta)
+        return _cone_angles(a0, (pad0 - r0)[:2], r0[2] - pad0[2] + geometry.depth_offset(d),
+                            M, g, K)
+
+    tilt0, _ = start_angles(0.0)
+    _, sight0 = start_angles(tilt0)           # the offset bound at the least budget possible
+    if tilt0 + sight0 > total:
+        fam = fc.TILT if tilt0 > sight0 else fc.SIGHT
+        return CertifiedResult(None, f"certified: infeasible start ({fam}): tilt {tilt0:.3f} + "
+                               f"line of sight {sight0:.3f} rad > budget {total:.3f} rad",
+                               family=fam)
+    if a0[2] + g < thrust[0] or np.linalg.norm(a0 + [0, 0, g]) > thrust[1]:
+        return CertifiedResult(None, "certified: infeasible start (thrust): |a0 + g| outside "
+                               f"[{thrust[0]:.2f}, {thrust[1]:.2f}] m/s^2", family=fc.THRUST)
+
+    tilt, sight = fc.usage(L, C0, prob.pads, geometry, g, K=K)
+    base = fc.split_budgets(tilt, sight, total, BETA_FLOOR)
+    splits = [base] + [(np.full(m, s * total), np.full(m, (1 - s) * total)) for s in SPLITS]
+    pads_at_break = prob.pads(L.breaks[:-1])
+    last_fail = ""
+
+    def cert(C, beta, gamma):
+        return Certificate(L, C, tuple(certified), beta, gamma, geometry, prob.pad_velocity,
+                           tuple(thrust), g, K, pieces, prob.t0)
+
+    for i, (beta, gamma) in enumerate(splits):
+        beta, gamma = beta.copy(), gamma.copy()
+        # Room for the start in segment 0.
+        room = min(START_ROOM, (total - tilt0 - sight0) / 2)
+        for _ in range(3):    # the offset bound grows with beta: settle beta_0 against it
+            beta[0] = np.clip(beta[0], tilt0 + room, total - start_angles(beta[0])[1] - room)
+        beta[0] = max(beta[0], tilt0)
+        gamma[0] = total - beta[0]
+        rows = fc.certificate_rows(L, certified, beta, gamma, geometry, pads_at_break,
+                                   prob.pad_velocity, thrust, g, K=K, pieces=pieces)
+        G, h, scale = prob.basis.reduce(rows.rows, return_scale=True)
+        # Rows on the start's own values (fixed by the boundary conditions, no free
+        # coefficient in them) are exact: they must hold, with no margin for a solver.
+        fixed = np.linalg.norm(G * scale[:, None], axis=1) < 1e-9 * np.max(scale)
+        if np.any(rows.residual(C0)[fixed] > 1e-9):
+            worst = rows.family[fixed][int(np.argmax(rows.residual(C0)[fixed]))]
+            return CertifiedResult(None, f"certified: infeasible start ({worst}): the start "
+                                   f"state breaks its own {worst} row", family=worst)
+        G, h, scale_q = G[~fixed], h[~fixed], scale[~fixed]
+        if i == 0:
+            margin0 = np.min(-rows.residual(C0)[~fixed] / scale_q)
+            if margin0 >= ACCEPT_MARGIN:
+                return CertifiedResult(C0, f"certified {where}: the unconstrained plan meets every "
+                                       f"row (margin {margin0:.4f})", t_switch, margin=margin0,
+                                       certificate=cert(C0, beta, gamma))
+        C, status, converged = _generate(solve, G, h - TIGHTEN, rows.residual(C0)[~fixed] / scale_q)
+        if C is None:
+            last_fail = f"QP {status}"
+            continue
+        if not converged:
+            last_fail = f"OSQP did not converge ({status})"
+            continue
+        res = rows.residual(C) / scale
+        res[fixed] = np.where(rows.residual(C)[fixed] <= 1e-9, -np.inf, np.inf)
+        margin = float(np.min(-res))
+        if margin >= ACCEPT_MARGIN:
+            return CertifiedResult(C, f"certified {where}: every row holds by >= {margin:.4f} "
+                                   f"(split {i + 1})", t_switch, margin=margin,
+                                   certificate=cert(C, beta, gamma))
+        worst = rows.family[int(np.argmax(res))]
+        last_fail = f"a {worst} row holds only by {margin:.4f} < {ACCEPT_MARGIN}"
+    # Which family binds: the rows the unconstrained plan breaks most, scaled like the QP's.
+    res0 = rows.residual(C0) / scale
+    fams = sorted({f for f, r in zip(rows.family, res0) if r > 0})
+    fam = rows.family[int(np.argmax(res0))] if len(res0) else ""
+    return CertifiedResult(None, f"certified: no plan ({last_fail}); the unconstrained plan "
+                           f"breaks the {', '.join(fams) or 'no'} rows, most the {fam} rows",
+                           family=fam)
+
+
+def _generate(solve, G, h, res_guide):
+    """min |z|^2 s.t. G z <= h by constraint generation: OSQP gets the rows the guide breaks or
+    nearly meets, then every row a solution breaks, until none does; the solution is then the
+    optimum over all rows. (C or None, status, converged)."""
+    mask = res_guide > -GENERATION_SLACK
+    status, converged, C = "", False, None
+    for _ in range(MAX_GENERATION_ROUNDS):
+        if not np.any(mask):
+            mask[np.argmax(res_guide)] = True
+        C, status, converged = solve.reduced(G[mask], h[mask])
+        if C is None or not converged:
+            return C, status, converged
+        z = solve.last_z
+        violated = (G @ z - h > GENERATION_TOL) & ~mask
+        if not np.any(violated):
+            return C, status, converged
+        mask |= violated
+    return C, status + " (rows still being added at the round limit)", False
