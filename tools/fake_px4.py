@@ -14,7 +14,8 @@ SITL does, the ground truth as HIL_STATE_QUATERNION (lat/lon about a home at W's
 rules are tools/px4_commander.py's. Rates follow MAV_CMD_SET_MESSAGE_INTERVAL.
 
 Lockstep (--lockstep): the peer's simulated clock drives the diagram, as PX4 SITL's lockstep
-does. Every `--sync` seconds of simulated time it sends SYSTEM_TIME and waits until the
+does with its simulator (PX4 never offers lockstep to an offboard client: this protocol is the
+project's own, announced with a NAMED_VALUE_INT "VQLOCKSTEP" beside every heartbeat). Every `--sync` seconds of simulated time it sends SYSTEM_TIME and waits until the
 interface answers with a SYSTEM_TIME at least as late (the interface has run its diagram up to
 there). It waits as long as the interface is alive (any message from it); after
 `--lockstep-timeout` s of wall time with nothing it runs free in real time (so the failsafes
@@ -35,7 +36,7 @@ import numpy as np
 from vioquad_drake.hardware import frames_ned
 from vioquad_drake.control.geometric_controller import GeometricGains
 from vioquad_drake.core.port_types import GRAVITY_W
-from vioquad_drake.hardware.mavlink_link import mavlink, open_connection
+from vioquad_drake.hardware.mavlink_link import LOCKSTEP_ANNOUNCE, mavlink, open_connection
 from vioquad_drake.core.rotations import quat_to_rotation
 from vioquad_drake.hardware.thrust_map import ThrustMap
 from vioquad_drake._data.tools.px4_commander import Commander, Px4Params
@@ -344,6 +345,9 @@ class FakePx4:
         return frames_ned.flu_to_frd(specific_force_B), frames_ned.flu_to_frd(state[10:13])
 
     def _send_heartbeat(self):
+        if self.lockstep:          # the lockstep protocol is ours: say so with every heartbeat
+            self._send_msg(self.conn.mav.named_value_int_send, int(self.t * 1e3) & 0xFFFFFFFF,
+                           LOCKSTEP_ANNOUNCE.encode(), 1)
         c = self.commander
         base = R.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if c.armed:

@@ -11,7 +11,10 @@ Clocks. `now()` is the flight clock in seconds. In real time it is our monotonic
 link was created, and TIMESYNC estimates the autopilot's clock offset and the latency. In
 lockstep (SITL) the autopilot's clock is the only clock: `now()` is the peer's time as its
 SYSTEM_TIME messages report it, and we answer with our own SYSTEM_TIME once the diagram has
-caught up (see tools/fake_px4.py).
+caught up (see tools/fake_px4.py). That protocol is the project peer's own, announced by a
+NAMED_VALUE_INT "VQLOCKSTEP": `vioquad fly` refuses lockstep with anything that does not
+announce it (PX4 SITL never offers lockstep to an offboard client: it is flown in real time,
+its clock followed through TIMESYNC).
 """
 
 import collections
@@ -42,6 +45,9 @@ MAV_RESULT_NAMES = {mavlink.MAV_RESULT_ACCEPTED: "accepted",
                     mavlink.MAV_RESULT_IN_PROGRESS: "in_progress"}
 TYPE_MASK_BODY_RATES = 128        # ATTITUDE_IGNORE: body rates + thrust only
 STREAM_GAP_S = 0.5                # PX4 wants >= 2 Hz: a longer gap starts a new stream
+# The project peer's lockstep protocol (tools/fake_px4.py --lockstep) announces itself with
+# this NAMED_VALUE_INT; PX4 never offers lockstep to an offboard client, so nothing else does.
+LOCKSTEP_ANNOUNCE = "VQLOCKSTEP"
 
 
 def open_connection(url: str, source_system: int, source_component: int):
@@ -152,6 +158,7 @@ class MavlinkLink:
         self.stream_start = self.last_setpoint = -np.inf   # flight clock, what went out
         self.odometry_sent = 0
         self.sender = None                           # real time: a started SetpointSender
+        self.lockstep_announced = False              # the peer speaks the lockstep protocol
         self._commands = {}                          # command id -> CommandHandle in flight
         self._queued = collections.defaultdict(collections.deque)
         self._running = False
@@ -411,6 +418,9 @@ class MavlinkLink:
             return
         if kind == "TIMESYNC":
             self._timesync(msg)
+            return
+        if kind == "NAMED_VALUE_INT" and msg.name == LOCKSTEP_ANNOUNCE:
+            self.lockstep_announced = True
             return
         if msg.get_srcComponent() != self.target_component:
             return

@@ -116,6 +116,26 @@ def connect(link, scenario):
                             + " (check the MAVLink stream rates)")
     if link.telemetry.armed:
         raise LinkError("the vehicle is already armed: disarm it before `vioquad fly`")
+    check_lockstep_protocol(link, mc.lockstep)
+
+
+def check_lockstep_protocol(link, lockstep: bool, wait_s: float = 3.0):
+    """Lockstep only with a peer that announces the project's protocol, and real time only
+    with one that does not (a lockstep peer would wait for answers real time never sends)."""
+    deadline = time.monotonic() + wait_s
+    while lockstep and not link.lockstep_announced and time.monotonic() < deadline:
+        if link.lockstep:
+            link.send_system_time(link.now())
+        time.sleep(0.02)
+    if lockstep and not link.lockstep_announced:
+        raise LinkError(f"key 'vehicle.mavlink.lockstep': the autopilot at {link.url} does not "
+                        "announce the project's lockstep protocol (tools/fake_px4.py --lockstep "
+                        "does; PX4 SITL never offers lockstep to an offboard client: fly it "
+                        "with vehicle.mavlink.lockstep false, on its clock through TIMESYNC)")
+    if not lockstep and link.lockstep_announced:
+        raise LinkError(f"key 'vehicle.mavlink.lockstep': the peer at {link.url} runs the "
+                        "project's lockstep protocol: set vehicle.mavlink.lockstep true, or "
+                        "start it without --lockstep")
 
 
 def busy_stall(seconds: float):

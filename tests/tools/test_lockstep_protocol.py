@@ -1,0 +1,34 @@
+"""Lockstep is the project peer's own protocol: selected explicitly, announced by the peer
+(NAMED_VALUE_INT VQLOCKSTEP), refused against anything that does not announce it (PX4 SITL
+never offers lockstep to an offboard client), and a lockstep peer is refused in real time."""
+
+import pytest
+
+from vioquad_drake.core.errors import LinkError
+from vioquad_drake.stack.fly import check_lockstep_protocol
+
+from tests.px4_peer_harness import link_and_peer
+
+
+@pytest.mark.timeout(60)
+def test_lockstep_with_the_peer_that_announces_it():
+    with link_and_peer(lockstep=True) as (link, peer):
+        check_lockstep_protocol(link, lockstep=True)
+        assert link.lockstep_announced
+
+
+@pytest.mark.timeout(60)
+def test_lockstep_is_refused_against_an_autopilot_that_does_not_announce_it():
+    with link_and_peer(lockstep=False) as (link, peer):     # as PX4 SITL: real time, silent
+        link.lockstep = True
+        with pytest.raises(LinkError, match="vehicle.mavlink.lockstep.*does not announce"):
+            check_lockstep_protocol(link, lockstep=True, wait_s=1.5)
+
+
+@pytest.mark.timeout(60)
+def test_real_time_is_refused_against_a_lockstep_peer():
+    with link_and_peer(lockstep=True) as (link, peer):
+        check_lockstep_protocol(link, lockstep=True)
+        link.lockstep = False
+        with pytest.raises(LinkError, match="runs the project's lockstep protocol"):
+            check_lockstep_protocol(link, lockstep=False)
