@@ -24,9 +24,11 @@ still act when the interface is gone) until answers come back.
 
 import argparse
 import copy
+import dataclasses
 import math
 import os
 import select
+import struct
 import sys
 import threading
 import time
@@ -253,9 +255,24 @@ class FakePx4:
         elif kind == "SYSTEM_TIME" and msg.get_srcComponent() != 1:
             self.onboard_time = msg.time_boot_ms
             self.onboard_time_wall = time.monotonic()
+        elif kind == "PARAM_REQUEST_READ" and msg.target_system == self.system_id:
+            self._param_value(msg.param_id)
         elif kind == "ODOMETRY":
             self.odometry_in.append((t, msg))
             del self.odometry_in[:-200]
+
+    def _param_value(self, name: str):
+        """PX4 answers a read of a known parameter with PARAM_VALUE; an unknown one silently."""
+        names = [f.name for f in dataclasses.fields(self.commander.p) if f.name.isupper()]
+        if name not in names:
+            return
+        value = getattr(self.commander.p, name)
+        if isinstance(value, int):     # PX4 sends INT32 parameters byte-wise in the float
+            kind, value = R.MAV_PARAM_TYPE_INT32, struct.unpack("<f", struct.pack("<i", value))[0]
+        else:
+            kind = R.MAV_PARAM_TYPE_REAL32
+        self._send_msg(self.conn.mav.param_value_send, name.encode(), float(value), kind,
+                       len(names), names.index(name))
 
     def _set_interval(self, msg_id: int, interval_us: float) -> int:
         if msg_id not in STREAMS:
@@ -380,6 +397,7 @@ def main(argv=None) -> int:
     parser.add_argument("--duration", type=float, default=math.inf, help="simulated seconds")
     parser.add_argument("--set", dest="overrides", action="append", default=[])
     parser.add_argument("--fail-act-t", type=float, default=5.0, help="COM_FAIL_ACT_T, s")
+    parser.add_argument("--of-loss-t", type=float, default=1.0, help="COM_OF_LOSS_T, s")
     parser.add_argument("--verbose", action="store_true")
     parser.add_argument("--priority", type=int, help="nice value for this process (negative "
                         "needs root): the peer stands in for a flight controller with a CPU of "
@@ -395,7 +413,8 @@ def main(argv=None) -> int:
     scenario = load_scenario(args.scenario, args.overrides)
     peer = FakePx4(scenario, url=args.url, lockstep=args.lockstep, sync=args.sync,
                    lockstep_timeout=args.lockstep_timeout,
-                   params=Px4Params(COM_FAIL_ACT_T=args.fail_act_t), verbose=args.verbose)
+                   params=Px4Params(COM_FAIL_ACT_T=args.fail_act_t, COM_OF_LOSS_T=args.of_loss_t),
+                   verbose=args.verbose)
     peer.say(f"PX4 peer on {args.url}{' (lockstep)' if args.lockstep else ''}")
     try:
         peer.run(args.duration)

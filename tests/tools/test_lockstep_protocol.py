@@ -1,6 +1,7 @@
 """Lockstep is the project peer's own protocol: selected explicitly, announced by the peer
 (NAMED_VALUE_INT VQLOCKSTEP), refused against anything that does not announce it (PX4 SITL
-never offers lockstep to an offboard client), and a lockstep peer is refused in real time."""
+never offers lockstep to an offboard client), and a lockstep peer is refused in real time.
+And the stall handover must come before PX4's COM_OF_LOSS_T, read from the autopilot."""
 
 import pytest
 
@@ -32,3 +33,15 @@ def test_real_time_is_refused_against_a_lockstep_peer():
         link.lockstep = False
         with pytest.raises(LinkError, match="runs the project's lockstep protocol"):
             check_lockstep_protocol(link, lockstep=False)
+
+
+@pytest.mark.timeout(60)
+def test_a_stall_handover_later_than_px4s_offboard_loss_failsafe_is_refused():
+    from vioquad_drake.stack.fly import check_handover_budget
+    from tests.px4_peer_harness import Px4Params
+    with link_and_peer(peer_kwargs={"params": Px4Params(COM_OF_LOSS_T=0.5)}) as (link, peer):
+        with pytest.raises(LinkError, match=r"stall_handover_s': 0.7 s .*COM_OF_LOSS_T \(0.5 s\)"):
+            check_handover_budget(link, link.config)
+    with link_and_peer() as (link, peer):                  # PX4's default, 1 s: fine
+        check_handover_budget(link, link.config)
+        assert link.params["COM_OF_LOSS_T"] == 1.0

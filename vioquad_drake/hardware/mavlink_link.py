@@ -159,6 +159,7 @@ class MavlinkLink:
         self.odometry_sent = 0
         self.sender = None                           # real time: a started SetpointSender
         self.lockstep_announced = False              # the peer speaks the lockstep protocol
+        self.params = {}                             # PX4 parameters read (PARAM_VALUE)
         self._commands = {}                          # command id -> CommandHandle in flight
         self._queued = collections.defaultdict(collections.deque)
         self._running = False
@@ -283,6 +284,21 @@ class MavlinkLink:
                    int(reset_counter) & 0xFF, mavlink.MAV_ESTIMATOR_TYPE_VIO,
                    int(np.clip(quality, -1, 100)))
         self.odometry_sent += 1
+
+    def read_param(self, name: str, timeout: float) -> float | None:
+        """One PX4 parameter by name (PARAM_REQUEST_READ, asked twice), None if no answer."""
+        deadline = time.monotonic() + timeout
+        next_ask = 0.0
+        while time.monotonic() < deadline:
+            with self.lock:
+                if name in self.params:
+                    return self.params[name]
+            if time.monotonic() >= next_ask:
+                self._send(self.conn.mav.param_request_read_send, self.target_system,
+                           self.target_component, name.encode(), -1)
+                next_ask = time.monotonic() + timeout / 2
+            time.sleep(0.01)
+        return self.params.get(name)
 
     def send_system_time(self, t: float):
         self._send(self.conn.mav.system_time_send, 0, int(round(t * 1e3)) & 0xFFFFFFFF)
@@ -421,6 +437,10 @@ class MavlinkLink:
             return
         if kind == "NAMED_VALUE_INT" and msg.name == LOCKSTEP_ANNOUNCE:
             self.lockstep_announced = True
+            return
+        if kind == "PARAM_VALUE":
+            with self.lock:
+                self.params[msg.param_id] = float(msg.param_value)
             return
         if msg.get_srcComponent() != self.target_component:
             return

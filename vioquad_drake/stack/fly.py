@@ -117,6 +117,20 @@ def connect(link, scenario):
     if link.telemetry.armed:
         raise LinkError("the vehicle is already armed: disarm it before `vioquad fly`")
     check_lockstep_protocol(link, mc.lockstep)
+    if not mc.lockstep:
+        check_handover_budget(link, mc)
+
+
+def check_handover_budget(link, mc):
+    """The stall handover must come before PX4's own offboard-loss failsafe."""
+    loss_t = link.read_param("COM_OF_LOSS_T", 2.0)
+    if loss_t is None:
+        link.event("PX4's COM_OF_LOSS_T could not be read: check it is above "
+                   f"vehicle.mavlink.stall_handover_s ({mc.stall_handover_s:g} s)")
+    elif not mc.stall_handover_s < loss_t:
+        raise LinkError(f"key 'vehicle.mavlink.stall_handover_s': {mc.stall_handover_s:g} s is not "
+                        f"below PX4's COM_OF_LOSS_T ({loss_t:g} s): PX4's failsafe would act "
+                        "first; lower it or raise COM_OF_LOSS_T")
 
 
 def check_lockstep_protocol(link, lockstep: bool, wait_s: float = 3.0):
