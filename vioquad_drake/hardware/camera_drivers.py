@@ -168,12 +168,22 @@ def _ideal(config):
     return target_matrix(config), (config.width, config.height)
 
 
-def add_camera_drivers(builder, cams, sensors, clock) -> dict:
+def shifted(clock, timeshift_cam_imu: float):
+    """Capture times on the IMU's clock: Kalibr's t_imu = t_cam + timeshift_cam_imu."""
+    return lambda: clock() + timeshift_cam_imu
+
+
+def add_camera_drivers(builder, cams, sensors, clock) -> tuple:
     """Adds the hardware cameras of `cams` (HardwareCamerasConfig), remapped to the ideal
-    cameras of `sensors` (SensorsConfig); returns port name -> output port. `clock()` is the
-    diagram's time (capture times are stamped with it)."""
-    from vioquad_drake.hardware.kalibr import Undistorter, load_camchain, stereo_rectifiers
-    ports = {}
+    cameras of `sensors` (SensorsConfig); returns (port name -> output port, the stereo pair's
+    calibrated baseline or None). `clock()` is the diagram's time; capture times are stamped
+    with it plus each camera's Kalibr timeshift_cam_imu. Each camchain's baseline and
+    T_cam_imu must agree with the scenario's cameras (kalibr.check_*: an error naming both)."""
+    from vioquad_drake.core.camera_model import CameraModel
+    from vioquad_drake.hardware.kalibr import (T_body_camera, Undistorter, calibrated_stereo,
+                                               check_mount, check_stereo_chain, load_camchain,
+                                               stereo_rectifiers)
+    ports, calibrated = {}, None
     key = "vehicle.mavlink.cameras"
     if cams.down_source:
         config = sensors.down_camera
@@ -182,7 +192,11 @@ def add_camera_drivers(builder, cams, sensors, clock) -> dict:
             raise ScenarioError(f"key '{key}.down_camchain': the down camera needs its Kalibr "
                                 "calibration (camchain YAML)")
         calibration = load_camchain(cams.down_camchain)["cam0"]
-        grabber = FrameGrabber(open_capture(cams.down_source, f"{key}.down_source"), clock, "down")
+        check_mount(T_body_camera(calibration), CameraModel.from_camera_config(config)
+                    .X_BC.GetAsMatrix4(), "sensors.down_camera.X_PB",
+                    f"the down camera ({cams.down_camchain} cam0)")
+        grabber = FrameGrabber(open_capture(cams.down_source, f"{key}.down_source"),
+                               shifted(clock, calibration.timeshift_cam_imu), "down")
         camera = builder.AddNamedSystem("down_camera_driver", VideoCaptureCamera(
             "down", grabber, Undistorter(calibration, K, size), size, config.fps))
         ports["down_image"] = camera.GetOutputPort("down_image")
@@ -196,11 +210,14 @@ def add_camera_drivers(builder, cams, sensors, clock) -> dict:
         config = sensors.stereo.camera
         K, size = _ideal(config)
         chain = load_camchain(cams.stereo_camchain)
-        rect_left, rect_right, _ = stereo_rectifiers(chain["cam0"], chain["cam1"], K, size)
+        rect_left, rect_right, baseline = stereo_rectifiers(chain["cam0"], chain["cam1"], K, size)
+        T_BL = check_stereo_chain(chain["cam0"], chain["cam1"], rect_left.R, rect_right.R,
+                                  baseline, sensors.stereo, cams.stereo_camchain)
+        calibrated = calibrated_stereo(sensors.stereo, baseline, T_BL)
         left = FrameGrabber(open_capture(cams.stereo_left_source, f"{key}.stereo_left_source"),
-                            clock, "stereo_left")
+                            shifted(clock, chain["cam0"].timeshift_cam_imu), "stereo_left")
         right = FrameGrabber(open_capture(cams.stereo_right_source, f"{key}.stereo_right_source"),
-                             clock, "stereo_right")
+                             shifted(clock, chain["cam1"].timeshift_cam_imu), "stereo_right")
         stereo = builder.AddNamedSystem("stereo_driver", StereoCapture(
             left, right, rect_left, rect_right, size, config.fps))
         for name in ("stereo_left_image", "stereo_right_image", "stereo_left_image_time",
@@ -213,4 +230,5 @@ def add_camera_drivers(builder, cams, sensors, clock) -> dict:
         for i in range(realsense.num_output_ports()):
             port = realsense.get_output_port(i)
             ports[port.get_name()] = port
-    return ports
+        calibrated = calibrated_stereo(sensors.stereo, realsense.baseline, realsense.T_BL)
+    return ports, calibrated

@@ -65,10 +65,13 @@ class HardwareVehicle(Diagram):
         for name in ("control", "vehicle_command", "state_estimate", "vio_status"):
             builder.ExportInput(core.GetInputPort(name), name)
         drivers = {}
+        # The stereo pair as calibrated (Kalibr or the D435i): the VIO's rig (build.py).
+        self.calibrated_stereo = None
         if not mc.sitl and mc.cameras.enabled():
             from vioquad_drake.hardware.camera_drivers import add_camera_drivers
             clock = lambda: link.now() - core.epoch  # noqa: E731  (the diagram's clock)
-            drivers = add_camera_drivers(builder, mc.cameras, sensors, clock)
+            drivers, self.calibrated_stereo = add_camera_drivers(builder, mc.cameras, sensors,
+                                                                 clock)
         for name in _CORE_OUTPUTS:
             # A camera with its own IMU (the D435i) feeds `imu`; PX4's is then `fcu_imu`.
             builder.ExportOutput(core.GetOutputPort(name),

@@ -30,6 +30,7 @@ class KalibrCamera:
     resolution: tuple             # (width, height)
     T_cn_cnm1: np.ndarray | None  # 4x4: previous camera -> this one
     T_cam_imu: np.ndarray | None  # 4x4: IMU -> this camera
+    timeshift_cam_imu: float = 0.0  # s: t_imu = t_cam + timeshift (Kalibr's convention)
 
 
 def load_camchain(path) -> dict:
@@ -64,7 +65,8 @@ def load_camchain(path) -> dict:
         cameras[name] = KalibrCamera(
             name=name, K=np.array([[fu, 0, pu], [0, fv, pv], [0, 0, 1.0]]), D=D,
             distortion=distortion, resolution=tuple(int(v) for v in entry["resolution"]),
-            T_cn_cnm1=matrix("T_cn_cnm1"), T_cam_imu=matrix("T_cam_imu"))
+            T_cn_cnm1=matrix("T_cn_cnm1"), T_cam_imu=matrix("T_cam_imu"),
+            timeshift_cam_imu=float(entry.get("timeshift_cam_imu", 0.0)))
     return cameras
 
 
@@ -115,3 +117,82 @@ def stereo_rectifiers(left: KalibrCamera, right: KalibrCamera, K_target, size):
     baseline = float(np.linalg.norm(T))
     return (Undistorter(left, K_target, size, R1), Undistorter(right, K_target, size, R2),
             baseline)
+
+
+# ---- the camchain against the scenario -----------------------------------------------------
+# The camchain's IMU frame is the body frame B (FLU, the `imu` port's axes); differences beyond
+# these are a mismatch, reported with both values, never resolved silently.
+BASELINE_TOL_M, TRANSLATION_TOL_M, ROTATION_TOL_DEG = 0.001, 0.01, 1.0
+
+
+def _angle_deg(R) -> float:
+    return float(np.degrees(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))))
+
+
+def _pose_text(T) -> str:
+    from vioquad_drake.core.rotations import rotation_to_quat
+    p = T[:3, 3]
+    q = rotation_to_quat(T[:3, :3])[0]
+    return (f"position [{p[0]:.4f}, {p[1]:.4f}, {p[2]:.4f}] m, quaternion "
+            f"[{q[0]:.4f}, {q[1]:.4f}, {q[2]:.4f}, {q[3]:.4f}]")
+
+
+def T_body_camera(camera: KalibrCamera, R_rect=np.eye(3)) -> np.ndarray | None:
+    """The (rectified) camera's pose in the body: inv(R_rect T_cam_imu), None without T_cam_imu."""
+    if camera.T_cam_imu is None:
+        return None
+    T = np.eye(4)
+    T[:3, :3] = np.asarray(R_rect, float)
+    return np.linalg.inv(T @ camera.T_cam_imu)
+
+
+def check_mount(T_BC_chain, T_BC_scenario, key: str, what: str):
+    """A ScenarioError naming both poses when the camchain's mount is not the scenario's."""
+    if T_BC_chain is None:
+        return
+    dp = float(np.linalg.norm(T_BC_chain[:3, 3] - T_BC_scenario[:3, 3]))
+    da = _angle_deg(T_BC_chain[:3, :3].T @ T_BC_scenario[:3, :3])
+    if dp > TRANSLATION_TOL_M or da > ROTATION_TOL_DEG:
+        raise ScenarioError(f"key '{key}': {what} in the body is at {_pose_text(T_BC_chain)} "
+                            f"per the Kalibr camchain (T_cam_imu), at {_pose_text(T_BC_scenario)} "
+                            f"per the scenario ({dp * 1e3:.1f} mm, {da:.2f} deg apart)")
+
+
+def check_baseline(baseline_chain: float, baseline_scenario: float, source: str):
+    if abs(baseline_chain - baseline_scenario) > BASELINE_TOL_M:
+        raise ScenarioError(f"key 'sensors.stereo.baseline': {source} says {baseline_chain:.4f} "
+                            f"m, the scenario {baseline_scenario:.4f} m (a wrong baseline is a "
+                            "scale error of the VIO)")
+
+
+def check_stereo_chain(left: KalibrCamera, right: KalibrCamera, R_left, R_right, baseline,
+                       stereo_config, source: str):
+    """The rectified pair of a camchain against `sensors.stereo`: baseline, the left camera's
+    mount and the right camera's (from its own T_cam_imu: it must sit `baseline` along the
+    rectified left camera's +x, as the scenario's right camera does). Returns the camchain's
+    left-camera mount in the body (None without T_cam_imu)."""
+    from vioquad_drake.core.camera_model import CameraModel
+    check_baseline(baseline, stereo_config.baseline, source)
+    T_BL = CameraModel.from_camera_config(stereo_config.camera).X_BC.GetAsMatrix4()
+    check_mount(T_body_camera(left, R_left), T_BL, "sensors.stereo.camera.X_PB",
+                f"the left camera ({source} {left.name}, rectified)")
+    T_LR = np.eye(4)
+    T_LR[0, 3] = stereo_config.baseline
+    check_mount(T_body_camera(right, R_right), T_BL @ T_LR, "sensors.stereo.baseline",
+                f"the right camera ({source} {right.name}, rectified)")
+    return T_body_camera(left, R_left)
+
+
+def calibrated_stereo(stereo_config, baseline: float, T_BL=None):
+    """`sensors.stereo` with the calibration's baseline and left-camera mount (when known): the
+    VIO's rig is built from it, so the camchain's numbers are the ones used."""
+    import copy
+
+    from pydrake.common.schema import Transform
+    from pydrake.math import RigidTransform
+    out = copy.deepcopy(stereo_config)
+    out.baseline = float(baseline)
+    if T_BL is not None:
+        out.camera.X_PB = Transform(RigidTransform(np.asarray(T_BL, float)))
+        out.camera.X_BC = Transform()
+    return out

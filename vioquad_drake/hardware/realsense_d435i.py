@@ -23,7 +23,6 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
-from vioquad_drake.config.loader import ScenarioError
 from vioquad_drake.core.errors import DeviceError, MissingDependencyError
 from vioquad_drake.hardware.drake_image import to_drake_image
 
@@ -67,6 +66,8 @@ class RealSenseD435i(LeafSystem):
         X = config.X_PB.GetDeterministicValue() @ config.X_BC.GetDeterministicValue()
         self._R_BC = X.rotation().matrix()                 # IR1 optical frame -> body
         self._device_clock = _DeviceClock(clock)
+        self._timeshift = 0.0                              # Kalibr's timeshift_cam_imu, s
+        self.T_BL = None                                   # the camchain's left-camera mount
         self._lock = threading.Lock()
         self._pair = None                                  # (left, right, t, index)
         self._accel = collections.deque(maxlen=64)         # (t, a_C)
@@ -110,13 +111,19 @@ class RealSenseD435i(LeafSystem):
                                                     offset_sec=0.0, update=self._update)
 
     def _rectifiers(self, stereo, cams, profile):
-        from vioquad_drake.hardware.kalibr import load_camchain, stereo_rectifiers, target_matrix
+        from vioquad_drake.hardware.kalibr import (check_baseline, check_stereo_chain,
+                                                   load_camchain, stereo_rectifiers,
+                                                   target_matrix)
         rs = self._rs
         K_target = target_matrix(stereo.camera)
         if cams.stereo_camchain:
             chain = load_camchain(cams.stereo_camchain)
             left, right, baseline = stereo_rectifiers(chain["cam0"], chain["cam1"], K_target,
                                                       self._size)
+            self.T_BL = check_stereo_chain(chain["cam0"], chain["cam1"], left.R, right.R,
+                                           baseline, stereo, cams.stereo_camchain)
+            # Images and IMU share the device clock; Kalibr's shift moves the images onto it.
+            self._timeshift = chain["cam0"].timeshift_cam_imu
         else:
             ir1 = profile.get_stream(rs.stream.infrared, 1).as_video_stream_profile()
             ir2 = profile.get_stream(rs.stream.infrared, 2).as_video_stream_profile()
@@ -126,9 +133,8 @@ class RealSenseD435i(LeafSystem):
                                                cv2.CV_32FC1)
             left = right = lambda image: cv2.remap(image, *maps, cv2.INTER_LINEAR)  # noqa: E731
             baseline = float(np.linalg.norm(ir1.get_extrinsics_to(ir2).translation))
-        if abs(baseline - stereo.baseline) > 0.005:
-            raise ScenarioError(f"key 'sensors.stereo.baseline': the D435i's is {baseline:.4f} m, "
-                                f"the scenario says {stereo.baseline:.4f} m")
+            check_baseline(baseline, stereo.baseline, "the D435i's factory calibration")
+        self.baseline = baseline
         return left, right
 
     def _on_frame(self, frame):                      # librealsense's thread
@@ -136,7 +142,7 @@ class RealSenseD435i(LeafSystem):
         try:
             if frame.is_frameset():
                 frames = frame.as_frameset()
-                t = self._device_clock(frames.get_timestamp() * 1e-3)
+                t = self._device_clock(frames.get_timestamp() * 1e-3) + self._timeshift
                 left = np.asanyarray(frames.get_infrared_frame(1).get_data()).copy()
                 right = np.asanyarray(frames.get_infrared_frame(2).get_data()).copy()
                 with self._lock:

@@ -85,8 +85,10 @@ def add_state_estimator(builder, estimator, sensors, vehicle_config,
         if vehicle.port(name) is None:
             raise ScenarioError(f"key 'estimator.kind': 'vio' needs the vehicle's '{name}' "
                                 "port (sensors.imu.enabled and sensors.stereo.enabled)")
+    # On hardware the pair as calibrated (the camchain's baseline and mount) builds the rig.
+    stereo = getattr(vehicle.system, "calibrated_stereo", None) or sensors.stereo
     vio = builder.AddNamedSystem("vio", GtsamVio.from_configs(
-        estimator.vio, sensors.stereo, sensors.imu,
+        estimator.vio, stereo, sensors.imu,
         start_position(vehicle_config, vehicle.params.rest_height), vehicle_config.initial_yaw))
     for name in ("imu", "imu_time", "stereo_left_image", "stereo_right_image",
                  "stereo_left_image_time", "stereo_right_image_time"):
