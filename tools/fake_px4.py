@@ -58,7 +58,8 @@ NAN21 = [float("nan")] + [0.0] * 20
 class FakePx4:
     """The peer. `run()` in the caller's thread, or `start()` / `stop()` in a thread of its own.
     Attributes the tests read: `commander` (mode, armed, log), `commands` (t, command,
-    confirmation, result), `truth` (t, 13-state), `odometry_in`, `setpoints_in`."""
+    confirmation, result), `truth` (t, 13-state), `odometry_in`, `ev_in` (external vision as EKF2
+    would get it), `setpoints_in`."""
 
     def __init__(self, scenario, url="udpout:127.0.0.1:14540", lockstep=False, tick=0.004,
                  sync=0.01, lockstep_timeout=3.0, params=None, drop_commands=0, battery_v=16.2,
@@ -104,6 +105,7 @@ class FakePx4:
         self.t = 0.0
         self.ticks = 0
         self.commands, self.truth, self.odometry_in = [], [], []
+        self.ev_in = []                   # external vision as EKF2 receives it
         self.setpoints_in = 0
         self.onboard_time = None          # the interface's SYSTEM_TIME (lockstep)
         self.onboard_time_wall = -math.inf
@@ -260,6 +262,39 @@ class FakePx4:
         elif kind == "ODOMETRY":
             self.odometry_in.append((t, msg))
             del self.odometry_in[:-200]
+            self._external_vision(t, msg)
+
+    def _external_vision(self, t, msg):
+        """ODOMETRY as PX4's mavlink receiver turns it into EKF2's external vision: the
+        diagonals of the pose covariance (x y z at 0, 6, 11 of the upper triangle; roll pitch
+        yaw at 15, 18, 20), a BODY_FRD velocity and its covariance rotated into the local
+        frame by the message's attitude, quality and reset_counter passed on; EKF2 drops a
+        sample below EKF2_EV_QMIN and restarts its EV fusion when reset_counter changes."""
+        if msg.frame_id not in (R.MAV_FRAME_LOCAL_NED, R.MAV_FRAME_LOCAL_FRD):
+            return
+        pose = np.array(msg.pose_covariance, dtype=float)
+        vel = np.array(msg.velocity_covariance, dtype=float)
+        q = np.array(msg.q, dtype=float)
+        R_local_body = quat_to_rotation(q)
+        v = np.array([msg.vx, msg.vy, msg.vz])
+        cov_v = np.full((3, 3), np.nan)
+        if not np.isnan(vel[0]):
+            cov_v = np.array([[vel[0], vel[1], vel[2]], [vel[1], vel[6], vel[7]],
+                              [vel[2], vel[7], vel[11]]])
+        if msg.child_frame_id == R.MAV_FRAME_BODY_FRD:
+            v, cov_v = R_local_body @ v, R_local_body @ cov_v @ R_local_body.T
+        sample = {"t": t, "position": np.array([msg.x, msg.y, msg.z]),
+                  "position_variance": pose[[0, 6, 11]] if not np.isnan(pose[0]) else
+                  np.full(3, np.nan),
+                  "orientation_variance": pose[[15, 18, 20]] if not np.isnan(pose[0]) else
+                  np.full(3, np.nan),
+                  "velocity": v, "velocity_variance": np.diag(cov_v).copy(),
+                  "quality": msg.quality, "reset_counter": msg.reset_counter,
+                  "fused": msg.quality >= self.commander.p.EKF2_EV_QMIN}
+        if self.ev_in and msg.reset_counter != self.ev_in[-1]["reset_counter"]:
+            self.say(f"EV reset (reset_counter {msg.reset_counter})")
+        self.ev_in.append(sample)
+        del self.ev_in[:-200]
 
     def _param_value(self, name: str):
         """PX4 answers a read of a known parameter with PARAM_VALUE; an unknown one silently."""

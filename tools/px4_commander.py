@@ -35,6 +35,7 @@ class Px4Params:
     COM_DISARM_PRFLT: float = 10.0  # s armed without taking off before auto-disarm
     MPC_LAND_SPEED: float = 0.7     # m/s
     LNDMC_TRIG_TIME: float = 1.0    # s of land-detector conditions
+    EKF2_EV_QMIN: int = 0           # external vision below this quality is not fused
     offboard_min_rate_hz: float = 2.0
     offboard_min_time_s: float = 1.0
 

@@ -223,3 +223,36 @@ def test_low_battery_from_sys_status_blocks_arming():
         assert "arming refused: low battery" in [text for _, text in vehicle.events]
         assert not peer.commander.armed
         assert R.MAV_CMD_COMPONENT_ARM_DISARM not in [c[1] for c in peer.commands]
+
+
+@pytest.mark.timeout(60)
+def test_external_vision_arrives_as_ekf2_reads_it():
+    """Our ODOMETRY through PX4's receiver rules: position variances in the local frame (the
+    diagonal), the body-axis velocity covariance rotated back into the local frame, quality
+    against EKF2_EV_QMIN, a reset_counter change noticed."""
+    from vioquad_drake.core.port_types import VioStatus
+    from vioquad_drake.core.rotations import yaw_to_quat
+    from vioquad_drake.hardware.mavlink_vehicle import odometry_extras
+    state = np.concatenate([[1.0, 2.0, 3.0], [0.0, 2.0, 0.0], yaw_to_quat(np.pi / 2),
+                            [0.0, 0.0, 0.0]])                 # flying north, facing north
+    pose = np.diag([0.0, 0.0, 25e-4, 1e-4, 4e-4, 9e-4])        # yaw std 0.05; x/y/z in body
+    vel_W = np.diag([9e-4, 1e-4, 4e-4])                        # east, north, up
+    with link_and_peer() as (link, peer):
+        for resets in (0, 1):
+            status = VioStatus(initialised=True, healthy=True, resets=resets,
+                               pose_covariance=pose, velocity_covariance=vel_W)
+            link.send_odometry(1.0, state, **odometry_extras(state, status))
+            assert wait_for(lambda: len(peer.ev_in) > resets, 5.0)
+        ev = peer.ev_in[0]
+        # body forward = north (x), left = west (y), up = -down (z)
+        np.testing.assert_allclose(ev["position_variance"], [1e-4, 4e-4, 9e-4], rtol=1e-5)
+        np.testing.assert_allclose(ev["orientation_variance"], [0.0, 0.0, 25e-4], atol=1e-9)
+        # local NED: north var 1e-4 plus the yaw's share across the 2 m/s... which is east
+        np.testing.assert_allclose(ev["velocity_variance"],
+                                   [1e-4, 9e-4 + (2.0 * 0.05) ** 2, 4e-4], rtol=1e-4)
+        np.testing.assert_allclose(ev["velocity"], [2.0, 0.0, 0.0], atol=1e-5)
+        assert ev["fused"] and 1 <= ev["quality"] <= 100
+        assert peer.ev_in[1]["reset_counter"] == 1
+        link.send_odometry(1.1, state, **odometry_extras(state, VioStatus(initialised=False)))
+        assert wait_for(lambda: len(peer.ev_in) > 2, 5.0)
+        assert peer.ev_in[2]["quality"] == -1 and not peer.ev_in[2]["fused"]
