@@ -20,6 +20,7 @@ from pydrake.systems.sensors import CameraConfig
 
 from vioquad_drake.config.loader import ScenarioError, field, list_default, load_typed
 from vioquad_drake.config.mavlink_config import HardwareCamerasConfig, MavlinkConfig
+from vioquad_drake.config.measurement_config import MeasurementConfig
 from vioquad_drake.config.planner_config import PlannerConfig, planner_half_angles
 from vioquad_drake.core.paths import ScenarioNotFound, find_scenario
 
@@ -141,6 +142,11 @@ class SensorsConfig:
                                       doc="looking down, image up = body forward")
     stereo: StereoConfig = field(default_factory=StereoConfig, doc="the forward stereo pair")
     imu: ImuConfig = field(default_factory=ImuConfig, doc="the IMU at the body origin")
+    model: str = field("rendered", choices=("rendered", "measurement"),
+                       doc="rendered: images for the VIO and the tag detector; measurement: "
+                           "no rendering, feature tracks and tag corners (campaigns)")
+    measurement: MeasurementConfig = field(default_factory=MeasurementConfig,
+                                           doc="the error model of sensors.model measurement")
 
 
 # ---- world and pad ----------------------------------------------------------------------------

@@ -81,7 +81,9 @@ def add_state_estimator(builder, estimator, sensors, vehicle_config,
             raise ScenarioError("key 'estimator.kind': 'fcu' needs vehicle.kind 'mavlink'")
         return EstimatorPorts(vehicle.port("fcu_state"))
     from vioquad_drake.estimation.vio.gtsam_vio import GtsamVio
-    for name in ("imu", "stereo_left_image", "stereo_right_image"):
+    measured = sensors.model == "measurement"
+    images = ("stereo_features",) if measured else ("stereo_left_image", "stereo_right_image")
+    for name in ("imu",) + images:
         if vehicle.port(name) is None:
             raise ScenarioError(f"key 'estimator.kind': 'vio' needs the vehicle's '{name}' "
                                 "port (sensors.imu.enabled and sensors.stereo.enabled)")
@@ -89,9 +91,10 @@ def add_state_estimator(builder, estimator, sensors, vehicle_config,
     stereo = getattr(vehicle.system, "calibrated_stereo", None) or sensors.stereo
     vio = builder.AddNamedSystem("vio", GtsamVio.from_configs(
         estimator.vio, stereo, sensors.imu,
-        start_position(vehicle_config, vehicle.params.rest_height), vehicle_config.initial_yaw))
-    for name in ("imu", "imu_time", "stereo_left_image", "stereo_right_image",
-                 "stereo_left_image_time", "stereo_right_image_time"):
+        start_position(vehicle_config, vehicle.params.rest_height), vehicle_config.initial_yaw,
+        measurement=measured))
+    for name in ("imu", "imu_time") + images + ("stereo_left_image_time",
+                                                 "stereo_right_image_time"):
         if vehicle.port(name) is not None:
             builder.Connect(vehicle.port(name), vio.GetInputPort(name))
     return EstimatorPorts(vio.GetOutputPort("state_estimate"), vio=vio)

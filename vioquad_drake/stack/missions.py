@@ -58,7 +58,9 @@ def add_search_and_land(builder, mission, planner, search, pad, pad_estimator_co
     from vioquad_drake.mission.state_source_switch import StateSourceSwitch
     from vioquad_drake.mission.supervisor_logic import SupervisorConfig
     from vioquad_drake.planning.fov_min_snap_planner import FovMinSnapPlanner
-    for name in ("down_image", "down_image_time"):
+    measured = vehicle.port("down_tag_corners") is not None     # sensors.model measurement
+    frame = "down_tag_corners" if measured else "down_image"
+    for name in (frame, "down_image_time"):
         if vehicle.port(name) is None:
             raise ScenarioError("key 'sensors.down_camera_enabled': the search-and-land mission "
                                 f"needs the vehicle's '{name}'")
@@ -81,8 +83,8 @@ def add_search_and_land(builder, mission, planner, search, pad, pad_estimator_co
     state = switch.GetOutputPort("state_estimate")
 
     pad_estimator = builder.AddNamedSystem("pad_estimator", LandingPadEstimator.from_configs(
-        pad_estimator_config, pad, camera))
-    builder.Connect(vehicle.port("down_image"), pad_estimator.GetInputPort("down_image"))
+        pad_estimator_config, pad, camera, measurement=measured))
+    builder.Connect(vehicle.port(frame), pad_estimator.GetInputPort(frame))
     builder.Connect(vehicle.port("down_image_time"), pad_estimator.GetInputPort("down_image_time"))
     builder.Connect(state, pad_estimator.GetInputPort("state_estimate"))
     pad_estimate = pad_estimator.GetOutputPort("pad_estimate")

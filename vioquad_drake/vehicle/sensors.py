@@ -220,10 +220,17 @@ def add_imu(builder, vehicle, config, bias_step=None):
         builder.ExportOutput(noise.GetOutputPort(name), name)
 
 
-def add_sensors(builder, vehicle, sensors, faults=None, seed: int = 0) -> dict:
+def add_sensors(builder, vehicle, sensors, faults=None, seed: int = 0,
+                world_config=None) -> dict:
     """SimVehicle's cameras and IMU as `sensors` (SensorsConfig) enables them, with `faults`
-    (FaultsConfig or None); returns the cameras' CameraModels by port prefix."""
-    models = add_cameras(builder, vehicle, sensors, faults, seed)
+    (FaultsConfig or None); returns the cameras' CameraModels by port prefix. With
+    `sensors.model` measurement the cameras are measurement_sensors' (nothing rendered; they
+    need the `world_config`, WorldConfig)."""
+    if sensors.model == "measurement":
+        from vioquad_drake.vehicle.measurement_sensors import add_measurement_cameras
+        models = add_measurement_cameras(builder, vehicle, sensors, world_config, faults, seed)
+    else:
+        models = add_cameras(builder, vehicle, sensors, faults, seed)
     if sensors.imu.enabled:
         add_imu(builder, vehicle, sensors.imu, faults.imu_bias_step if faults is not None else None)
     return models

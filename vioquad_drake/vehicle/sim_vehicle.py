@@ -171,6 +171,7 @@ class SimVehicle(Diagram):
         builder = DiagramBuilder()
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=vc.time_step)
         plant.set_discrete_contact_approximation(DiscreteContactApproximation.kLagged)
+        world_config = world
         model, body, world = add_vehicle_and_world(plant, vc, world, pad)
         self.plant, self.scene_graph, self.body, self.world = plant, scene_graph, body, world
         self.params = read_vehicle_params(plant, scene_graph, body, model, vc)
@@ -231,7 +232,7 @@ class SimVehicle(Diagram):
         builder.ExportOutput(world_module.add_true_pad_state(builder, world), "true_pad_state")
         self.camera_models = {}
         if sensors is not None:
-            self.camera_models = add_sensors(builder, self, sensors, faults, seed)
+            self.camera_models = add_sensors(builder, self, sensors, faults, seed, world_config)
         builder.BuildInto(self)
 
     def set_rotor_thrusts(self, vehicle_context, thrusts) -> None:

@@ -2,7 +2,8 @@
 
 Inputs: `down_image` (Drake image, RGBA by default), `down_image_time` (1: its capture time,
 < 0 before the first frame), `state_estimate` (13; optional: unconnected or NaN gives no world
-estimate). Outputs:
+estimate). With `measurement=True`, `down_tag_corners` (core.measurements.TagCorners, from
+vehicle/measurement_sensors.py) replaces `down_image`: its tags enter after the detector. Outputs:
 - `pad_estimate` (`PadEstimate`): X_WA filtered (exponential smoothing, constant-velocity Kalman
   or none), v_W, covariance 6x6 over [dtheta_W, dp_W], t_last = capture time of the newest
   detection used, visible = used in the newest processed frame, valid = ever.
@@ -24,14 +25,17 @@ import copy
 import dataclasses
 import math
 
+import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
 from vioquad_drake.core.camera_model import CameraModel
+from vioquad_drake.core.measurements import TagCorners
 from vioquad_drake.core.port_types import STATE_SIZE, PadEstimate, PadRelative
 from vioquad_drake.core.pad_layout import load_pad_layout
 from vioquad_drake.estimation.pad.pad_tracker import PadTracker, StateHistory, TrackerState
+from vioquad_drake.estimation.pad.tag_detection import TagDetection
 from vioquad_drake.core.paths import resolve
 
 
@@ -59,13 +63,18 @@ class LandingPadEstimator(LeafSystem):
     """See the module docstring. `layout`: the PadLayout at the pad's size; `camera`: the down
     camera's CameraModel (intrinsics and mount X_BC); `config`: PadEstimatorConfig."""
 
-    def __init__(self, layout, camera: CameraModel, config, image_model=None):
+    def __init__(self, layout, camera: CameraModel, config, image_model=None,
+                 measurement: bool = False):
         super().__init__()
         self.tracker = PadTracker(layout, camera, config)
-        self.camera = camera
-        self._image = self.DeclareAbstractInputPort(
-            "down_image", AbstractValue.Make(image_model if image_model is not None
-                                             else ImageRgba8U()))
+        self.camera, self.measurement = camera, bool(measurement)
+        if self.measurement:        # tag corners instead of the image (measurement-level)
+            self._image = self.DeclareAbstractInputPort(
+                "down_tag_corners", AbstractValue.Make(TagCorners()))
+        else:
+            self._image = self.DeclareAbstractInputPort(
+                "down_image", AbstractValue.Make(image_model if image_model is not None
+                                                 else ImageRgba8U()))
         self._image_time = self.DeclareVectorInputPort("down_image_time", 1)
         self._state_in = self.DeclareVectorInputPort("state_estimate", STATE_SIZE)
         initial = EstimatorState(self.tracker.new_state(),
@@ -85,10 +94,12 @@ class LandingPadEstimator(LeafSystem):
                                        self._calc_detections, prerequisites_of_calc=ticket)
 
     @classmethod
-    def from_configs(cls, config, pad, camera: CameraModel, image_model=None):
-        """`config`: PadEstimatorConfig; `pad`: PadConfig (its tag layout and size)."""
+    def from_configs(cls, config, pad, camera: CameraModel, image_model=None,
+                     measurement: bool = False):
+        """`config`: PadEstimatorConfig; `pad`: PadConfig (its tag layout and size);
+        `measurement`: read `down_tag_corners` instead of `down_image`."""
         layout = load_pad_layout(resolve(pad.layout), pad_size=pad.size)
-        return cls(layout, camera, config, image_model)
+        return cls(layout, camera, config, image_model, measurement)
 
     def estimator_state(self, context) -> EstimatorState:
         return context.get_abstract_state(self._state_index).get_value()
@@ -101,9 +112,14 @@ class LandingPadEstimator(LeafSystem):
             s.history.add(t, self._state_in.Eval(context))
         capture = float(self._image_time.Eval(context)[0])
         if math.isfinite(capture) and capture >= 0.0 and capture > s.tracker.last_frame_time:
+            X_WB = s.history.pose_at(capture)
+            if self.measurement:
+                detections = [TagDetection(i, np.asarray(c, float))
+                              for i, c in self._image.Eval(context).tags]
+                s.last_result = self.tracker.process(s.tracker, None, capture, X_WB, detections)
+                return
             image = self._image.Eval(context)
             self._check_image(image)
-            X_WB = s.history.pose_at(capture)
             s.last_result = self.tracker.process(s.tracker, image, capture, X_WB)
 
     def _check_image(self, image):

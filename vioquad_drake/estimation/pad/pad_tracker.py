@@ -170,11 +170,13 @@ class PadTracker:
         return gate_border(kept, k.width, k.height), foreign
 
     def process(self, state: TrackerState, image, capture_time: float,
-                X_WB: RigidTransform | None) -> FrameResult:
+                X_WB: RigidTransform | None, detections=None) -> FrameResult:
         """One new frame captured at `capture_time`; X_WB: the body pose then (None: unknown).
         Updates `state` (outputs included) and returns what happened. While tracking, a frame
         with fewer than two pad tags at a marginal decimation is detected again at
-        `search_decimate` (a single distant tag gives a weak pose)."""
+        `search_decimate` (a single distant tag gives a weak pose). Measurement-level input:
+        `image` None and the frame's `detections` (TagDetections) given: the detector is
+        skipped, the gates and everything after are the same."""
         start = time.perf_counter()
         c = self.config
         state.frames += 1
@@ -185,10 +187,15 @@ class PadTracker:
         decimate, tracking = self.decimation(state, capture_time, X_WB)
         result = FrameResult(capture_time=float(capture_time), decimate=decimate, status="")
         t0 = time.perf_counter()
-        gray = to_gray(image)
-        result.detections = self.backend.detect(gray, decimate)
-        kept, result.foreign_ids = self._pad_tags(result.detections)
-        if tracking and len(kept) < 2 and self._marginal(state.last_range, decimate):
+        if image is None:
+            result.detections = list(detections)
+            kept, result.foreign_ids = self._pad_tags(result.detections)
+        else:
+            gray = to_gray(image)
+            result.detections = self.backend.detect(gray, decimate)
+            kept, result.foreign_ids = self._pad_tags(result.detections)
+        if (image is not None and tracking and len(kept) < 2
+                and self._marginal(state.last_range, decimate)):
             result.decimate = c.search_decimate
             result.detections = self.backend.detect(gray, c.search_decimate)
             kept, result.foreign_ids = self._pad_tags(result.detections)

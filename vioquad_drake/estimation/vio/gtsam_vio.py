@@ -5,6 +5,9 @@ vio_estimator for the parts).
 Inputs: `imu` (6: specific force a_B, omega_B), `imu_time` (1, optional: the sample's time;
 unconnected means "sampled now"), `stereo_left_image`, `stereo_right_image` (ImageRgba8U),
 `stereo_left_image_time`, `stereo_right_image_time` (1: capture times, -1 before the first).
+With `measurement=True` the images are replaced by `stereo_features` (core.measurements.
+StereoFeatures: measurement-level tracks, vehicle/measurement_sensors.py), which enter the
+front end after its tracking and matching (`StereoFrontEnd.process_tracks`).
 Outputs: `state_estimate` (13: [r_W, v_W, q_WB, omega_B]) updated at the IMU rate, and
 `vio_status` (port_types.VioStatus).
 
@@ -37,6 +40,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
 from vioquad_drake.core.errors import VioquadError
+from vioquad_drake.core.measurements import StereoFeatures
 from vioquad_drake.core.port_types import IMU_SIZE, STATE_SIZE, VioStatus
 from vioquad_drake.estimation.vio.stereo_front_end import StereoRig
 from vioquad_drake.estimation.vio.vio_estimator import VioEstimator, VioParams
@@ -83,17 +87,22 @@ def stereo_rig_from_config(stereo_config) -> StereoRig:
 
 class GtsamVio(LeafSystem):
     def __init__(self, rig: StereoRig, params: VioParams = VioParams(), imu_rate_hz=200.0,
-                 T_BI=np.eye(4), initial_position=(0.0, 0.0, 0.0), initial_yaw=0.0):
+                 T_BI=np.eye(4), initial_position=(0.0, 0.0, 0.0), initial_yaw=0.0,
+                 measurement: bool = False):
         super().__init__()
-        self.rig, self.params = rig, params
+        self.rig, self.params, self.measurement = rig, params, bool(measurement)
         self._make = lambda: VioEstimator(rig, params, T_BI=T_BI,
                                           initial_position=initial_position,
                                           initial_yaw=initial_yaw)
         image = AbstractValue.Make(ImageRgba8U(rig.width, rig.height))
         self._imu = self.DeclareVectorInputPort("imu", IMU_SIZE)
         self._imu_time = self.DeclareVectorInputPort("imu_time", 1)
-        self._left = self.DeclareAbstractInputPort("stereo_left_image", image)
-        self._right = self.DeclareAbstractInputPort("stereo_right_image", copy.copy(image))
+        if self.measurement:     # feature tracks instead of images (measurement-level sensors)
+            self._features = self.DeclareAbstractInputPort(
+                "stereo_features", AbstractValue.Make(StereoFeatures()))
+        else:
+            self._left = self.DeclareAbstractInputPort("stereo_left_image", image)
+            self._right = self.DeclareAbstractInputPort("stereo_right_image", copy.copy(image))
         self._left_time = self.DeclareVectorInputPort("stereo_left_image_time", 1)
         self._right_time = self.DeclareVectorInputPort("stereo_right_image_time", 1)
         initial = self._make().state_estimate()
@@ -114,13 +123,15 @@ class GtsamVio(LeafSystem):
             prerequisites_of_calc={self.abstract_state_ticket(self._status)})
 
     @classmethod
-    def from_configs(cls, vio, stereo, imu, initial_position, initial_yaw: float) -> "GtsamVio":
+    def from_configs(cls, vio, stereo, imu, initial_position, initial_yaw: float,
+                     measurement: bool = False) -> "GtsamVio":
         """From the VioConfig, StereoConfig and ImuConfig sections and the start pose (W: origin
         on the ground below the take-off point, so the start is (x, y, rest height) with the
-        scenario's yaw)."""
+        scenario's yaw); `measurement`: take `stereo_features` instead of the images."""
         params = VioParams.from_configs(vio, imu)
         return cls(stereo_rig_from_config(stereo), params, imu_rate_hz=imu.rate_hz,
-                   initial_position=list(initial_position), initial_yaw=initial_yaw)
+                   initial_position=list(initial_position), initial_yaw=initial_yaw,
+                   measurement=measurement)
 
     def estimator(self, context) -> VioEstimator | None:
         """The estimator of this (GtsamVio's own) Context, with its per-frame history and
@@ -174,8 +185,11 @@ class GtsamVio(LeafSystem):
             t_right = float(self._right_time.Eval(context)[0])
             if t_left >= 0 and abs(t_left - t_right) < 1e-6 and t_left > est.last_frame_time:
                 est.last_frame_time = t_left
-                est.add_stereo(_ns_time(t_left), self._left.Eval(context).data,
-                               self._right.Eval(context).data)
+                if self.measurement:
+                    est.add_features(_ns_time(t_left), self._features.Eval(context))
+                else:
+                    est.add_stereo(_ns_time(t_left), self._left.Eval(context).data,
+                                   self._right.Eval(context).data)
         state.get_mutable_discrete_state(self._xd).set_value(est.state_estimate())
         if est.frames != frames_before or not est.initialised:
             state.get_mutable_abstract_state(int(self._status)).set_value(est.status())

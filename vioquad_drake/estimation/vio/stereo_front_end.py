@@ -15,6 +15,8 @@ import time
 import cv2
 import numpy as np
 
+from vioquad_drake.estimation.vio.measured_tracks import lookup, spread_out
+
 
 @dataclasses.dataclass(frozen=True)
 class FrontEndParams:
@@ -198,6 +200,8 @@ class StereoFrontEnd:
         self._kf_count = 0
         self._R_cur_kf = np.eye(3)
         self._next_id = 0
+        self._mids = np.zeros(0, np.int64)        # each track's measurement id (-1: images)
+        self._seen = np.zeros(0, np.int64)        # measurement ids ever tracked, still given
 
     @property
     def n_tracked(self) -> int:
@@ -210,11 +214,31 @@ class StereoFrontEnd:
         starting guess of the keyframe's PnP check."""
         start = time.perf_counter()
         left, right = self.rig.rectify(left, right)
-        R_IL = self.rig.R_IL
-        R_Lprev_Lcur = (R_IL.T @ R_prev_cur @ R_IL) if R_prev_cur is not None else np.eye(3)
-        R_cur_prev = R_Lprev_Lcur.T
+        R_cur_prev = self._rotation_in_camera(R_prev_cur)
         if self._prev is not None and len(self._ids):
             self._track(left, R_cur_prev)
+        return self._finish(t, start, R_cur_prev, T_kf_cur, left, lambda: self._detect(left),
+                            lambda: self._match_stereo(left, right))
+
+    def process_tracks(self, t: float, features, R_prev_cur=None, T_kf_cur=None) -> StereoFrame:
+        """The measurement-level entry (core.measurements.StereoFeatures, rectified pixels):
+        the given tracks replace KLT, corner detection and stereo matching; RANSAC, the
+        keyframe choice and check and everything after are those of `process`."""
+        start = time.perf_counter()
+        R_cur_prev = self._rotation_in_camera(R_prev_cur)
+        if self._prev is not None and len(self._ids):
+            self._follow(features, R_cur_prev)
+        self._seen = self._seen[np.isin(self._seen, features.track_ids)]
+        return self._finish(t, start, R_cur_prev, T_kf_cur, features,
+                            lambda: self._add_measured(features),
+                            lambda: self._measured_stereo(features))
+
+    def _rotation_in_camera(self, R_prev_cur):
+        R_IL = self.rig.R_IL
+        R_Lprev_Lcur = (R_IL.T @ R_prev_cur @ R_IL) if R_prev_cur is not None else np.eye(3)
+        return R_Lprev_Lcur.T
+
+    def _finish(self, t, start, R_cur_prev, T_kf_cur, current, detect, match) -> StereoFrame:
         self._R_cur_kf = R_cur_prev @ self._R_cur_kf
         parallax = self._parallax()
         keyframe = (self._prev is None
@@ -226,12 +250,12 @@ class StereoFrontEnd:
         if keyframe:
             if self._prev is not None:
                 self._check_against_keyframe(T_kf_cur)
-            n_new = self._detect(left)
-            u_right = self._match_stereo(left, right)
+            n_new = detect()
+            u_right = match()
             self._kf_uv = self._uv.astype(float).copy()
             self._kf_t, self._kf_count = t, len(self._ids)
             self._R_cur_kf = np.eye(3)
-        self._prev = left
+        self._prev = current
         return StereoFrame(t=t, keyframe=keyframe, ids=self._ids.copy(),
                            uv=self._uv.astype(float), u_right=u_right, n_new=n_new,
                            parallax_px=parallax, ms=(time.perf_counter() - start) * 1e3)
@@ -241,6 +265,7 @@ class StereoFrontEnd:
     def _keep(self, mask):
         self._uv, self._ids = self._uv[mask], self._ids[mask]
         self._disparity, self._kf_uv = self._disparity[mask], self._kf_uv[mask]
+        self._mids = self._mids[mask]
 
     def _inside(self, uv, margin) -> np.ndarray:
         return ((uv[:, 0] >= margin) & (uv[:, 0] <= self.rig.width - 1 - margin)
@@ -266,7 +291,20 @@ class StereoFrontEnd:
         prev_uv = self._uv
         self._uv = uv
         self._keep(ok)
-        prev_uv = prev_uv[ok]
+        self._reject_outliers(prev_uv[ok], R_cur_prev)
+
+    def _follow(self, features, R_cur_prev):
+        """Measured tracks in place of KLT: a track continues where its measurement id does."""
+        at = lookup(features.track_ids, self._mids)
+        uv = np.where(at[:, None] >= 0, features.uv_left[np.maximum(at, 0)], np.nan)
+        ok = (at >= 0) & self._inside(uv, 1.0) & np.all(np.isfinite(uv), axis=1)
+        prev_uv = self._uv
+        self._uv = uv.astype(np.float32)
+        self._keep(ok)
+        self._reject_outliers(prev_uv[ok], R_cur_prev)
+
+    def _reject_outliers(self, prev_uv, R_cur_prev):
+        """2-point RANSAC of the tracks from their previous pixels with the rotation known."""
         if len(self._ids) >= 5:
             f_prev = np.hstack([prev_uv, np.ones((len(prev_uv), 1))]) @ self._K_inv.T
             f_cur = np.hstack([self._uv, np.ones((len(self._uv), 1))]) @ self._K_inv.T
@@ -319,8 +357,6 @@ class StereoFrontEnd:
         need = p.max_features - len(self._ids)
         if need <= 0:
             return 0
-        gx, gy = p.grid
-        cw, ch = self.rig.width / gx, self.rig.height / gy
         mask = np.zeros(image.shape, np.uint8)
         b = p.border_px
         mask[b:-b, b:-b] = 255
@@ -333,7 +369,15 @@ class StereoFrontEnd:
                                           blockSize=3)
         if corners is None:
             return 0
-        corners = corners.reshape(-1, 2)                 # strongest first
+        return self._accept(corners.reshape(-1, 2), np.full(len(corners), -1, np.int64))
+
+    def _accept(self, corners, mids) -> int:
+        """New tracks from candidate corners (strongest first): up to max_features, at most
+        a grid cell's quota in each cell."""
+        p = self.p
+        need = p.max_features - len(self._ids)
+        gx, gy = p.grid
+        cw, ch = self.rig.width / gx, self.rig.height / gy
         quota = int(np.ceil(p.max_features / (gx * gy)))
 
         def cell_of(uv):
@@ -347,9 +391,11 @@ class StereoFrontEnd:
         first = np.searchsorted(sorted_cells, sorted_cells)
         rank = np.empty(len(cells), int)
         rank[order] = np.arange(len(cells)) - first
-        accepted = corners[rank < quota - have[cells]][:need]
+        chosen = np.flatnonzero(rank < quota - have[cells])[:need]
+        accepted = corners[chosen]
         n = len(accepted)
         if n:
+            self._mids = np.concatenate([self._mids, mids[chosen]])
             self._uv = np.vstack([self._uv, accepted.astype(np.float32)])
             self._ids = np.concatenate([self._ids, np.arange(self._next_id, self._next_id + n)])
             self._next_id += n
@@ -426,3 +472,44 @@ class StereoFrontEnd:
         stereo = np.isfinite(disparity) & (disparity >= d_min)
         u_right[stereo] = self._uv[stereo, 0] - disparity[stereo]
         return u_right
+
+    # -- measurement-level input -------------------------------------------------------------
+
+    def _add_measured(self, features) -> int:
+        """The detection step on measured tracks: points not tracked before, off the border
+        and min_distance_px from the tracks and each other, strongest first, as the
+        detector's mask and minimum distance keep them."""
+        p = self.p
+        if p.max_features - len(self._ids) <= 0 or not len(features):
+            return 0
+        b = p.border_px
+        uv = features.uv_left
+        fresh = (~np.isin(features.track_ids, self._seen) & np.all(np.isfinite(uv), axis=1)
+                 & (uv[:, 0] >= b) & (uv[:, 0] < self.rig.width - b)
+                 & (uv[:, 1] >= b) & (uv[:, 1] < self.rig.height - b))
+        idx = np.flatnonzero(fresh)
+        idx = idx[np.argsort(-features.strength[idx], kind="stable")]
+        idx = idx[spread_out(uv[idx], self._uv, p.min_distance_px)]
+        before = len(self._ids)
+        n = self._accept(uv[idx], features.track_ids[idx])
+        self._seen = np.concatenate([self._seen, self._mids[before:]])
+        return n
+
+    def _measured_stereo(self, features) -> np.ndarray:
+        """Right-image column of each track from its measurement, with the depth gates of
+        `_match_stereo` (NaN where none)."""
+        p, n = self.p, len(self._ids)
+        at = lookup(features.track_ids, self._mids)
+        u_r = np.where(at >= 0, features.u_right[np.maximum(at, 0)], np.nan) if n else \
+            np.zeros(0)
+        d = self._uv[:, 0] - u_r
+        d_min = self.rig.fx * self.rig.baseline / p.max_depth_m
+        d_max = self.rig.fx * self.rig.baseline / p.min_depth_m
+        with np.errstate(invalid="ignore"):
+            ok = np.isfinite(d) & (d > 0) & (d <= d_max)
+            self._disparity = np.where(ok, d, np.nan)
+            stereo = ok & (d >= d_min)
+        u_right = np.full(n, np.nan)
+        u_right[stereo] = self._uv[stereo, 0] - d[stereo]
+        return u_right
+

@@ -2,7 +2,8 @@
 LeafSystem (online) and `vioquad vio` (offline), so that both compute the same thing.
 
 Feed it in time order: `add_imu(t, accel, gyro)` (specific force and rates on the IMU's
-axes) and `add_stereo(t, left, right)`; read `state_estimate()` (the 13-state of the body B
+axes) and `add_stereo(t, left, right)` (or the measurement-level `add_features(t, features)`);
+read `state_estimate()` (the 13-state of the body B
 in W, propagated with the IMU to the newest sample) and `status()`.
 
 Initialisation at rest: the newest `init.duration_s` of IMU must be still (accelerometer
@@ -145,6 +146,16 @@ class VioEstimator:
         self._pending.append((t, left, right))
         return None
 
+    def add_features(self, t: float, features):
+        """A measurement-level stereo capture at t (core.measurements.StereoFeatures): the
+        front end's `process_tracks` takes it where KLT and matching would end; queued and
+        processed as `add_stereo`'s frames."""
+        t = float(t)
+        if self._held is not None and t <= self._held[0]:
+            return self._process(t, features, None)
+        self._pending.append((t, features, None))
+        return None
+
     def flush(self):
         """Process frames still waiting for IMU (end of data), holding the newest sample."""
         while self._pending:
@@ -165,8 +176,12 @@ class VioEstimator:
         R_prev_cur = self._R_kf_prev_frame.T @ R_kf_cur
         frame = None
         if self.p.vision:
-            frame = self.frontend.process(t, left, right, None if first else R_prev_cur,
-                                          None if first else self._motion_since_keyframe())
+            R = None if first else R_prev_cur
+            T = None if first else self._motion_since_keyframe()
+            if right is None:                     # measured tracks (add_features)
+                frame = self.frontend.process_tracks(t, left, R, T)
+            else:
+                frame = self.frontend.process(t, left, right, R, T)
             self.tracked = len(frame.ids)
         t_front = time.perf_counter()
         if first:
