@@ -208,8 +208,34 @@ def test_bad_camera_settings_are_scenario_errors():
     with pytest.raises(ScenarioError, match="depth"):
         small_vehicle_diagram("sensors: {down_camera: {depth: true}}\n")
     with pytest.raises(ScenarioError, match="only one camera"):
-        small_vehicle_diagram("sensors: {down_camera: {output_delay: 0.01}, "
+        small_vehicle_diagram("sensors: {render_engine: vtk, down_camera: {output_delay: 0.01}, "
                               "stereo: {camera: {output_delay: 0.01}}}\n")
+
+
+def test_with_gl_every_camera_may_render_asynchronously():
+    """RenderEngineGl allows an RgbdSensorAsync per camera (VTK's EGL does not): each held
+    frame is what a fresh synchronous render sees and its time is the capture time."""
+    from vioquad_drake.vehicle.render_engine import find_display
+    if find_display() is None:
+        pytest.skip("no X display can be had here: VTK only")
+    vehicle, simulator = small_vehicle_diagram(
+        "sensors: {render_engine: gl, imu: {enabled: false}, down_camera: {output_delay: 0.02},"
+        " stereo: {camera: {output_delay: 0.02}}}\n")
+    simulator.Initialize()
+    simulator.AdvanceTo(0.3)
+    scenario = vehicle.scenario
+    scenario.sensors.down_camera.output_delay = 0.0
+    scenario.sensors.stereo.camera.output_delay = 0.0
+    X_WB = vehicle.plant.EvalBodyPoseInWorld(
+        vehicle.plant.GetMyContextFromRoot(simulator.get_context()), vehicle.body)
+    rig = RenderRig(scenario.vehicle, scenario.world, scenario.pad, scenario.sensors)
+    for camera in ("down", "stereo_left", "stereo_right"):
+        # the last capture at k / 30 s whose output (0.02 s later) is before 0.3 s
+        assert port_value(vehicle, simulator, f"{camera}_image_time")[0] == pytest.approx(
+            8 / 30.0)
+        held = port_value(vehicle, simulator, f"{camera}_image").data.astype(int)
+        assert np.abs(held - rig.render(camera, X_WB).astype(int)).mean() < 1.0
+        assert held[..., :3].std() > 20
 
 
 def test_right_camera_is_the_left_moved_along_its_x():

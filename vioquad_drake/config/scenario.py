@@ -142,6 +142,10 @@ class SensorsConfig:
                                       doc="looking down, image up = body forward")
     stereo: StereoConfig = field(default_factory=StereoConfig, doc="the forward stereo pair")
     imu: ImuConfig = field(default_factory=ImuConfig, doc="the IMU at the body origin")
+    render_engine: str = field("auto", choices=("auto", "gl", "vtk"),
+                               doc="auto: RenderEngineGl where an X display can be had ($DISPLAY, "
+                                   "or Xvfb started for the run), else RenderEngineVtk; gl: "
+                                   "RenderEngineGl or an error; vtk: RenderEngineVtk")
     model: str = field("rendered", choices=("rendered", "measurement"),
                        doc="rendered: images for the VIO and the tag detector; measurement: "
                            "no rendering, feature tracks and tag corners (campaigns)")

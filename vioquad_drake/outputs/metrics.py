@@ -11,7 +11,8 @@ SUMMARY_KEYS = (
     "landing_error_m", "touchdown_speed_mps", "time_to_land_s", "pad_in_view_fraction",
     "pad_pixel_dist_mean_px", "pad_pixel_dist_max_px", "pad_estimate_error_m", "vio_ate_rmse_m",
     "vio_ate_se3_rmse_m", "vio_ate_posyaw_rmse_m", "planner_solves", "planner_solve_ms_median",
-    "controller_solve_ms_median", "controller_solve_ms_p99", "modes")
+    "controller_solve_ms_median", "controller_solve_ms_p99", "render_engine", "render_display",
+    "modes")
 
 
 def _interp_rows(t_query, t, data):
@@ -149,7 +150,7 @@ def compute_summary(arrays, scenario, camera_model, wall_time_s: float, extra: d
             summary["pad_estimate_error_m"] = float(np.linalg.norm(estimate - truth))
     # the aligned ATEs over the VIO's frames (outputs/vio_trajectory.py)
     for key in ("planner_solves", "planner_solve_ms_median", "vio_ate_se3_rmse_m",
-                "vio_ate_posyaw_rmse_m"):
+                "vio_ate_posyaw_rmse_m", "render_engine", "render_display"):
         if extra.get(key) is not None:
             summary[key] = extra[key]
     return summary

@@ -1,12 +1,14 @@
 """The simulated vehicle's sensors, wired inside `SimVehicle`: the down camera, the forward
 stereo pair and the IMU (`add_sensors`, from the scenario's `sensors` and `faults` sections).
 
-Cameras are Drake `RgbdSensor`s on the body, rendered by one `RenderEngineVtk` with the
-world's lights; only the colour image is rendered (a `ZeroOrderHold` samples it at the
-camera's fps from `capture_offset`; depth and label images are never evaluated, nothing goes
-to LCM). A camera whose CameraConfig has `output_delay` > 0 is an `RgbdSensorAsync` instead
-(rendered on a worker thread; its image appears output_delay after capture); VTK's EGL
-contexts crash when two such workers render at once, so at most one camera may be async.
+Cameras are Drake `RgbdSensor`s on the body, rendered by one engine with the world's lights
+(`sensors.render_engine`: RenderEngineGl where a display can be had, else RenderEngineVtk;
+vehicle/render_engine.py); only the colour image is rendered (a `ZeroOrderHold` samples it at
+the camera's fps from `capture_offset`; depth and label images are never evaluated, nothing
+goes to LCM). A camera whose CameraConfig has `output_delay` > 0 is an `RgbdSensorAsync`
+instead (rendered on a C++ worker thread without the GIL; its image appears output_delay
+after capture, its `_image_time` is the capture time); VTK's EGL contexts crash when two such
+workers render at once, so with VTK at most one camera may be async.
 
 Exported ports (SimVehicle):
 - `down_image`, `stereo_left_image`, `stereo_right_image`: `ImageRgba8U`;
@@ -28,8 +30,7 @@ import numpy as np
 from pydrake.common import RandomDistribution
 from pydrake.common.schema import Transform
 from pydrake.common.value import AbstractValue
-from pydrake.geometry import (ColorRenderCamera, LightParameter, MakeRenderEngineVtk,
-                              RenderCameraCore, RenderEngineVtkParams, Rgba)
+from pydrake.geometry import ColorRenderCamera, RenderCameraCore
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.primitives import RandomSource, ZeroOrderHold
@@ -40,19 +41,10 @@ from vioquad_drake.config.loader import ScenarioError
 from vioquad_drake.core.camera_model import CameraModel
 from vioquad_drake.vehicle.image_faults import FaultyFrameSampler, faults_active
 from vioquad_drake.vehicle.imu_noise import NOISE_SIZE, ImuNoise
+from vioquad_drake.vehicle.render_engine import SKY, make_render_engine, resolve_engine
 
-SKY = Rgba(0.78, 0.86, 0.95, 1.0)
-
-
-def render_engine_params() -> RenderEngineVtkParams:
-    """The world's lighting, fixed in the world so that shading does not change with the view
-    (brightness constancy for the VIO's tracker): two oblique lights from opposite sides, so
-    that the ground and every wall and box face are lit (each light costs ~5 ms per stereo
-    frame; a camera headlight alone is cheaper but leaves the ground black in the forward
-    cameras)."""
-    lights = [LightParameter(type="directional", frame="world", direction=[sx, sy, -0.6],
-                             intensity=1.0) for sx, sy in ((0.8, 0.5), (-0.8, -0.5))]
-    return RenderEngineVtkParams(default_clear_color=[SKY.r(), SKY.g(), SKY.b()], lights=lights)
+__all__ = ["SKY", "add_cameras", "add_imu", "add_sensors", "enabled_cameras",
+           "right_camera_config"]
 
 
 def right_camera_config(left, baseline: float):
@@ -177,10 +169,11 @@ def add_cameras(builder, vehicle, sensors, faults=None, seed: int = 0) -> dict:
     for prefix, config in cameras.items():
         _check_camera(keys[prefix], config)
     asynchronous = [p for p, c in cameras.items() if c.output_delay > 0]
-    if len(asynchronous) > 1:
-        raise ScenarioError(f"key '{keys[asynchronous[1]]}.output_delay': only one camera may "
-                            "render asynchronously (VTK's EGL contexts crash with two workers); "
-                            f"asynchronous now: {asynchronous}")
+    engine = resolve_engine(sensors.render_engine) if cameras else None
+    if engine == "vtk" and len(asynchronous) > 1:
+        raise ScenarioError(f"key '{keys[asynchronous[1]]}.output_delay': with VTK only one "
+                            "camera may render asynchronously (its EGL contexts crash with two "
+                            f"workers); asynchronous now: {asynchronous}")
     scene_graph = vehicle.scene_graph
     for prefix, config in cameras.items():
         renderer = None
@@ -188,7 +181,7 @@ def add_cameras(builder, vehicle, sensors, faults=None, seed: int = 0) -> dict:
             renderer = f"{config.renderer_name}_{prefix}_async"
         for name in [config.renderer_name] if renderer is None else [renderer]:
             if not scene_graph.HasRenderer(name):
-                scene_graph.AddRenderer(name, MakeRenderEngineVtk(render_engine_params()))
+                scene_graph.AddRenderer(name, make_render_engine(engine))
         if renderer is not None and faults is not None and (
                 faults_active(faults) or camera_occlusions(faults, prefix)):
             raise ScenarioError(f"key '{keys[prefix]}.output_delay': camera faults need "

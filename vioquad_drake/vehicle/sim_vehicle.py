@@ -29,6 +29,7 @@ from vioquad_drake.core.port_types import GRAVITY, VEHICLE_COMMAND_SIZE, Vehicle
 from vioquad_drake.core.state_conversion import drake_to_state
 from vioquad_drake.vehicle import world as world_module
 from vioquad_drake.vehicle.body_rate_controller import BodyRateController
+from vioquad_drake.vehicle.render_engine import engine_report, resolve_engine
 from vioquad_drake.vehicle.sensors import add_sensors
 from vioquad_drake.vehicle.wind_force import GustModel, WindForce
 
@@ -233,7 +234,14 @@ class SimVehicle(Diagram):
         self.camera_models = {}
         if sensors is not None:
             self.camera_models = add_sensors(builder, self, sensors, faults, seed, world_config)
+        # "gl" or "vtk" (None without rendered cameras): the engine the cameras render with.
+        rendered = self.camera_models and sensors.model == "rendered"
+        self.render_engine = resolve_engine(sensors.render_engine) if rendered else None
         builder.BuildInto(self)
+
+    def summary_fields(self, root_context) -> dict:
+        """summary.json's `render_engine` and `render_display`."""
+        return engine_report(self.render_engine)
 
     def set_rotor_thrusts(self, vehicle_context, thrusts) -> None:
         """Start the motors (and the rate controller's held output) at given thrusts."""
