@@ -1,5 +1,8 @@
 """Every transition of the landing supervisor's state machine, with synthetic inputs (failure
-paths included). The LeafSystem wrapper is tested in test_landing_supervisor.py."""
+paths included); the answers to landing regenerations are the real planner's PlanStatus. The
+LeafSystem wrapper is tested in test_landing_supervisor.py."""
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -50,6 +53,11 @@ class Flight:
         r = self.mem.request
         self.plan = PlanStatus(seq=r.seq, success=success, feasible=feasible, t=self.t,
                                kind=r.kind, duration=duration, message=message)
+
+    def answer_with(self, status):
+        """The planner's own status for the newest request (as FovMinSnapPlanner made it)."""
+        r = self.mem.request
+        self.plan = dataclasses.replace(status, seq=r.seq, t=self.t, kind=r.kind)
 
     def step(self, n=1):
         for _ in range(n):
@@ -250,18 +258,72 @@ def test_time_limit_aborts():
     assert f.mem.mode == "abort_land"
 
 
-def test_infeasible_regeneration_recentres():
-    """A regeneration the FOV check refuses (the pad left the box) means the flown plan no
-    longer leads to the pad: recentre and plan again, not fly on."""
+@pytest.fixture(scope="module")
+def regenerations():
+    """Real planner answers to a landing regeneration 1 s into a certified plan, from a state
+    estimate that jumped 1.3 m sideways (its start cannot be certified): with the pad estimate
+    where it was (the plan being flown still certifies), and with the pad estimate moved 1.2 m
+    (it no longer does)."""
+    from vioquad_drake.config.planner_config import flight_envelope
+    from vioquad_drake.core.camera_model import CameraModel
+    from vioquad_drake.core.port_types import PlanRequest
+    from vioquad_drake.planning.fov_min_snap_planner import FovMinSnapPlanner
+    sc = Scenario()
+    planner = FovMinSnapPlanner(sc.planner, sc.search,
+                                CameraModel.from_camera_config(sc.sensors.down_camera), 0.1,
+                                envelope=flight_envelope(sc.controller.pampc, 18.67))
+    here = pad(t_last=0.0)
+    ref, status = planner.plan(0.0, PlanRequest(seq=1, kind="landing", time=0.0),
+                               state([4.3, 4.2, 1.5]), here, None)
+    assert status.success, status.message
+    t = 1.0
+    jumped = state(ref.sample(t)[0][0:3] + [1.3, 0.0, 0.0])
+    out = {}
+    for name, estimate in (("pad kept", pad(t_last=t)),
+                           ("pad moved", pad(t_last=t, position=(2.8, 4.0, 0.0)))):
+        new, st = planner.plan(t, PlanRequest(seq=2, kind="landing", time=t), jumped, estimate,
+                               ref)
+        assert new is None and not st.success and st.refused_family, st.message
+        out[name] = st
+    return out
+
+
+def regenerating(height=1.05):
+    """Landing, the pad in view, until the regeneration is requested."""
     f = landing_from_search()
-    f.x = state([4, 4, 1.05], [0, 0, -0.3])
+    f.x = state([4, 4, height], [0, 0, -0.3])
     for _ in range(int(0.6 * 4.0 / DT) + 2):
         f.pad = pad(t_last=f.t)
         f.step()
     assert f.mem.awaiting and f.request.kind == "landing"
-    f.answer(success=False, feasible=False, message="infeasible start")
+    return f
+
+
+def test_failed_regeneration_with_a_valid_plan_flies_on(regenerations):
+    """The regeneration is refused, but the plan being flown still certifies with the newest
+    pad estimate: fly on, and regenerate again later (no recentring, no retry used)."""
+    status = regenerations["pad kept"]
+    assert status.current_plan_valid and "still certifies" in status.message
+    f = regenerating()
+    f.answer_with(status)
     f.step()
-    assert f.mem.mode == "recenter" and f.request.kind == "goto"
+    assert f.mem.mode == "landing" and not f.mem.awaiting and f.mem.retries == 0
+    assert f.mem.plan_ok                       # the current reference is still the one flown
+    for _ in range(int(0.6 * 4.0 / DT) + 2):
+        f.pad = pad(t_last=f.t)
+        f.step()
+    assert f.mem.awaiting and f.request.kind == "landing" and f.mem.mode == "landing"
+
+
+def test_failed_regeneration_with_the_plan_no_longer_valid_recentres(regenerations):
+    """The pad estimate moved: the flown plan's rows no longer hold, so it no longer leads to
+    the pad in view: recentre above the pad and plan again."""
+    status = regenerations["pad moved"]
+    assert not status.current_plan_valid and "no longer certifies" in status.message
+    f = regenerating()
+    f.answer_with(status)
+    f.step()
+    assert f.mem.mode == "recenter" and f.request.kind == "goto" and f.mem.retries == 1
 
 
 def test_moving_pad_is_replanned_often():

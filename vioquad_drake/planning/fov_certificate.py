@@ -10,7 +10,8 @@ in short, per segment k with budgets beta_k, gamma_k (beta_k + gamma_k + kappa <
 
 for K world-fixed horizontal unit normals n_j (c_K = cos(pi / K)), with every polynomial row
 imposed on all its Bernstein coefficients over `pieces` equal subintervals of the segment (the
-convex-hull property: a polynomial on an interval lies below its largest Bernstein coefficient).
+first segment's first piece halved further, `piece_breaks`); the convex-hull property: a
+polynomial on an interval lies below its largest Bernstein coefficient there.
 M_k = |p_BC,xy| + d_k + e + keep_radius and d_k = 2 sin(beta_k / 2) |p_BC| bound the camera
 offset R_WB p_BC for any yaw and any tilt <= beta_k, e the assumed tracking and pad error.
 """
@@ -27,16 +28,28 @@ from vioquad_drake.planning.min_snap import LocalRows, PiecewiseLayout
 TILT, THRUST, SIGHT = "tilt", "thrust", "line of sight"
 
 
-def bernstein_matrix(degree: int, pieces: int = 1) -> np.ndarray:
-    """(pieces (degree+1), degree+1): monomial coefficients of a polynomial in s on [0, 1] to
-    its Bernstein coefficients on each of `pieces` equal subintervals (de Casteljau
-    subdivision, done exactly as a change of variable)."""
+def piece_breaks(pieces: int, first: bool = False) -> tuple:
+    """Subinterval ends in [0, 1]: `pieces` equal ones; the first segment's first piece is
+    also halved down to 1/32, because the start fixes the first three coefficients (position,
+    velocity, acceleration) and with them the first three Bernstein coefficients: a start
+    moving outwards would otherwise put a control point outside on a wide first piece."""
+    ends = set(np.round(np.arange(pieces + 1) / pieces, 12))
+    if first:
+        ends |= {1.0 / pieces / 2 ** i for i in range(1, 6)}
+    return tuple(sorted(ends))
+
+
+def bernstein_matrix(degree: int, pieces=1) -> np.ndarray:
+    """(P (degree+1), degree+1): monomial coefficients of a polynomial in s on [0, 1] to
+    its Bernstein coefficients on each of P subintervals: `pieces` equal ones, or between the
+    given ends (de Casteljau subdivision, done exactly as a change of variable)."""
     n = degree
+    ends = piece_breaks(pieces) if isinstance(pieces, int) else tuple(pieces)
     to_bern = np.array([[comb(k, i) / comb(n, i) if i <= k else 0.0 for i in range(n + 1)]
                         for k in range(n + 1)])
     blocks = []
-    for p in range(pieces):
-        a, w = p / pieces, 1.0 / pieces
+    for a, b in zip(ends[:-1], ends[1:]):
+        w = b - a
         # q(u) = p(a + w u): coefficient of u^j is sum_i c_i C(i, j) a^(i-j) w^j
         S = np.array([[comb(i, j) * a ** (i - j) * w ** j if j <= i else 0.0
                        for i in range(n + 1)] for j in range(n + 1)])
@@ -103,10 +116,9 @@ def certificate_rows(layout: PiecewiseLayout, segments, beta, gamma, geometry: C
     n = layout.order
     N = normals(K)
     cK = cos(pi / K)
-    Ba = bernstein_matrix(n - 2, pieces) @ derivative_matrix(n, 2)    # acceleration, per T^2
-    Bp = bernstein_matrix(n, pieces)                                   # position
-    # The pad on a segment, l(s) = l_k + v T_k s: its Bernstein coefficients.
-    lin = Bp[:, 1]                      # Bernstein values of s (the column of c_1)
+    D2 = derivative_matrix(n, 2)
+    mats = {first: (bernstein_matrix(n - 2, piece_breaks(pieces, first)) @ D2,
+                    bernstein_matrix(n, piece_breaks(pieces, first))) for first in (False, True)}
     tau_min, tau_max = thrust
     segs, coefs, ubs, fams = [], [], [], []
 
@@ -117,6 +129,8 @@ def certificate_rows(layout: PiecewiseLayout, segments, beta, gamma, geometry: C
         fams.extend([fam] * len(ub))
 
     for k in segments:
+        Ba, Bp = mats[k == 0]           # acceleration (per T^2) and position
+        lin = Bp[:, 1]                  # Bernstein coefficients of s (the column of c_1)
         Tk = layout.durations[k]
         A = Ba / Tk ** 2
         ra = len(A)
