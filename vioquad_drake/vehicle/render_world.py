@@ -5,7 +5,8 @@ truth of HIL_STATE_QUATERNION, on hardware the autopilot's estimate) through Dra
 cameras. The plant is never simulated; it also gives the vehicle's parameters (mass, rotor
 limits, h_r) as SimVehicle reads them.
 
-Ports: in `state` (13); out `query_object`, `true_pad_state` (13).
+Ports: in `state` (13); out `query_object`, `true_pad_state` (13). Its cameras render with
+the engine `sensors.render_engine` resolves to (vehicle/render_engine.py), as SimVehicle's.
 """
 
 import numpy as np
@@ -16,6 +17,7 @@ from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
 from vioquad_drake.config.loader import ScenarioError
 from vioquad_drake.vehicle import world as world_module
+from vioquad_drake.vehicle.render_engine import engine_report, resolve_engine
 from vioquad_drake.vehicle.sensors import add_cameras
 from vioquad_drake.vehicle.sim_vehicle import (add_vehicle_and_world, hide_from_own_cameras,
                                                initial_body_pose, read_vehicle_params)
@@ -78,7 +80,13 @@ class RenderWorld(Diagram):
         self.camera_models = {}
         if sensors is not None:
             self.camera_models = add_cameras(builder, self, sensors, faults, seed)
+        # "gl" or "vtk" (None without cameras), as SimVehicle's
+        self.render_engine = resolve_engine(sensors.render_engine) if self.camera_models else None
         builder.BuildInto(self)
+
+    def summary_fields(self, root_context) -> dict:
+        """summary.json's `render_engine` and `render_display` (SITL's rendered cameras)."""
+        return engine_report(self.render_engine)
 
     def ground_height(self, x: float, y: float) -> float:
         """The top of what the gear can rest on at (x, y): the pad's surface over its footprint
