@@ -257,6 +257,8 @@ class FakePx4:
         elif kind == "SYSTEM_TIME" and msg.get_srcComponent() != 1:
             self.onboard_time = msg.time_boot_ms
             self.onboard_time_wall = time.monotonic()
+        elif kind == "LANDING_TARGET":
+            self._landing_target(t, msg)
         elif kind == "PARAM_REQUEST_READ" and msg.target_system == self.system_id:
             self._param_value(msg.param_id)
         elif kind == "ODOMETRY":
@@ -295,6 +297,17 @@ class FakePx4:
             self.say(f"EV reset (reset_counter {msg.reset_counter})")
         self.ev_in.append(sample)
         del self.ev_in[:-200]
+
+    def _landing_target(self, t, msg):
+        """PX4's receiver: a position in MAV_FRAME_LOCAL_NED is the target's absolute position
+        (landing_target_pose); another frame is refused with a message."""
+        if not msg.position_valid:
+            return                              # angles only (IR-LOCK): not modelled
+        if msg.frame != R.MAV_FRAME_LOCAL_NED:
+            self.say(f"landing target: coordinate frame {msg.frame} unsupported")
+            return
+        p_W = frames_ned.ned_to_enu([msg.x, msg.y, msg.z]) + self.spawn
+        self.commander.on_landing_target(t, p_W)
 
     def _param_value(self, name: str):
         """PX4 answers a read of a known parameter with PARAM_VALUE; an unknown one silently."""

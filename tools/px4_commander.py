@@ -19,7 +19,8 @@ from vioquad_drake.control.geometric_controller import GeometricGains, geometric
 from vioquad_drake.core.port_types import GRAVITY
 from vioquad_drake.hardware.mavlink_link import mavlink
 from vioquad_drake.hardware.px4_modes import MAIN_AUTO, MAIN_OFFBOARD, SUB_AUTO_LAND, SUB_AUTO_LOITER, \
-    custom_mode_of, encode, mode_name
+    SUB_AUTO_PRECLAND, custom_mode_of, encode, mode_name
+from vioquad_drake._data.tools.px4_precland import PrecLand, PrecLandParams
 from vioquad_drake.core.rotations import quat_to_yaw, yaw_to_quat
 
 R = mavlink
@@ -36,6 +37,7 @@ class Px4Params:
     MPC_LAND_SPEED: float = 0.7     # m/s
     LNDMC_TRIG_TIME: float = 1.0    # s of land-detector conditions
     EKF2_EV_QMIN: int = 0           # external vision below this quality is not fused
+    precland: PrecLandParams = dataclasses.field(default_factory=PrecLandParams)
     offboard_min_rate_hz: float = 2.0
     offboard_min_time_s: float = 1.0
 
@@ -61,6 +63,11 @@ class Commander:
         self.hold_target = None              # (position W, yaw, t0, descending)
         self.integral = np.zeros(3)
         self.log = []                        # (t, text): mode and arming changes, failsafes
+        self.precland = None                 # PrecLand while in AUTO_PRECLAND
+        self.landing_target = None           # (t, position W) of the newest LANDING_TARGET
+        self.home_z = None                   # z of the vehicle where it armed (PX4's home)
+        self._descent = None                 # (z0, t0) of a precland descent
+        self.ground_z = 0.0
 
     # ---- inputs ----------------------------------------------------------------------------
     @property
@@ -78,11 +85,23 @@ class Commander:
         if type_mask & 128 and np.all(np.isfinite(rates_frd)) and math.isfinite(thrust):
             self.setpoint = (t, float(np.clip(thrust, 0.0, 1.0)), np.asarray(rates_frd, float))
 
-    def _set_mode(self, t: float, custom_mode: int, why: str = ""):
+    def _set_mode(self, t: float, custom_mode: int, why: str = "", required: bool = True):
         if custom_mode != self.custom_mode:
             self.custom_mode = custom_mode
             self.hold_target = None
             self.log.append((round(t, 3), f"mode {self.mode}" + (f" ({why})" if why else "")))
+            self.precland = None
+            if self.mode == "precland":
+                self.precland = PrecLand(self.p.precland, self.p.MPC_LAND_SPEED,
+                                         self.home_z or 0.0, required=required)
+                if self.landing_target is not None:
+                    self.precland.on_target(*self.landing_target)
+
+    def on_landing_target(self, t: float, position_W):
+        """LANDING_TARGET with position_valid in MAV_FRAME_LOCAL_NED (as PX4 reads it)."""
+        self.landing_target = (t, np.asarray(position_W, dtype=float))
+        if self.precland is not None:
+            self.precland.on_target(t, position_W)
 
     def _set_armed(self, t: float, armed: bool, why: str = ""):
         if armed != self.armed:
@@ -123,12 +142,17 @@ class Commander:
                 self.failsafe_since = None
                 self._set_mode(t, encode(MAIN_OFFBOARD))
                 return R.MAV_RESULT_ACCEPTED
-            if main == MAIN_AUTO and sub in (SUB_AUTO_LOITER, SUB_AUTO_LAND):
+            if main == MAIN_AUTO and sub in (SUB_AUTO_LOITER, SUB_AUTO_LAND, SUB_AUTO_PRECLAND):
                 self._set_mode(t, encode(main, sub), "commanded")
                 return R.MAV_RESULT_ACCEPTED
             return R.MAV_RESULT_DENIED          # manual modes need RC, which the peer has not
         if c == R.MAV_CMD_NAV_LAND:
-            self._set_mode(t, encode(MAIN_AUTO, SUB_AUTO_LAND), "commanded")
+            precision = int(msg.param2) if math.isfinite(msg.param2) else 0
+            if precision in (1, 2):          # PRECISION_LAND_MODE opportunistic / required
+                self._set_mode(t, encode(MAIN_AUTO, SUB_AUTO_PRECLAND), "commanded",
+                               required=precision == 2)
+            else:
+                self._set_mode(t, encode(MAIN_AUTO, SUB_AUTO_LAND), "commanded")
             return R.MAV_RESULT_ACCEPTED
         return R.MAV_RESULT_UNSUPPORTED
 
@@ -143,6 +167,11 @@ class Commander:
                 and t - self.failsafe_since >= p.COM_FAIL_ACT_T and p.COM_OBL_RC_ACT == 4):
             self._set_mode(t, encode(MAIN_AUTO, SUB_AUTO_LAND), "failsafe action")
             self.failsafe_since = None
+        self.ground_z = ground_z
+        if self.armed and self.home_z is None:
+            self.home_z = float(state[2])
+        if not self.armed:
+            self.home_z = None
         control = self._control(t, state, dt)
         self._land_detector(t, state, ground_z, control[0], dt)
         if self.armed and self.landed:
@@ -160,9 +189,34 @@ class Commander:
                 return np.zeros(4)
             _, thrust, rates = self.setpoint
             return np.concatenate([[self.thrust_map.tau(thrust)], frames_ned.frd_to_flu(rates)])
-        if self.landed and self.mode in ("hold", "land"):
+        if self.landed and self.mode in ("hold", "land", "precland"):
             return np.zeros(4)                   # PX4 idles on the ground in auto modes
+        if self.mode == "precland":
+            return self._precland_control(t, state, dt)
         return self._position_control(t, state, dt)
+
+    def _precland_control(self, t, state, dt):
+        height = state[2] - self.ground_z - self.rest_height
+        p_set, speed = self.precland.step(t, state[0:3], height)
+        self.log.extend(self.precland.log)
+        self.precland.log.clear()
+        if speed > 0:
+            if self._descent is None:
+                self._descent = (float(state[2]), t)
+            z0, t0 = self._descent
+            p_set = np.array([p_set[0], p_set[1], z0 - speed * (t - t0)])
+        else:
+            self._descent = None
+        if self.hold_target is None:
+            self.hold_target = (None, quat_to_yaw(state[6:10]), t, False)
+            self.integral = np.zeros(3)
+        x_d = np.zeros(10)
+        x_d[0:3] = p_set
+        x_d[5] = -speed
+        x_d[6:10] = yaw_to_quat(self.hold_target[1])
+        u, self.integral = geometric_control(state, x_d, np.array([GRAVITY, 0.0, 0.0, 0.0]),
+                                             np.zeros(3), self.integral, self.gains, dt)
+        return u
 
     def _position_control(self, t, state, dt):
         """PX4's hold (position) and land (descend at MPC_LAND_SPEED) with the project's
@@ -208,4 +262,5 @@ class Commander:
     def landed_state(self) -> int:
         if self.landed:
             return R.MAV_LANDED_STATE_ON_GROUND
-        return R.MAV_LANDED_STATE_LANDING if self.mode == "land" else R.MAV_LANDED_STATE_IN_AIR
+        return (R.MAV_LANDED_STATE_LANDING if self.mode in ("land", "precland")
+                else R.MAV_LANDED_STATE_IN_AIR)

@@ -62,7 +62,7 @@ class HardwareVehicle(Diagram):
                                                                 diagnostics=diagnostics))
         self.core = core
         builder.Connect(core.GetOutputPort("true_state"), render.GetInputPort("state"))
-        for name in ("control", "vehicle_command", "state_estimate", "vio_status"):
+        for name in ("control", "vehicle_command", "state_estimate", "vio_status", "pad_estimate"):
             builder.ExportInput(core.GetInputPort(name), name)
         drivers = {}
         # The stereo pair as calibrated (Kalibr or the D435i): the VIO's rig (build.py).

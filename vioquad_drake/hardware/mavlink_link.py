@@ -188,6 +188,14 @@ class MavlinkLink:
                    int(np.clip(quality, -1, 100)))
         self.odometry_sent += 1
 
+    def send_landing_target(self, t: float, position_ned, q_ned):
+        """LANDING_TARGET as PX4's precision landing reads it: position_valid, the target's
+        absolute position in MAV_FRAME_LOCAL_NED, stamped on our clock (TIMESYNC maps it)."""
+        p = [float(v) for v in position_ned]
+        self._send(self.conn.mav.landing_target_send, int(max(t, 0.0) * 1e6), 0,
+                   mavlink.MAV_FRAME_LOCAL_NED, 0.0, 0.0, 0.0, 0.0, 0.0, p[0], p[1], p[2],
+                   [float(v) for v in q_ned], mavlink.LANDING_TARGET_TYPE_VISION_FIDUCIAL, 1)
+
     def read_param(self, name: str, timeout: float) -> float | None:
         """One PX4 parameter by name (PARAM_REQUEST_READ, asked twice), None if no answer."""
         deadline = time.monotonic() + timeout
@@ -253,8 +261,8 @@ class MavlinkLink:
         elif handle.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
             tel.armed = p[0] > 0.5
         elif handle.command == mavlink.MAV_CMD_NAV_LAND:
-            tel.custom_mode = px4_modes.custom_mode_of("land")
-            tel.mode = "land"
+            tel.mode = "precland" if p[1] in (1.0, 2.0) else "land"
+            tel.custom_mode = px4_modes.custom_mode_of(tel.mode)
 
     def pending_commands(self) -> frozenset:
         with self.lock:

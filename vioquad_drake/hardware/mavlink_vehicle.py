@@ -30,7 +30,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from vioquad_drake.core.diagnostics import RunDiagnostics
 from vioquad_drake.core.port_types import (CONTROL_SIZE, STATE_SIZE, VEHICLE_COMMAND_SIZE,
-                                           VehicleStatus, VioStatus)
+                                           PadEstimate, VehicleStatus, VioStatus)
 from vioquad_drake.hardware import frames_ned
 from vioquad_drake.hardware.mavlink_link import mavlink
 from vioquad_drake.hardware.offboard_policy import AutopilotView, PolicyState, policy_step
@@ -51,6 +51,10 @@ COMMANDS = {   # policy request -> (MAV_CMD, params)
                  (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MAIN_OFFBOARD, 0.0)),
     "land": (mavlink.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, float("nan"), float("nan"),
                                         float("nan"), float("nan"))),
+    # NAV_LAND param2 PRECISION_LAND_MODE 2 (required): PX4's precision landing, which searches
+    # when it sees no target (docs/HARDWARE.md).
+    "precland": (mavlink.MAV_CMD_NAV_LAND, (0.0, 2.0, 0.0, float("nan"), float("nan"),
+                                            float("nan"), float("nan"))),
 }
 
 
@@ -129,6 +133,11 @@ def odometry_extras(state_enu, status) -> dict:
             "quality": int(round(1 + 99 * frac))}
 
 
+def landing_target_ned(p_WA, fcu_origin_W) -> np.ndarray:
+    """The pad centre in PX4's local NED frame (LANDING_TARGET, MAV_FRAME_LOCAL_NED)."""
+    return frames_ned.enu_to_ned(np.asarray(p_WA, dtype=float) - np.asarray(fcu_origin_W))
+
+
 def status_from(tel, link_ok: bool) -> VehicleStatus:
     return VehicleStatus(armed=tel.armed, mode=tel.mode,
                          landed=tel.landed_state == LANDED_ON_GROUND, link_ok=link_ok,
@@ -152,6 +161,8 @@ class MavlinkVehicle(LeafSystem):
         self._estimate = self.DeclareVectorInputPort("state_estimate", STATE_SIZE)
         self._vio_status = self.DeclareAbstractInputPort("vio_status",
                                                          AbstractValue.Make(VioStatus()))
+        self._pad = self.DeclareAbstractInputPort("pad_estimate", AbstractValue.Make(PadEstimate()))
+        self.landing_targets_sent = 0
         initial = np.full(_LATCH_SIZE, np.nan)
         initial[_GEAR], initial[_ROTORS], initial[_IMU_TIME] = 1.0, 0.0, -np.inf
         self._latched = self.DeclareDiscreteState(BasicVector(initial))
@@ -232,13 +243,15 @@ class MavlinkVehicle(LeafSystem):
         elif setpoint is not None:
             link.send_setpoint(t_flight, *setpoint)
         for name in out.requests:
-            command, params = COMMANDS[name]
+            command, params = COMMANDS["precland" if name == "land" and
+                                       self._config.land_mode == "precland" else name]
             link.command(command, params, name=name)
         for text in out.events:
             self.diagnostics.record(self, "policy_events", (round(context.get_time(), 3), text))
             link.event(text)
 
     def _publish_odometry(self, context):
+        self._publish_landing_target(context)
         if not self._estimate.HasValue(context) or not self.link.link_ok:
             return
         x = self._estimate.Eval(context)
@@ -246,6 +259,21 @@ class MavlinkVehicle(LeafSystem):
             status = (self._vio_status.Eval(context) if self._vio_status.HasValue(context)
                       else None)
             self.link.send_odometry(self.flight_time(context), x, **odometry_extras(x, status))
+
+    def _publish_landing_target(self, context):
+        """The pad estimate as LANDING_TARGET, while a detection is fresh (PX4 takes a
+        target as visible while the messages come; PLD_BTOUT after the last it is lost)."""
+        if not self._pad.HasValue(context) or not self.link.link_ok:
+            return
+        pad = self._pad.Eval(context)
+        if not (pad.valid and pad.visible):
+            return
+        p_N = landing_target_ned(pad.X_WA.translation(), self._latch.fcu_origin_W)
+        if np.all(np.isfinite(p_N)):
+            self.link.send_landing_target(pad.t_last + self.epoch, p_N,
+                                          frames_ned.quat_enu_flu_to_ned_frd(
+                                              pad.X_WA.rotation().ToQuaternion().wxyz()))
+            self.landing_targets_sent += 1
 
     def summary_fields(self, root_context) -> dict:
         """For summary.json (run_outputs): the link's counters and this run's report."""

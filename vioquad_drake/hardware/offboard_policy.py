@@ -133,7 +133,7 @@ def policy_step(state: PolicyState, view: AutopilotView, command, control, contr
         if s.phase == "landing":
             if view.landed and not arm_req:
                 request("disarm")
-            elif view.mode != "land":
+            elif view.mode not in ("land", "precland"):
                 request("land")
 
     # Stream while the controller's output is fresh; idle thrust once motors are off.

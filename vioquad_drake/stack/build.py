@@ -271,6 +271,9 @@ def build_diagram(scenario, meshcat=None, link=None, euroc_dir=None,
         if estimate.vio is not None:     # ODOMETRY's reset counter, covariances and quality
             builder.Connect(estimate.vio.GetOutputPort("vio_status"),
                             vehicle.system.GetInputPort("vio_status"))
+    if vehicle.mavlink is not None and mission.pad_estimate is not None:
+        # The pad estimate to PX4 as LANDING_TARGET (its precision landing can use it).
+        builder.Connect(mission.pad_estimate, vehicle.system.GetInputPort("pad_estimate"))
 
     log, reference_sample = add_flight_log(builder, s.visualization, s.sensors.down_camera.fps,
                                            vehicle, mission, control)
