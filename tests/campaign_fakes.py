@@ -2,7 +2,7 @@
 spawned pool workers and Ray workers. Each is a pure function of the run's overrides, so a
 test can predict its result from the spec alone, independently of the campaign code.
 
-The model: the vehicle lands `0.5 s/N x |wind force|` from the pad centre (x 2 with
+The model: the vehicle lands `0.02 s x |mean wind|` from the pad centre (x 2 with
 planner.fov false), at 0.3 m/s, after flying from the start to the pad at 1 m/s plus 5 s.
 """
 
@@ -20,9 +20,9 @@ def overrides_dict(overrides) -> dict:
 
 def expected_landing_error(overrides) -> float:
     o = overrides_dict(overrides)
-    wx, wy, _ = o["vehicle.wind.constant"]
+    wx, wy, _ = o["vehicle.wind.mean"]
     scale = 2.0 if o.get("planner.fov") is False else 1.0
-    return 0.5 * math.hypot(wx, wy) * scale
+    return 0.02 * math.hypot(wx, wy) * scale
 
 
 def fake_run(spec) -> dict:

@@ -36,7 +36,8 @@ def fly_reference(reference, make_controller, t_end, scenario=None, start_state=
     """
     scenario = scenario or Scenario()
     builder = DiagramBuilder()
-    vehicle = builder.AddSystem(SimVehicle(scenario.vehicle, scenario.world, scenario.pad))
+    vehicle = builder.AddSystem(SimVehicle(scenario.vehicle, scenario.world, scenario.pad,
+                                           seed=scenario.seed))
     controller = builder.AddSystem(make_controller(vehicle))
     ref = builder.AddSystem(ConstantValueSource(AbstractValue.Make(reference)))
     arm = builder.AddSystem(ConstantVectorSource([1.0, 1.0, 0.0]))

@@ -174,5 +174,5 @@ def test_a_real_landing_is_the_same_on_both_backends(tmp_path, ray_instance):
         assert (run_dir / name).is_file(), name
     assert not list(run_dir.glob("*.html"))
     # The record's randomised wind reached the simulation.
-    assert any(o.startswith("vehicle.wind.gust_std=") for o in a["overrides"])
+    assert any(o.startswith("vehicle.wind.mean=") for o in a["overrides"])
     assert math.isfinite(a["wall_time_s"])

@@ -32,7 +32,7 @@ def values(overrides) -> dict:
 def test_randomised_values_stay_in_their_ranges():
     base = load_scenario(GT)
     cfg = Randomisation()
-    pads = []
+    pads, speeds, headings = [], [], []
     for i in range(300):
         v = values(randomise(base, run_streams(7, i), cfg))
         x, y = v["vehicle.initial_position"]
@@ -42,11 +42,16 @@ def test_randomised_values_stay_in_their_ranges():
         assert 0.5 - 1e-4 <= px <= 3.5 + 1e-4 and 0.5 - 1e-4 <= py <= 3.5 + 1e-4 and pz == 0
         assert math.hypot(px - x, py - y) >= 1.0 / math.sqrt(2) + 0.4 - 1e-3   # not under it
         assert -math.pi <= v["pad.yaw"] <= math.pi
-        wx, wy, wz = v["vehicle.wind.constant"]
-        assert math.hypot(wx, wy) <= cfg.wind_max + 1e-4 and wz == 0
-        assert 0 <= v["vehicle.wind.gust_std"] <= cfg.gust_max + 1e-4
+        wx, wy, wz = v["vehicle.wind.mean"]
+        assert math.hypot(wx, wy) <= cfg.wind_max + 1e-4 and wz == 0      # m/s, horizontal
+        assert v["vehicle.wind.turbulence.intensity"] == "light"          # the default
+        speeds.append(math.hypot(wx, wy))
+        headings.append(math.atan2(wy, wx))
         pads.append((px, py))
     pads = np.array(pads)
+    # Speeds uniform in [0, 5] m/s (mean 2.5), headings all round.
+    assert abs(np.mean(speeds) - 2.5) < 0.25 and max(speeds) > 4.8
+    assert np.histogram(headings, bins=4, range=(-math.pi, math.pi))[0].min() > 50
     # Spread over the area, not stuck in a corner.
     assert pads[:, 0].min() < 1.0 and pads[:, 0].max() > 3.0
     assert pads[:, 1].min() < 1.0 and pads[:, 1].max() > 3.0
@@ -69,8 +74,8 @@ def test_quantities_are_drawn_from_independent_streams():
     narrow = values(randomise(load_scenario(GT, ["search.x_range=[0, 1.5]"]), run_streams(5, 0),
                               Randomisation()))
     assert narrow["pad.position"][0] <= 1.0 + 1e-4 and narrow["pad.position"] != wide["pad.position"]
-    for key in ("vehicle.initial_position", "vehicle.wind.constant", "vehicle.wind.gust_std",
-                "seed"):
+    for key in ("vehicle.initial_position", "vehicle.wind.mean",
+                "vehicle.wind.turbulence.intensity", "seed"):
         assert narrow[key] == wide[key], key
 
 
@@ -89,7 +94,8 @@ def test_each_run_is_reproducible_from_seed_and_index(tmp_path):
     v = values(spec.overrides)
     assert flown.seed == spec.seed == v["seed"] and flown.pad.size == 0.8
     assert flown.pad.position == pytest.approx(v["pad.position"])
-    assert flown.vehicle.wind.gust_std == pytest.approx(v["vehicle.wind.gust_std"])
+    assert flown.vehicle.wind.mean == pytest.approx(v["vehicle.wind.mean"])
+    assert flown.vehicle.wind.turbulence.intensity == "light"
     assert "vioquad sim" in spec.command() and "--set seed=" in spec.command()
 
 

@@ -54,9 +54,9 @@ def test_missing_file():
 
 def test_overrides_reach_the_dataclasses(tmp_path):
     path = write(tmp_path, "name: x\npad: {yaw: 0.3}\n")
-    s = load_scenario(path, ["pad.yaw=0.5", "vehicle.wind.gust_std=0.2",
+    s = load_scenario(path, ["pad.yaw=0.5", "vehicle.wind.turbulence.sigma=0.2",
                              "sensors.down_camera.fps=15"])
-    assert s.pad.yaw == 0.5 and s.vehicle.wind.gust_std == 0.2
+    assert s.pad.yaw == 0.5 and s.vehicle.wind.turbulence.sigma == 0.2
     assert s.sensors.down_camera.fps == 15.0
     assert s.pad.position == [4.0, 4.0, 0.0]          # defaults kept beside the override
 

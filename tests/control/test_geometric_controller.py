@@ -15,18 +15,31 @@ def make_geometric(vehicle):
     return GeometricController(Scenario().controller.geometric, vehicle.params.tau_max)
 
 
-def test_hover_holds_altitude_in_gusts():
+def test_hover_holds_altitude_in_turbulence():
     ref = HoverReference([0.5, -0.3, 1.5], yaw=0.4)
     scenario = Scenario()
-    scenario.vehicle.wind.gust_std = 0.5          # N, about 3 % of the weight
-    scenario.vehicle.wind.constant = [0.5, 0.0, 0.0]
+    scenario.vehicle.wind.mean = [2.0, 0.0, 0.0]                 # m/s
+    scenario.vehicle.wind.turbulence.sigma = 0.5                 # m/s horizontal RMS
     t, X, _ = fly_reference(ref, make_geometric, 6.0, scenario=scenario,
                             start_state=dict(position=[0.55, -0.3, 1.45], yaw=0.4))
     after = t > 1.0
     rms_z = np.sqrt(np.mean((X[after, 2] - 1.5) ** 2))
     assert rms_z < 0.01
     horizontal = np.linalg.norm(X[after, 0:2] - [0.5, -0.3], axis=1)
-    assert np.max(horizontal) < 0.1               # the gusts do push it around a little
+    assert np.max(horizontal) < 0.1               # the turbulence does push it around a little
+
+
+def test_steady_wind_is_rejected_by_the_integrator():
+    """In a steady 5 m/s wind (1.58 N of drag, a 6 degree lean) the error is far beyond the
+    integrator's clip radius at first; integrating always, the integral still takes up the
+    whole drag: the hover error falls below 1 cm."""
+    ref = HoverReference([0.0, 0.0, 2.0], yaw=0.0)
+    scenario = Scenario()
+    scenario.vehicle.wind.mean = [5.0, 0.0, 0.0]
+    t, X, _ = fly_reference(ref, make_geometric, 15.0, scenario=scenario)
+    err = np.linalg.norm(X[:, 0:3] - [0.0, 0.0, 2.0], axis=1)
+    assert np.max(err) > 0.05                     # the wind did blow it off at first
+    assert np.max(err[t > 12.0]) < 0.01
 
 
 def test_settles_from_an_offset():

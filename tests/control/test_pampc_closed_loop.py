@@ -47,18 +47,20 @@ def test_mpc_tracks_better_than_the_geometric_baseline(landing_runs):
 
 
 def test_disturbance_observer_beats_the_baseline_in_a_steady_wind():
-    """A steady 0.58 N wind on the 1.5 kg vehicle from the start: the plain MPC is blown off
-    the plan (nothing integrates); with the observer (0.2 s) it tracks better than the
-    geometric controller with its integrator."""
-    wind = dataclasses.replace(SCENARIO.vehicle.wind, constant=[0.5, 0.3, 0.0])
+    """A steady 2.3 m/s wind (0.66 N of drag on the 1.5 kg vehicle) from the start: the plain
+    MPC (observer off) is blown off the plan (nothing integrates); with the observer (on by
+    default) it tracks better than the geometric controller with its integrator."""
+    wind = dataclasses.replace(SCENARIO.vehicle.wind, mean=[2.0, 1.2, 0.0])
     windy = dataclasses.replace(SCENARIO, vehicle=dataclasses.replace(SCENARIO.vehicle,
                                                                       wind=wind))
+    assert windy.controller.pampc.disturbance_time_constant > 0.0
     reference = default_landing_reference()
     rms = {}
     for name, make in {
-        "mpc": lambda p: Pampc(windy.controller.pampc, p.tau_max, CAMERA, perception=False),
+        "mpc": lambda p: Pampc(windy.controller.pampc, p.tau_max, CAMERA, perception=False,
+                               disturbance_time_constant=0.0),
         "observer": lambda p: Pampc(windy.controller.pampc, p.tau_max, CAMERA,
-                                    perception=False, disturbance_time_constant=0.2),
+                                    perception=False),
         "geometric": lambda p: GeometricController(windy.controller.geometric, p.tau_max),
     }.items():
         t, x, _, _ = fly_sim_vehicle(make, reference, LANDING_START, scenario=windy)

@@ -57,7 +57,13 @@ def test_summary_from_a_known_descent():
     expected_in_view = np.mean(239.5 + 317.07 * 0.05 / depth <= 479.5)
     assert 0.9 < expected_in_view < 1.0            # the last few cm lose the offset pad
     assert s["pad_in_view_fraction"] == pytest.approx(expected_in_view, abs=0.02)
-    assert s["pad_pixel_dist_max_px"] == pytest.approx(317.07 * 0.05 / depth.min(), rel=0.05)
+    # Distances over the frames with the pad in the image only; the others are counted.
+    inside = 239.5 + 317.07 * 0.05 / depth <= 479.5
+    offset = 317.07 * 0.05 / depth[inside]
+    assert s["pad_pixel_dist_max_px"] == pytest.approx(offset.max(), rel=0.02)
+    assert s["pad_pixel_dist_max_px"] <= 240.0
+    assert s["pad_pixel_dist_mean_px"] == pytest.approx(offset.mean(), rel=0.02)
+    assert s["pad_out_of_image_frames"] == pytest.approx(np.count_nonzero(~inside), abs=1)
     assert [m for _, m in s["modes"]] == ["idle", "takeoff", "landing", "landed"]
     assert s["vio_ate_rmse_m"] is None and s["planner_solves"] is None
 
@@ -85,3 +91,27 @@ def test_no_touchdown_means_not_landed():
         scenario.sensors.down_camera), 1.0, {})
     assert s["landed"] is False
     assert s["landing_error_m"] is None and s["touchdown_speed_mps"] is None
+
+
+def test_pixel_statistics_leave_out_the_frames_without_the_pad_in_the_image():
+    """A grazing view: the vehicle sits 0.1 m above the ground, 1 m beside the pad. The pad
+    projects f * 1 / 0.05 = 6341 px from the principal point, far outside the image: no
+    frame of it may enter the distances; every frame is counted as out of the image."""
+    arrays, _ = synthetic_flight()
+    frames_t, frames_x = arrays["true_state_at_frames"]
+    grazing = frames_x.copy()
+    low = frames_t >= 6.0
+    grazing[low, 0] = 5.0                          # 1 m beside the pad, along body x
+    grazing[low, 2] = 0.1
+    arrays["true_state_at_frames"] = (frames_t, grazing)
+    scenario = Scenario()
+    camera = CameraModel.from_camera_config(scenario.sensors.down_camera)
+    s = compute_summary(arrays, scenario, camera, 1.0, {})
+    window = (frames_t >= 4.0) & (frames_t <= s["modes"][-1][0] + 1e-9)
+    n_low = np.count_nonzero(window & low)
+    assert n_low > 10
+    assert s["pad_out_of_image_frames"] >= n_low
+    assert s["pad_pixel_dist_max_px"] < 400.0      # the image's half-diagonal is 400 px
+    in_window = np.count_nonzero(window)
+    assert s["pad_in_view_fraction"] == pytest.approx(
+        1.0 - s["pad_out_of_image_frames"] / in_window, abs=1e-9)

@@ -88,16 +88,6 @@ def test_takeoff_and_touchdown_are_physical():
     assert vehicle.GetOutputPort("gear_contact").Eval(context)[0] == 0.0
 
 
-def test_wind_pushes_the_vehicle():
-    scenario = Scenario()
-    scenario.vehicle.wind.constant = [3.0, 0.0, 0.0]      # 3 N along +x on 1.5 kg: 2 m/s^2
-    vehicle, simulator, context = open_loop([GRAVITY, 0, 0, 0], 1, scenario)
-    vehicle.set_body_state(context, [0.0, 0.0, 5.0])
-    vehicle.set_rotor_thrusts(context, np.full(4, vehicle.params.hover_rotor_thrust))
-    x = sample(vehicle, simulator, context, [0.5])[0]
-    assert x[3] == pytest.approx(2.0 * 0.5, rel=0.02)
-
-
 def test_true_state_matches_drake_floating_body_state():
     vehicle, simulator, context = open_loop([GRAVITY, 0.3, -0.2, 0.5], 1)
     vehicle.set_body_state(context, [1.0, 2.0, 3.0], yaw=0.4)

@@ -39,18 +39,24 @@ TABLE_METRICS = ("landing_error_m", "touchdown_speed_mps", "time_to_land_s",
 
 @dataclasses.dataclass(frozen=True)
 class Randomisation:
-    """What `vioquad mc` draws per run (all lengths in m, forces in N)."""
+    """What `vioquad mc` draws per run (lengths in m, speeds in m/s)."""
     start_radius: float = 0.3      # start uniform in a disc around the scenario's take-off point
     pad_margin: float = 0.5        # pad centre this far inside the search area
     pad_yaw: bool = True           # pad yaw uniform in [-pi, pi)
-    wind_max: float = 0.2          # steady horizontal wind force, magnitude uniform in [0, max]
-    gust_max: float = 0.3          # vehicle.wind.gust_std uniform in [0, max]
-    seed: bool = True              # scenario seed (sensor noise, gust phases) drawn per run
+    wind_max: float = 5.0          # mean horizontal wind speed uniform in [0, max], any heading
+    turbulence: tuple = ("light",)  # Dryden intensity drawn uniformly from these ("" for none)
+    seed: bool = True              # scenario seed (sensor noise, turbulence) drawn per run
 
     def __post_init__(self):
-        for name in ("start_radius", "pad_margin", "wind_max", "gust_max"):
+        for name in ("start_radius", "pad_margin", "wind_max"):
             if getattr(self, name) < 0:
                 raise ValueError(f"randomisation {name}: expected >= 0, got {getattr(self, name)}")
+        from vioquad_drake.config.wind_config import W20_OF_INTENSITY_KT
+        allowed = ("", "none") + tuple(W20_OF_INTENSITY_KT)
+        bad = [t for t in self.turbulence if t not in allowed]
+        if bad or not self.turbulence:
+            raise ValueError(f"randomisation turbulence: expected some of {list(allowed)}, got "
+                             f"{list(self.turbulence)}")
 
 
 @dataclasses.dataclass
@@ -124,11 +130,14 @@ def randomise(scenario, streams: dict, cfg: Randomisation) -> list:
 
     rng = streams["wind"]
     wind, heading = cfg.wind_max * rng.uniform(), rng.uniform(-math.pi, math.pi)
-    base = scenario.vehicle.wind.constant
-    out.append("vehicle.wind.constant=[" + ", ".join(_fmt(v) for v in (
+    base = scenario.vehicle.wind.mean
+    out.append("vehicle.wind.mean=[" + ", ".join(_fmt(v) for v in (
         base[0] + wind * math.cos(heading), base[1] + wind * math.sin(heading), base[2])) + "]")
-    gust = scenario.vehicle.wind.gust_std + cfg.gust_max * rng.uniform()
-    out.append(f"vehicle.wind.gust_std={_fmt(gust)}")
+    intensity = cfg.turbulence[int(rng.integers(len(cfg.turbulence)))]
+    if intensity not in ("", "none"):
+        # One strength only: the drawn intensity replaces the scenario's own.
+        out += [f"vehicle.wind.turbulence.intensity={intensity}",
+                "vehicle.wind.turbulence.w20=0.0", "vehicle.wind.turbulence.sigma=0.0"]
     if cfg.seed:
         out.append(f"seed={int(streams['seed'].integers(0, 2**31 - 1))}")
     return out

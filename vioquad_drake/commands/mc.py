@@ -1,7 +1,8 @@
 """Monte Carlo of randomised landings: N runs of a scenario, each with its own start position
-(near the take-off point), pad pose inside the search area, wind (steady + gust level) and
-sensor-noise seed, all drawn from --seed and written as scenario overrides, so that every run
-can be flown again alone (its record holds the `vioquad sim ... --set ...` line).
+(near the take-off point), pad pose inside the search area, wind (mean speed, heading and
+turbulence intensity) and sensor-noise seed, all drawn from --seed and written as scenario
+overrides, so that every run can be flown again alone (its record holds the `vioquad sim ...
+--set ...` line).
 
 Runs go to a local process pool (--jobs workers, the default) or to Ray (--backend ray, a
 local instance or --address of a cluster; `pip install '.[ray]'`). Each run writes
@@ -45,10 +46,11 @@ def add_campaign_arguments(parser: argparse.ArgumentParser, default_out: str):
     parser.add_argument("--pad-margin", type=float, default=0.5,
                         help="pad centre at least this far inside the search area, m")
     parser.add_argument("--no-pad-yaw", action="store_true", help="keep the scenario's pad yaw")
-    parser.add_argument("--wind-max", type=float, default=0.2,
-                        help="steady horizontal wind force up to this, N")
-    parser.add_argument("--gust-max", type=float, default=0.3,
-                        help="wind gust RMS force up to this, N")
+    parser.add_argument("--wind-max", type=float, default=5.0,
+                        help="mean horizontal wind speed up to this (any heading), m/s")
+    parser.add_argument("--turbulence", default="light",
+                        help="Dryden intensities drawn per run, comma-separated among none, "
+                             "light, moderate, severe (MIL-F-8785C W20 15, 30, 45 kt)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -64,7 +66,7 @@ def randomisation(args):
     try:
         return Randomisation(start_radius=args.start_radius, pad_margin=args.pad_margin,
                              pad_yaw=not args.no_pad_yaw, wind_max=args.wind_max,
-                             gust_max=args.gust_max)
+                             turbulence=tuple(t.strip() for t in args.turbulence.split(",")))
     except ValueError as e:
         raise ScenarioError(str(e))
 

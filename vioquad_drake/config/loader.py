@@ -173,6 +173,10 @@ def _check_mapping(schema, data, prefix: str, errors: list):
     for name, value in data.items():
         key = f"{prefix}.{name}" if prefix else str(name)
         if name not in fields:
+            replaced = getattr(schema, "REPLACED_KEYS", {}).get(name)
+            if replaced:
+                errors.append(f"key '{key}' is no longer read: {replaced}")
+                return
             near = [f for f in fields if f.lower() == str(name).lower() or f.startswith(str(name)[:4])]
             hint = f" (did you mean '{near[0]}'?)" if near else ""
             errors.append(f"key '{key}': unknown key for {schema.__name__}{hint}; "

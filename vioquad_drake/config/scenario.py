@@ -22,6 +22,7 @@ from vioquad_drake.config.loader import ScenarioError, field, list_default, load
 from vioquad_drake.config.mavlink_config import HardwareCamerasConfig, MavlinkConfig
 from vioquad_drake.config.measurement_config import MeasurementConfig
 from vioquad_drake.config.planner_config import PlannerConfig, planner_half_angles
+from vioquad_drake.config.wind_config import AeroConfig, WindConfig
 from vioquad_drake.core.paths import ScenarioNotFound, find_scenario
 
 __all__ = ["Scenario", "load_scenario", "ScenarioError", "dump_scenario", "MavlinkConfig",
@@ -42,6 +43,8 @@ class RotorConfig:
     spin: list[float] = field(default_factory=_vec(-1.0, -1.0, 1.0, 1.0), length=4,
                               doc="sign of each rotor's reaction torque about +z (CCW = -1)")
     time_constant: float = field(0.03, min=0.001, max=1.0, doc="first-order motor lag, s")
+    thrust_coefficient: float = field(5.84e-6, min=1e-9, doc="thrust / rotor speed^2, "
+                                      "N/(rad/s)^2 (PX4's Gazebo iris motorConstant)")
 
 
 @dataclasses.dataclass
@@ -59,15 +62,6 @@ class RateControllerConfig:
 
 
 @dataclasses.dataclass
-class WindConfig:
-    constant: list[float] = field(default_factory=_vec(0.0, 0.0, 0.0), length=3,
-                                  doc="steady force on the body in W, N")
-    gust_std: float = field(0.0, min=0.0, doc="RMS of the gust force per horizontal axis, N")
-    gust_bandwidth_hz: float = field(0.5, min=0.01, max=20.0,
-                                     doc="corner of the gusts' first-order spectrum, Hz")
-
-
-@dataclasses.dataclass
 class VehicleConfig:
     kind: str = field("sim", choices=("sim", "mavlink"),
                       doc="sim: the simulated vehicle; mavlink: PX4 (vioquad fly only)")
@@ -82,7 +76,9 @@ class VehicleConfig:
     rotors: RotorConfig = field(default_factory=RotorConfig, doc="rotor limits and motor lag")
     rate_controller: RateControllerConfig = field(default_factory=RateControllerConfig,
                                                   doc="the simulated body-rate loop")
-    wind: WindConfig = field(default_factory=WindConfig, doc="wind on the simulated body")
+    wind: WindConfig = field(default_factory=WindConfig, doc="the air the simulated vehicle "
+                             "flies in: mean velocity and turbulence")
+    aero: AeroConfig = field(default_factory=AeroConfig, doc="drag of the simulated vehicle")
     mavlink: MavlinkConfig = field(default_factory=MavlinkConfig, doc="the link to PX4")
 
 
@@ -217,7 +213,7 @@ class PampcConfig:
     omega_xy_max: float = field(3.0, min=0.1, doc="|roll and pitch rate| bound, rad/s")
     omega_z_max: float = field(1.0, min=0.1, doc="|yaw rate| bound, rad/s")
     disturbance_time_constant: float = field(
-        0.0, min=0.0, max=10.0, doc="s; > 0: estimate a constant acceleration disturbance "
+        0.5, min=0.0, max=10.0, doc="s; > 0: estimate a constant acceleration disturbance "
                                     "(wind) and predict with it (offset-free MPC); 0: off")
 
 
@@ -228,12 +224,16 @@ class GeometricConfig:
                             doc="position gain per W axis, 1/s^2")
     kv: list[float] = field(default_factory=_vec(6.0, 6.0, 7.0), length=3, min=0.0,
                             doc="velocity gain per W axis, 1/s")
-    ki: list[float] = field(default_factory=_vec(1.0, 1.0, 2.0), length=3, min=0.0,
-                            doc="position-integral gain per W axis, 1/s^3")
+    ki: list[float] = field(default_factory=_vec(3.0, 3.0, 2.0), length=3, min=0.0,
+                            doc="position-integral gain per W axis, 1/s^3 (3: a steady wind "
+                                "rejected within about 10 s)")
     k_attitude: list[float] = field(default_factory=_vec(9.0, 9.0, 4.0), length=3, min=0.0,
                                     doc="attitude error to body rate per body axis, 1/s")
     integrator_limit: float = field(1.0, min=0.0, doc="|integral of position error|, m s")
-    integrator_radius: float = field(0.1, min=0.0, doc="integrate only within this error, m")
+    integrator_radius: float = field(0.1, min=0.0, doc="the position error is clipped to "
+                                     "this before it is integrated (held at the tilt limit), m")
+    integrator_speed: float = field(0.1, min=0.0, doc="integrate an axis while its velocity "
+                                    "error is below this (a transient does not wind up), m/s")
     max_tilt: float = field(0.8, min=0.05, max=1.5, doc="largest commanded tilt, rad")
     tau_min: float = field(2.0, min=0.0, doc="least thrust (the most: tau_max), m/s^2")
     omega_xy_max: float = field(3.0, min=0.1, doc="|roll and pitch rate| bound, rad/s")
@@ -409,6 +409,7 @@ class Scenario:
             raise ValueError("key 'estimator.kind': 'ground_truth' needs vehicle.kind 'sim'")
         if self.planner.segments * (self.planner.order + 1) > 400:
             raise ValueError("key 'planner.segments': too many coefficients (segments * (order+1) > 400)")
+        self.vehicle.wind.turbulence.validate()
         if self.sensors.down_camera_enabled:
             from vioquad_drake.core.camera_model import CameraIntrinsics
             planner_half_angles(self.planner,

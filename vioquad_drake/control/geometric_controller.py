@@ -30,6 +30,7 @@ class GeometricGains:
     k_attitude: np.ndarray
     integrator_limit: float
     integrator_radius: float
+    integrator_speed: float
     max_tilt: float
     tau_min: float
     tau_max: float
@@ -40,7 +41,8 @@ class GeometricGains:
         return cls(kp=np.asarray(config.kp), kv=np.asarray(config.kv), ki=np.asarray(config.ki),
                    k_attitude=np.asarray(config.k_attitude),
                    integrator_limit=config.integrator_limit,
-                   integrator_radius=config.integrator_radius, max_tilt=config.max_tilt,
+                   integrator_radius=config.integrator_radius,
+                   integrator_speed=config.integrator_speed, max_tilt=config.max_tilt,
                    tau_min=config.tau_min, tau_max=tau_max,
                    omega_max=np.array([config.omega_xy_max, config.omega_xy_max,
                                        config.omega_z_max]))
@@ -50,22 +52,39 @@ def _vee(S):
     return np.array([S[2, 1], S[0, 2], S[1, 0]])
 
 
+def _limit_tilt(F, max_tilt: float):
+    """Gravity added, thrust never pointed down, tilt limited: (F, whether it was limited)."""
+    F = F.copy()
+    F[2] = max(F[2] + GRAVITY, 0.1 * GRAVITY)     # never ask to point the thrust down
+    horizontal = np.linalg.norm(F[:2])
+    max_horizontal = F[2] * np.tan(max_tilt)
+    if horizontal > max_horizontal:
+        F[:2] *= max_horizontal / horizontal
+        return F, True
+    return F, False
+
+
 def geometric_control(state, x_d, u_d, a_d, integral, gains: GeometricGains, dt: float):
     """One control step: returns (control (4), new integral (3)). Pure."""
     p, v = state[0:3], state[3:6]
     R = quat_to_rotation(state[6:10] / np.linalg.norm(state[6:10]))
     e_p = p - x_d[0:3]
     e_v = v - x_d[3:6]
-    # Integrate only near the reference: a large transient would wind the integrator up.
-    near = np.abs(e_p) < gains.integrator_radius
-    integral = np.clip(integral + np.where(near, e_p, 0.0) * dt,
+    # Integrate at any position error (a steady wind holds it off zero for as long as it
+    # blows), clipped to integrator_radius, while the velocity error is small: a transient
+    # (moving towards the reference) would wind it up, a vehicle held off in a wind does not move.
+    previous = integral
+    steady = np.abs(e_v) < gains.integrator_speed
+    step = np.clip(e_p, -gains.integrator_radius, gains.integrator_radius)
+    integral = np.clip(integral + np.where(steady, step, 0.0) * dt,
                        -gains.integrator_limit, gains.integrator_limit)
     F = a_d - gains.kp * e_p - gains.kv * e_v - gains.ki * integral
-    F[2] = max(F[2] + GRAVITY, 0.1 * GRAVITY)     # never ask to point the thrust down
-    horizontal = np.linalg.norm(F[:2])
-    max_horizontal = F[2] * np.tan(gains.max_tilt)
-    if horizontal > max_horizontal:
-        F[:2] *= max_horizontal / horizontal
+    F, saturated = _limit_tilt(F, gains.max_tilt)
+    if saturated:
+        # Anti-windup: at the tilt limit the integral cannot act; hold it.
+        integral = previous
+        F = a_d - gains.kp * e_p - gains.kv * e_v - gains.ki * integral
+        F, _ = _limit_tilt(F, gains.max_tilt)
     z_des = F / np.linalg.norm(F)
     R_d_ref = quat_to_rotation(x_d[6:10] / np.linalg.norm(x_d[6:10]))
     R_des = attitude_from_thrust(z_des[None, :], np.array([quat_to_yaw(x_d[6:10])]))[0][0]

@@ -9,7 +9,8 @@ from vioquad_drake.core.rotations import quat_to_rotation
 SUMMARY_KEYS = (
     "scenario", "seed", "sim_time_s", "wall_time_s", "realtime_factor", "landed",
     "landing_error_m", "touchdown_speed_mps", "time_to_land_s", "pad_in_view_fraction",
-    "pad_pixel_dist_mean_px", "pad_pixel_dist_max_px", "pad_estimate_error_m", "vio_ate_rmse_m",
+    "pad_pixel_dist_mean_px", "pad_pixel_dist_max_px", "pad_out_of_image_frames",
+    "pad_estimate_error_m", "vio_ate_rmse_m",
     "vio_ate_se3_rmse_m", "vio_ate_posyaw_rmse_m", "planner_solves", "planner_solve_ms_median",
     "controller_solve_ms_median", "controller_solve_ms_p99", "render_engine", "render_display",
     "modes")
@@ -78,17 +79,20 @@ def landing_window(arrays, sim_time: float):
 
 
 def image_metrics(arrays, camera_model, t_start, t_end):
-    """(in-view fraction, mean and max pixel distance to the principal point)."""
+    """(in-view fraction, mean and max pixel distance to the principal point, frames with the
+    pad outside the image). The distances are over the frames with the pad inside the image
+    only: a pad behind the camera or beyond the image edge has no pixel distance (a grazing
+    view near the ground would put it at thousands of pixels); those frames are counted."""
     track = pad_image_track(arrays, camera_model, t_start, t_end)
     if track is None:
-        return None, None, None
+        return None, None, None, None
     _, uv, depth = track
-    in_view = camera_model.in_image(uv, depth)
-    front = depth > 0
-    dist = camera_model.pixel_distance_to_principal_point(uv[front])
+    in_view = np.asarray(camera_model.in_image(uv, depth), dtype=bool)
+    dist = camera_model.pixel_distance_to_principal_point(uv[in_view])
     return (float(np.mean(in_view)),
             float(np.mean(dist)) if len(dist) else None,
-            float(np.max(dist)) if len(dist) else None)
+            float(np.max(dist)) if len(dist) else None,
+            int(np.count_nonzero(~in_view)))
 
 
 def lands_on_pad(scenario) -> bool:
@@ -128,8 +132,8 @@ def compute_summary(arrays, scenario, camera_model, wall_time_s: float, extra: d
     landing_start, landing_end = landing_window(arrays, sim_time)
     if lands_on_pad(scenario):
         (summary["pad_in_view_fraction"], summary["pad_pixel_dist_mean_px"],
-         summary["pad_pixel_dist_max_px"]) = image_metrics(arrays, camera_model, landing_start,
-                                                           landing_end)
+         summary["pad_pixel_dist_max_px"], summary["pad_out_of_image_frames"]) = image_metrics(
+            arrays, camera_model, landing_start, landing_end)
     if "state_estimate" in arrays and scenario.estimator.kind != "ground_truth":
         t_e, E = arrays["state_estimate"]
         truth = _interp_rows(t_e, t_state, X[:, 0:3])

@@ -2,8 +2,9 @@
 
 Inside: a MultibodyPlant (the project's quadrotor, the ground and the pad, point contact on
 the landing gear), four rotors through Drake's `Propeller`, first-order motor lag with thrust
-limits (a Saturation and a discrete LinearSystem), the PX4-like `BodyRateController`, wind,
-and the conversion of Drake's floating-body state to `true_state`.
+limits (a Saturation and a discrete LinearSystem), the PX4-like `BodyRateController`, the air
+(mean wind and Dryden turbulence, `DrydenTurbulence`) and its drag (`WindForce`: rotor and body
+drag from the airspeed), and the conversion of Drake's floating-body state to `true_state`.
 
 Ports: in `control` (4), `vehicle_command` (3); out `true_state` (13),
 `vehicle_status` (VehicleStatus), plus `rotor_thrusts` (4, N), `true_pad_state` (13),
@@ -31,7 +32,8 @@ from vioquad_drake.vehicle import world as world_module
 from vioquad_drake.vehicle.body_rate_controller import BodyRateController
 from vioquad_drake.vehicle.render_engine import engine_report, resolve_engine
 from vioquad_drake.vehicle.sensors import add_sensors
-from vioquad_drake.vehicle.wind_force import GustModel, WindForce
+from vioquad_drake.vehicle.dryden_turbulence import DrydenTurbulence
+from vioquad_drake.vehicle.wind_force import WindForce
 
 
 @dataclasses.dataclass
@@ -43,6 +45,7 @@ class VehicleParams:
     max_rotor_thrust: float
     rest_height: float           # h_r: CoM height when resting on the gear
     motor_time_constant: float
+    thrust_coefficient: float = 5.84e-6   # N/(rad/s)^2: rotor speed from thrust
 
     @property
     def tau_max(self) -> float:
@@ -98,7 +101,8 @@ def read_vehicle_params(plant, scene_graph, body, model, vehicle_config) -> Vehi
         inertia=body.default_rotational_inertia().CopyToFullMatrix3(),
         rotor_xy=rotor_xy, max_rotor_thrust=vehicle_config.rotors.max_thrust,
         rest_height=-lowest_collision_point(plant, scene_graph, body),
-        motor_time_constant=vehicle_config.rotors.time_constant)
+        motor_time_constant=vehicle_config.rotors.time_constant,
+        thrust_coefficient=vehicle_config.rotors.thrust_coefficient)
 
 
 def hide_from_own_cameras(plant, scene_graph, body) -> None:
@@ -164,7 +168,7 @@ class SimVehicle(Diagram):
     """The simulated vehicle (see the module docstring for ports) from its sections: `vehicle`
     (VehicleConfig), `world` (WorldConfig), `pad` (PadConfig); with `sensors` (SensorsConfig)
     its cameras and IMU are added, with `faults` (FaultsConfig) their faults. `seed` draws the
-    gusts and the camera faults."""
+    turbulence and the camera faults."""
 
     def __init__(self, vehicle, world, pad, sensors=None, faults=None, seed: int = 0):
         super().__init__()
@@ -205,8 +209,15 @@ class SimVehicle(Diagram):
         builder.Connect(body_state, rate_controller.GetInputPort("plant_state"))
         builder.Connect(rate_controller.get_output_port(), saturation.get_input_port())
 
-        wind = builder.AddNamedSystem("wind", WindForce(body.index(), GustModel(
-            vc.wind.constant, vc.wind.gust_std, vc.wind.gust_bandwidth_hz, seed + 101)))
+        # The air: its velocity (mean + Dryden turbulence) and the drag from the airspeed.
+        turbulence = builder.AddNamedSystem("turbulence", DrydenTurbulence(vc.wind, seed + 101))
+        builder.Connect(body_state, turbulence.get_input_port())
+        wind = builder.AddNamedSystem("wind", WindForce(
+            body.index(), X_BP, vc.rotors.thrust_coefficient, vc.aero))
+        builder.Connect(body_state, wind.GetInputPort("plant_state"))
+        builder.Connect(motors.get_output_port(), wind.GetInputPort("rotor_thrusts"))
+        builder.Connect(turbulence.get_output_port(), wind.GetInputPort("wind_velocity"))
+        self.turbulence = turbulence
         forces = builder.AddNamedSystem("applied_forces",
                                         ExternallyAppliedSpatialForceMultiplexer(2))
         builder.Connect(propellers.get_spatial_forces_output_port(), forces.get_input_port(0))

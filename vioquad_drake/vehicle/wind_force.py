@@ -1,9 +1,10 @@
-"""Wind as an external force on the vehicle body: a constant plus seeded gusts.
+"""The air's force on the vehicle from its airspeed: rotor drag and body drag.
 
-The gust on each horizontal axis is a sum of sinusoids whose amplitudes follow a first-order
-(Dryden-like) spectrum with the given corner frequency, random phases from the seed, scaled
-to the requested RMS. It is a pure function of time, so a run is reproducible and the system
-has no state.
+Rotor drag (Martin & Salaun 2010; PX4's Gazebo motor model): each rotor i feels
+-c omega_i v_perp,i at its hub, v_perp,i the airspeed of the hub in the rotor plane and
+omega_i = sqrt(T_i / k_T) its speed from its thrust. Body drag, quadratic, at the CoM in the
+body axes: -k_j |v| v_j. Airspeed = vehicle velocity - wind velocity. In still air at rest
+the force is exactly zero.
 """
 
 import numpy as np
@@ -12,41 +13,71 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem
 
+from vioquad_drake.core.rotations import quat_to_rotation
 
-class GustModel:
-    def __init__(self, constant, gust_std: float, bandwidth_hz: float, seed: int,
-                 components: int = 24):
-        rng = np.random.default_rng(seed)
-        self.constant = np.asarray(constant, dtype=float)
-        self.freqs = np.geomspace(0.02, 8.0 * bandwidth_hz, components)
-        # First-order spectrum: |H(f)|^2 = 1 / (1 + (f / fc)^2), bins of width df.
-        df = np.gradient(self.freqs)
-        power = df / (1.0 + (self.freqs / bandwidth_hz) ** 2)
-        amps = np.sqrt(2.0 * power / power.sum()) * gust_std   # RMS of the sum = gust_std
-        self.amplitudes = np.stack([amps, amps])               # x and y axes
-        self.phases = rng.uniform(0.0, 2 * np.pi, size=(2, components))
 
-    def force(self, t: float) -> np.ndarray:
-        f = self.constant.copy()
-        arg = 2 * np.pi * self.freqs * t + self.phases
-        f[0:2] += np.sum(self.amplitudes * np.sin(arg), axis=1)
-        return f
+def rotor_speeds(thrusts, thrust_coefficient: float) -> np.ndarray:
+    """omega = sqrt(T / k_T), rad/s (a rotor without thrust does not turn)."""
+    return np.sqrt(np.maximum(np.asarray(thrusts, dtype=float), 0.0) / thrust_coefficient)
+
+
+def rotor_drag(R_WB, airspeed_W, omega, drag_coefficient: float) -> np.ndarray:
+    """Forces (n, 3) in W: -c omega_i (v_i - (v_i . z_B) z_B), airspeed_W (n, 3) at the hubs."""
+    z = R_WB[:, 2]
+    v = np.atleast_2d(airspeed_W)
+    perp = v - np.outer(v @ z, z)
+    return -drag_coefficient * np.asarray(omega)[:, None] * perp
+
+
+def body_drag(R_WB, airspeed_W, coefficients) -> np.ndarray:
+    """Force (3) in W: -k_j |v| v_j in the body axes."""
+    v_B = R_WB.T @ np.asarray(airspeed_W, dtype=float)
+    return R_WB @ (-np.asarray(coefficients) * np.linalg.norm(v_B) * v_B)
+
+
+def aerodynamic_forces(plant_state, thrusts, wind_W, rotor_positions_B, thrust_coefficient,
+                       rotor_drag_coefficient, body_drag_coefficients):
+    """(rotor forces (4, 3) in W at the hubs, body force (3) in W at the CoM)."""
+    q, v, w = plant_state[0:4], plant_state[10:13], plant_state[7:10]
+    R = quat_to_rotation(q / np.linalg.norm(q))
+    air = v - wind_W
+    hubs_W = rotor_positions_B @ R.T                       # hub offsets from the CoM, in W
+    air_hubs = air + np.cross(w, hubs_W)
+    omega = rotor_speeds(thrusts, thrust_coefficient)
+    return (rotor_drag(R, air_hubs, omega, rotor_drag_coefficient),
+            body_drag(R, air, body_drag_coefficients))
 
 
 class WindForce(LeafSystem):
-    """Output `spatial_forces`: the wind force applied at the body origin."""
+    """Inputs `plant_state` (13, Drake's floating body: q, p, omega_W, v_W), `rotor_thrusts`
+    (4, N), `wind_velocity` (3, W); output `spatial_forces`: rotor drag at each hub, body
+    drag at the body origin (the CoM)."""
 
-    def __init__(self, body_index, gust_model: GustModel):
+    def __init__(self, body_index, rotor_poses_B, thrust_coefficient: float, aero_config):
         super().__init__()
         self._body_index = body_index
-        self._gusts = gust_model
+        self._hubs = np.array([X.translation() for X in rotor_poses_B])
+        self._k_T = float(thrust_coefficient)
+        self._c = float(aero_config.rotor_drag_coefficient)
+        self._k = np.asarray(aero_config.body_drag, dtype=float)
+        self._state = self.DeclareVectorInputPort("plant_state", 13)
+        self._thrusts = self.DeclareVectorInputPort("rotor_thrusts", len(self._hubs))
+        self._wind = self.DeclareVectorInputPort("wind_velocity", 3)
         self.DeclareAbstractOutputPort(
-            "spatial_forces", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
+            "spatial_forces",
+            lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()] * (len(self._hubs) + 1)),
             self._calc)
 
     def _calc(self, context, output):
-        force = ExternallyAppliedSpatialForce()
-        force.body_index = self._body_index
-        force.p_BoBq_B = np.zeros(3)
-        force.F_Bq_W = SpatialForce(np.zeros(3), self._gusts.force(context.get_time()))
-        output.set_value([force])
+        rotors, body = aerodynamic_forces(
+            self._state.Eval(context), self._thrusts.Eval(context), self._wind.Eval(context),
+            self._hubs, self._k_T, self._c, self._k)
+        forces = []
+        for p_B, f in list(zip(self._hubs, rotors)) + [(np.zeros(3), body)]:
+            force = ExternallyAppliedSpatialForce()
+            force.body_index = self._body_index
+            force.p_BoBq_B = p_B
+            force.F_Bq_W = SpatialForce(np.zeros(3), f)
+            forces.append(force)
+        output.set_value(forces)
+
