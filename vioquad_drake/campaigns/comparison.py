@@ -84,3 +84,77 @@ def compare_runs(run_dirs, out_dir, labels=None) -> Comparison:
     (out / COMPARE_MD).write_text(table)
     (out / COMPARE_JSON).write_text(json.dumps({"runs": rows}, indent=2) + "\n")
     return Comparison(rows=rows, table=table, figures=figures, notes=notes)
+
+
+# ---- two campaigns of the same draws side by side ------------------------------------------
+
+CAMPAIGN_METRICS = ("landing_error_m", "pad_estimate_error_m", "vio_ate_rmse_m")
+
+
+def bootstrap_median_difference(a, b, resamples: int = 10000, seed: int = 0,
+                                level: float = 0.95) -> tuple:
+    """median(b) - median(a) and its percentile bootstrap interval, resampling the pairs
+    (a[i], b[i]) together (the same draw flown two ways)."""
+    import numpy as np
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if a.shape != b.shape or not len(a):
+        raise ValueError(f"paired samples: got {a.shape} and {b.shape}")
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, len(a), size=(resamples, len(a)))
+    diffs = np.median(b[idx], axis=1) - np.median(a[idx], axis=1)
+    tail = 100.0 * (1.0 - level) / 2.0
+    return (float(np.median(b) - np.median(a)), float(np.percentile(diffs, tail)),
+            float(np.percentile(diffs, 100.0 - tail)))
+
+
+def paired_metric(records_a: dict, records_b: dict, name: str) -> tuple:
+    """The metric's values in the runs both campaigns completed with it (by run key, so by
+    draw), in key order."""
+    import math
+    keys = sorted(set(records_a) & set(records_b))
+    pairs = []
+    for k in keys:
+        va = records_a[k].get("metrics", {}).get(name)
+        vb = records_b[k].get("metrics", {}).get(name)
+        if (records_a[k].get("status") == "ok" and records_b[k].get("status") == "ok"
+                and va is not None and vb is not None and math.isfinite(va)
+                and math.isfinite(vb)):
+            pairs.append((k, va, vb))
+    return ([p[0] for p in pairs], [p[1] for p in pairs], [p[2] for p in pairs])
+
+
+def compare_campaigns(dir_a, dir_b, labels=("A", "B"), metrics=CAMPAIGN_METRICS,
+                      resamples: int = 10000) -> dict:
+    """Two `vioquad mc` directories of the same draws (same scenario, seed and runs, e.g.
+    rendered and measurement-level sensors): per metric the paired runs' medians and p95 and
+    the bootstrap interval of the difference of medians (B - A), plus each campaign's success
+    count; {"rows": [...], "table": markdown}."""
+    import numpy as np
+
+    from vioquad_drake.campaigns.campaign import RESULTS_JSONL, ResultStore
+    records = [ResultStore(Path(d) / RESULTS_JSONL).load() for d in (dir_a, dir_b)]
+    rows = []
+    for name in metrics:
+        keys, a, b = paired_metric(records[0], records[1], name)
+        row = {"metric": name, "n": len(keys)}
+        if keys:
+            d, lo, hi = bootstrap_median_difference(a, b, resamples)
+            row.update(median_a=float(np.median(a)), p95_a=float(np.percentile(a, 95)),
+                       median_b=float(np.median(b)), p95_b=float(np.percentile(b, 95)),
+                       median_diff=d, ci95=[lo, hi])
+        rows.append(row)
+    success = [sum(1 for r in recs.values() if r.get("status") == "ok" and r.get("success"))
+               for recs in records]
+    la, lb = labels
+    lines = [f"| metric | n | {la} median | {la} p95 | {lb} median | {lb} p95 | "
+             f"median {lb} - {la} [95% CI] |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if not r["n"]:
+            lines.append(f"| {r['metric']} | 0 | - | - | - | - | - |")
+            continue
+        lines.append(f"| {r['metric']} | {r['n']} | {r['median_a']:.3f} | {r['p95_a']:.3f} | "
+                     f"{r['median_b']:.3f} | {r['p95_b']:.3f} | {r['median_diff']:+.3f} "
+                     f"[{r['ci95'][0]:+.3f}, {r['ci95'][1]:+.3f}] |")
+    lines.append(f"\nsuccesses: {la} {success[0]}/{len(records[0])}, "
+                 f"{lb} {success[1]}/{len(records[1])}")
+    return {"rows": rows, "success": success, "table": "\n".join(lines) + "\n"}
