@@ -64,8 +64,9 @@ class PoseRenderer:
     def __init__(self, vehicle, world, pad, sensors, camera: str = "down",
                  with_pad: bool = True):
         sensors = camera_only_sensors(sensors, camera)
-        if camera == "down":
-            sensors.down_camera.output_delay = 0.0
+        # rendered on demand: a synchronous camera (an async one only holds its last frame)
+        sensors.down_camera.output_delay = 0.0
+        sensors.stereo.camera.output_delay = 0.0
         builder = DiagramBuilder()
         self.world = add_camera_world(builder, vehicle, world, pad, sensors, with_pad)
         builder.ExportInput(self.world.GetInputPort("state"), "state")

@@ -8,6 +8,8 @@ images (the pad estimator, the VIO front end, the world's texture).
 
 from __future__ import annotations
 
+import copy
+
 import cv2
 import numpy as np
 from pydrake.math import RigidTransform
@@ -18,9 +20,14 @@ from vioquad_drake.vehicle.sim_vehicle import SimVehicle
 
 class RenderRig:
     """A SimVehicle with the cameras of `sensors` (SensorsConfig), its `vehicle`, `world` and
-    `pad` sections as SimVehicle's; no faults (the rendered view itself)."""
+    `pad` sections as SimVehicle's; no faults (the rendered view itself), every camera
+    synchronous, with the engine `sensors.render_engine` resolves to (`vehicle.render_engine`)."""
 
     def __init__(self, vehicle, world, pad, sensors):
+        # rendered on demand: synchronous cameras (an async one only holds its last frame)
+        sensors = copy.deepcopy(sensors)
+        sensors.down_camera.output_delay = 0.0
+        sensors.stereo.camera.output_delay = 0.0
         builder = DiagramBuilder()
         self.vehicle = builder.AddNamedSystem("vehicle", SimVehicle(vehicle, world, pad,
                                                                     sensors=sensors))
