@@ -11,7 +11,7 @@ from vioquad_drake.bench import PARTS
 
 # Always in bench.json: a part that was not run (--only) leaves its key null.
 HEADLINE_KEYS = ("planner_ms", "controller_step_ms", "vio_frame_ms", "apriltag_frame_ms",
-                 "rtf_full", "rtf_ground_truth")
+                 "rtf_full", "rtf_full_vtk", "rtf_ground_truth")
 
 
 def machine_description() -> str:
