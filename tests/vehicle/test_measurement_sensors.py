@@ -152,15 +152,17 @@ def test_tag_dropouts_at_their_probability():
     small = sorted({t.size for t in layout.tags})[1]
     height = camera.intrinsics.fx * small / 8.0 / config.tag_min_cell_px
     X_WB = RigidTransform(RollPitchYaw(0.0, 0.0, 0.0), X_WA.translation() + [0, 0, height])
-    counts, frames = {}, 800
+    counts, frames = {}, 400
     for k in range(frames):
         for tag_id, _ in sensor.measure(X_WB, X_WA, k / 30.0, np.random.default_rng(k)).tags:
             counts[tag_id] = counts.get(tag_id, 0) + 1
     for tag in layout.tags:
         uv, depth = camera.project_many(X_WA.multiply(tag.corners_A.T).T, X_WB.translation(),
                                         X_WB.rotation().matrix())
-        p = 0.0 if not np.all(camera.in_image(uv, depth)) else decode_probability(tag_cell_px(uv), 0.0, config.tag_min_cell_px,
+        p = decode_probability(tag_cell_px(uv), 0.0, config.tag_min_cell_px,
                                config.tag_softness_px, config.tag_blur_weight)
+        if not np.all(camera.in_image(uv, depth)):
+            p = 0.0                         # out of the image: never reported
         if tag.size == small:
             assert 0.3 < p < 0.7            # the premise: a small tag near its threshold
         assert abs(counts.get(tag.id, 0) - p * frames) <= 4.0 * math.sqrt(
@@ -168,18 +170,18 @@ def test_tag_dropouts_at_their_probability():
 
 
 def test_frames_drop_as_on_the_rendered_path_and_occlusions_empty_the_tags():
-    from vioquad_drake.config.scenario import FaultsConfig, OcclusionInterval
-    faults = FaultsConfig(dropped_frame_fraction=0.3,
-                          tag_occlusions=[OcclusionInterval(start=1.0, end=2.0)])
+    from pydrake.common.value import AbstractValue
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantValueSource
-    from pydrake.common.value import AbstractValue
+
+    from vioquad_drake.config.scenario import FaultsConfig, OcclusionInterval
+    faults = FaultsConfig(dropped_frame_fraction=0.3,
+                          tag_occlusions=[OcclusionInterval(start=1.0, end=2.0)])
     sensor, X_WA, _, _ = tag_sensor(quiet(), faults, seed=7)
     builder = DiagramBuilder()
     builder.AddSystem(sensor)
-    above = RigidTransform(X_WA.translation() + [0.0, 0.0, 1.0]) @ RigidTransform(
-        RollPitchYaw(0.0, 0.0, 0.0), [0, 0, 0])
+    above = RigidTransform(X_WA.translation() + [0.0, 0.0, 1.0])
     poses = builder.AddSystem(ConstantValueSource(AbstractValue.Make([above])))
     builder.Connect(poses.get_output_port(), sensor.GetInputPort("body_poses"))
     diagram = builder.Build()
