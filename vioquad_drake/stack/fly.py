@@ -18,6 +18,7 @@ from vioquad_drake.core.errors import LinkError
 from vioquad_drake.stack.simulate import SETTLE_AFTER_END_S, Progress
 
 MAX_SETTLE_S = 8.0          # after the mission ends, wait at most this long for PX4 to disarm
+PEER_STARTUP_S = 60.0       # --spawn-peer: the peer's own start-up, beside heartbeat_wait_s
 
 
 def start_peer(scenario, link, out: Path):
@@ -103,12 +104,13 @@ def land_now(link, timeout: float = 2.0):
         time.sleep(0.02)
 
 
-def connect(link, scenario):
-    """Heartbeat, stream rates and the first telemetry, or a LinkError saying what is missing."""
+def connect(link, scenario, startup_s: float = 0.0):
+    """Heartbeat, stream rates and the first telemetry, or a LinkError saying what is missing.
+    `startup_s`: extra time for a peer we just started (a Drake process takes a while)."""
     mc = scenario.vehicle.mavlink
-    if not link.wait_link(mc.heartbeat_wait_s):
+    if not link.wait_link(mc.heartbeat_wait_s + startup_s):
         raise LinkError(f"no heartbeat from a flight controller at {link.url} within "
-                            f"{mc.heartbeat_wait_s:g} s")
+                        f"{mc.heartbeat_wait_s + startup_s:g} s")
     link.request_message_rates(message_rates(scenario))
     if not wait_for_telemetry(link, 5.0, need_truth=mc.sitl):
         raise LinkError(f"{link.url}: the autopilot sends no attitude/position/IMU"
@@ -255,7 +257,7 @@ def fly(scenario, out: Path, spawn_peer: bool = False, meshcat=None, progress: b
     link = link if link is not None else MavlinkLink(mc, lockstep=mc.lockstep).start()
     peer = start_peer(scenario, link, out) if spawn_peer else None
     try:
-        connect(link, scenario)
+        connect(link, scenario, PEER_STARTUP_S if peer is not None else 0.0)
         built = build_diagram(scenario, meshcat=meshcat, link=link)
         core = built.systems["mavlink"]
         simulator = Simulator(built.diagram)
