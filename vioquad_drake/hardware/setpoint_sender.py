@@ -8,8 +8,8 @@ doing (a slow plan, a VIO keyframe, a loaded CPU). What it sends is decided by `
   PX4 would fly the last setpoint anyway, and the stream stays above its 2 Hz);
 - an offer of nothing (the policy withholds: link down, no fresh control): send nothing;
 - the diagram has offered nothing new for `stall_handover_s` while PX4 is in OFFBOARD: hand the
-  vehicle to the autopilot (`stall_handover_mode`: hold or land), say so and stop sending,
-  before PX4's own offboard-loss failsafe (COM_OF_LOSS_T, 1 s by default) would act.
+  vehicle to the autopilot (`stall_handover_mode`: hold or land), say so and stop sending the
+  stale setpoint, before PX4's own offboard-loss failsafe (COM_OF_LOSS_T, 1 s by default) would act.
   `stall_handover_s` must be below COM_OF_LOSS_T.
 
 The thread asks for a higher scheduling priority (nice -10, where permitted): it is the one
@@ -32,6 +32,7 @@ HANDOVER_COMMANDS = {   # stall_handover_mode -> (MAV_CMD, params)
     "land": (mavlink.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, float("nan"), float("nan"),
                                         float("nan"), float("nan"))),
 }
+
 
 @dataclasses.dataclass(frozen=True)
 class Offer:
