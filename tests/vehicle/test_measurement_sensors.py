@@ -218,3 +218,12 @@ def test_measured_tag_corners_match_the_rendered_frames_detection():
     assert len(common) >= 3, (sorted(found), sorted(measured))
     worst = max(float(np.abs(found[i] - measured[i]).max()) for i in common)
     assert worst < 1.0, f"a measured corner is {worst:.2f} px from the detected one"
+
+
+def test_measurement_level_cameras_are_refused_on_hardware():
+    from vioquad_drake.config.loader import ScenarioError
+    from vioquad_drake.stack.build import build_diagram
+    scenario = Scenario()
+    scenario.vehicle.kind, scenario.sensors.model = "mavlink", "measurement"
+    with pytest.raises(ScenarioError, match="sensors.model"):
+        build_diagram(scenario)

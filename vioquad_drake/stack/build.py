@@ -59,6 +59,9 @@ def add_vehicle(builder, scenario, link=None, diagnostics=None) -> VehiclePorts:
         vehicle = builder.AddNamedSystem("vehicle", SimVehicle(
             s.vehicle, s.world, s.pad, sensors=s.sensors, faults=s.faults, seed=s.seed))
         return VehiclePorts(vehicle, vehicle.params, vehicle.GetOutputPort("true_state"))
+    if s.sensors.model == "measurement":
+        raise ScenarioError("key 'sensors.model': 'measurement' replaces the simulated cameras "
+                            "and needs vehicle.kind 'sim'")
     if link is None:
         raise ScenarioError("key 'vehicle.kind': 'mavlink' talks to a flight controller and "
                             "runs only under `vioquad fly`; use kind 'sim' for `vioquad sim`")
