@@ -15,4 +15,6 @@ PARTS = [
     "vioquad_drake.bench.vio",
     "vioquad_drake.bench.apriltag",
     "vioquad_drake.bench.campaign",
+    "vioquad_drake.bench.components",
+    "vioquad_drake.bench.pampc_iterations",
 ]

@@ -17,6 +17,7 @@ and the reference NLP in `pampc_reference_nlp`.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -117,31 +118,71 @@ def horizon_data(problem: PampcProblem, reference, t: float, pad=None,
 
 # ---- discretised dynamics ------------------------------------------------------------------
 
+# (2.1) and its Jacobian [A | B] are polynomials in x and u whose terms are these features:
+# one matrix product per RK4 stage then gives f and [A | B] at every node at once (a few
+# numpy calls per stage instead of dozens: at N = 20 their overhead, not arithmetic, is the
+# cost).
+_QUAD_I = np.array([1, 0, 2, 0, 1, 2])      # q_x q_z, q_w q_y, q_y q_z, q_w q_x, q_x^2, q_y^2
+_QUAD_J = np.array([3, 2, 3, 1, 1, 2])
+
+
+def _model_features(x, u) -> np.ndarray:
+    """[1, v, tau, q, tau q, omega, q_i q_j, tau q_i q_j, q omega^T] (M, 40) for x (M, 10)."""
+    q = x[:, 6:10]
+    tau = u[:, 0:1]
+    quad = q[:, _QUAD_I] * q[:, _QUAD_J]
+    return np.concatenate([np.ones_like(tau), x[:, 3:6], tau, q, tau * q, u[:, 1:4], quad,
+                           tau * quad, (q[:, :, None] * u[:, None, 1:4]).reshape(-1, 12)],
+                          axis=1)
+
+
+@functools.cache
+def _model_basis() -> np.ndarray:
+    """The coefficients (40, 10 + 10 x 14) with features @ basis = [f(x, u) (gravity 0),
+    [A | B] flattened], read off the analytic rate_model_dynamics and rate_model_jacobians at
+    generic points (the coefficients are multiples of 1/4) and checked to reproduce them."""
+    rng = np.random.default_rng(5)
+    x, u = rng.normal(size=(120, NX)), rng.normal(size=(120, NU))
+    A, B = rate_model_jacobians(x, u)
+    target = np.concatenate([rate_model_dynamics(x, u, 0.0),
+                             np.concatenate([A, B], axis=2).reshape(len(x), -1)], axis=1)
+    features = _model_features(x, u)
+    basis = np.round(4.0 * np.linalg.lstsq(features, target, rcond=None)[0]) / 4.0
+    if not np.allclose(features @ basis, target, rtol=0.0, atol=1e-12):
+        raise AssertionError("the rate model is not spanned by _model_features")
+    return basis
+
+
 def rk4_jacobians(x, u, dt: float, gravity: float = GRAVITY):
     """x+ = RK4(x, u) and its Jacobians Ad (..., 10, 10), Bd (..., 10, 4), by the chain rule
-    through the four stages (exact for the discretisation, vectorised over leading axes)."""
+    through the four stages (exact for the discretisation, vectorised over leading axes):
+    with D_j = dk_j/d[x, u] and J_j = [A | B] at stage j's point, D_1 = J_1 and
+    D_j = J_j + c_j A_j D_{j-1} (c = dt/2, dt/2, dt)."""
     x = np.asarray(x, dtype=float)
     u = np.asarray(u, dtype=float)
+    lead = np.broadcast_shapes(x.shape[:-1], u.shape[:-1])
+    x0 = np.broadcast_to(x, lead + (NX,)).reshape(-1, NX)
+    u0 = np.broadcast_to(u, lead + (NU,)).reshape(-1, NU)
+    basis = _model_basis()
     h2 = 0.5 * dt
-    k1 = rate_model_dynamics(x, u, gravity)
-    k2 = rate_model_dynamics(x + h2 * k1, u, gravity)
-    k3 = rate_model_dynamics(x + h2 * k2, u, gravity)
-    k4 = rate_model_dynamics(x + dt * k3, u, gravity)
-    # The Jacobians at the four stage points in one vectorised call.
-    stages = np.stack([x, x + h2 * k1, x + h2 * k2, x + dt * k3])
-    A, B = rate_model_jacobians(stages, np.broadcast_to(u, stages.shape[:-1] + (NU,)))
-    (A1, A2, A3, A4), (B1, B2, B3, B4) = A, B
-    # dk_j/dx and dk_j/du for the stage points x + c (dk_{j-1}).
-    K2x = A2 + h2 * A2 @ A1
-    K2u = B2 + h2 * A2 @ B1
-    K3x = A3 + h2 * A3 @ K2x
-    K3u = B3 + h2 * A3 @ K2u
-    K4x = A4 + dt * A4 @ K3x
-    K4u = B4 + dt * A4 @ K3u
-    x_next = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    Ad = np.eye(NX) + dt / 6.0 * (A1 + 2 * K2x + 2 * K3x + K4x)
-    Bd = dt / 6.0 * (B1 + 2 * K2u + 2 * K3u + K4u)
-    return x_next, Ad, Bd
+    k_sum = np.zeros_like(x0)
+    D_sum = np.zeros((len(x0), NX, NX + NU))
+    point, D = x0, None
+    for c, weight, c_next in ((0.0, 1.0, h2), (h2, 2.0, h2), (h2, 2.0, dt), (dt, 1.0, None)):
+        values = _model_features(point, u0) @ basis
+        k = values[:, :NX]
+        k[:, 5] -= gravity
+        J = values[:, NX:].reshape(-1, NX, NX + NU)
+        D = J if D is None else J + c * (J[:, :, :NX] @ D)
+        k_sum += weight * k
+        D_sum += weight * D
+        if c_next is not None:
+            point = x0 + c_next * k
+    x_next = x0 + dt / 6.0 * k_sum
+    D_sum *= dt / 6.0
+    D_sum[:, :, :NX] += np.eye(NX)
+    return (x_next.reshape(lead + (NX,)), D_sum[:, :, :NX].reshape(lead + (NX, NX)),
+            D_sum[:, :, NX:].reshape(lead + (NX, NU)))
 
 
 def discrete_jacobian_masks():
