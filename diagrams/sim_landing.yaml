@@ -2,7 +2,7 @@
 # SimVehicle with the down camera, the forward stereo pair and the IMU; GtsamVio estimates the
 # state from stereo + IMU (no ground truth is fed back); the vehicle takes off after the VIO
 # has initialised at rest, flies the lawnmower search, detects the AprilTag pad, plans the
-# FOV-constrained min-snap landing (guaranteed method), regenerates it on the way down, tracks
+# FOV-constrained min-snap landing (certified method), regenerates it on the way down, tracks
 # it with PAMPC and disarms at touchdown. A key not given here keeps its default
 # (docs/SCENARIO_REFERENCE.md).
 name: sim_landing

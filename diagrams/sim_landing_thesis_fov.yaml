@@ -1,5 +1,5 @@
 # The thesis's own FOV constraints (4.15)-(4.16) at the knots with its linear theta schedule,
-# for the comparison with the guaranteed inner approximation of the default.
+# for the comparison with the certified method of the default.
 name: sim_landing_thesis_fov
 description: search and land on VIO with the thesis's FOV constraints (4.15)-(4.16)
 duration: 90.0
