@@ -45,3 +45,23 @@ def test_a_stall_handover_later_than_px4s_offboard_loss_failsafe_is_refused():
     with link_and_peer() as (link, peer):                  # PX4's default, 1 s: fine
         check_handover_budget(link, link.config)
         assert link.params["COM_OF_LOSS_T"] == 1.0
+
+
+@pytest.mark.timeout(60)
+def test_in_real_time_the_autopilots_clock_is_followed_through_timesync():
+    """The peer's clock starts at its own boot; the link's TIMESYNC offset must be the true
+    one (both clocks are readable in this process) to within the round trip it measured, and
+    telemetry stamps map onto our clock with it."""
+    from tests.px4_peer_harness import wait_for
+    with link_and_peer() as (link, peer):
+        anchor = peer._anchor
+        link.timesync.clear()
+        assert wait_for(lambda: len(link.timesync) >= 5, 20.0)
+        if peer._anchor != anchor:
+            pytest.skip("the peer fell behind real time and moved its clock (a loaded machine)")
+        true_offset = link._boot - peer._anchor          # autopilot clock - ours
+        worst_rtt = max(rtt for rtt, _ in link.timesync[-20:])
+        assert abs(link.clock_offset - true_offset) <= worst_rtt / 2 + 1e-3
+        t_autopilot = peer.clock()
+        assert abs(link.to_ours(t_autopilot, arrival=0.0) - (t_autopilot - true_offset)) \
+            <= worst_rtt / 2 + 1e-3
