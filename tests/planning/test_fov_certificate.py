@@ -240,3 +240,17 @@ def test_explicit_alpha_wider_than_the_camera_is_refused(scenario):
     assert planner_half_angles(narrow, cam.intrinsics)[0] == 0.4
     assert planner_half_angles(scenario.planner, cam.intrinsics)[0] == pytest.approx(
         own - scenario.planner.fov_margin, abs=2e-3)
+
+
+def test_scenario_with_an_alpha_wider_than_the_camera_is_a_scenario_error():
+    from vioquad_drake.config.scenario import ScenarioError, scenario_from_text
+    with pytest.raises(ScenarioError, match=r"planner.alpha_y.*0.9 rad is wider.*0.7900"):
+        scenario_from_text("planner: {alpha_y: 0.9}\n")
+    narrow = scenario_from_text("sensors:\n  down_camera:\n    name: down_camera\n"
+                                "    width: 640\n    height: 480\n"
+                                "    focal: !FocalLength {x: 554.0, y: 554.0}\n")
+    cam = CameraModel.from_camera_config(narrow.sensors.down_camera)
+    # fx = fy = 554: the half-angles shrink with the camera, no setting needed.
+    ax, ay = planner_half_angles(narrow.planner, cam.intrinsics)
+    assert ax == pytest.approx(np.arctan(240 / 554) - 0.05, abs=2e-3)
+    assert ay == pytest.approx(np.arctan(320 / 554) - 0.05, abs=2e-3)

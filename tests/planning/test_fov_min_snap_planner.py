@@ -140,3 +140,35 @@ def test_summary_fields(run):
     assert summary["planner_solve_ms_median"] > 0
     # the newest successful landing plan onto the pad: the first request's (at its time)
     assert summary["last_landing_plan_t"] == pytest.approx(run["landing"][0].t0)
+
+
+def test_lands_at_the_nearest_pad_heading_within_the_envelope():
+    """With the controller's envelope and the pad's four-fold symmetry, a pad turned by 3 rad
+    is landed on turned by 3 - pi rad: the nearest equivalent heading; the plan keeps (4.21)."""
+    from vioquad_drake.config.planner_config import flight_envelope
+    from vioquad_drake.core.flatness import flat_to_state
+    sc = Scenario()
+    env = flight_envelope(sc.controller.pampc, 18.67)
+    system = FovMinSnapPlanner(sc.planner, sc.search,
+                               CameraModel.from_camera_config(sc.sensors.down_camera), 0.1,
+                               envelope=env, heading_symmetry=4)
+    pad = PadEstimate(X_WA=RigidTransform(RollPitchYaw(0, 0, 3.0), PAD), t_last=0.0,
+                      visible=True, valid=True)
+    ref, status = system.plan(0.0, PlanRequest(seq=1, kind="landing", time=0.0),
+                              state(PAD + [0.2, 0.1, 1.2]), pad, None)
+    assert status.success, status.message
+    yaw_end = float(ref.yaw.value(ref.t0 + ref.duration)[0, 0])
+    assert yaw_end == pytest.approx(3.0 - np.pi, abs=1e-9)
+    t = np.linspace(ref.t0, ref.t0 + ref.duration, 2001)
+    s = flat_to_state(*ref.flat_outputs(t))
+    assert np.max(np.abs(s.omega[:, 2])) <= env.omega_z_max
+    assert np.min(s.tau) >= env.tau_min and np.max(s.tau) <= env.tau_max
+
+
+def test_an_alpha_wider_than_the_camera_is_refused_at_construction():
+    import dataclasses
+    sc = Scenario()
+    wide = dataclasses.replace(sc.planner, alpha_y=0.9)      # the image's half width is 0.79
+    with pytest.raises(ValueError, match="planner.alpha_y"):
+        FovMinSnapPlanner(wide, sc.search, CameraModel.from_camera_config(sc.sensors.down_camera),
+                          0.1)
