@@ -96,21 +96,32 @@ def with_threads(threads: int) -> dict:
 
 
 def scenario_cost(duration: float, overrides, path: str | None = None) -> dict:
-    """Real-time factor, CPU seconds per simulated second (this process and its Xvfb) and the
-    engine of a short run of the scenario at `path` (default: the default scenario)."""
+    """Real-time factor and CPU seconds per simulated second (this process and its Xvfb) of
+    simulating the scenario at `path` (default: the default scenario) for `duration`, built
+    and initialised first (not counted), and the engine that rendered."""
     import resource
 
+    from pydrake.common import RandomGenerator
+    from pydrake.systems.analysis import Simulator
+
     from vioquad_drake.config.scenario import load_scenario
-    from vioquad_drake.stack.simulate import simulate
-    scenario = load_scenario(path or DEFAULT_SCENARIO, list(overrides) + [f"duration={duration}"])
-    usage = resource.getrusage(resource.RUSAGE_SELF)
-    cpu0 = usage.ru_utime + usage.ru_stime
-    with tempfile.TemporaryDirectory() as tmp:
-        summary = simulate(scenario, Path(tmp), progress=False)
-    usage = resource.getrusage(resource.RUSAGE_SELF)
-    cpu = usage.ru_utime + usage.ru_stime - cpu0 + server_cpu_s()
-    return {"rtf": float(summary["realtime_factor"]), "engine": summary["render_engine"],
-            "cpu_per_sim_s": cpu / float(summary["sim_time_s"])}
+    from vioquad_drake.stack.build import build_diagram
+    scenario = load_scenario(path or DEFAULT_SCENARIO, list(overrides))
+    built = build_diagram(scenario)
+    simulator = Simulator(built.diagram)
+    built.diagram.SetRandomContext(simulator.get_mutable_context(),
+                                   RandomGenerator(scenario.seed))
+    simulator.Initialize()
+
+    def cpu_s() -> float:
+        usage = resource.getrusage(resource.RUSAGE_SELF)
+        return usage.ru_utime + usage.ru_stime + server_cpu_s()
+
+    cpu0, wall0 = cpu_s(), time.perf_counter()
+    simulator.AdvanceTo(duration)
+    wall, cpu = time.perf_counter() - wall0, cpu_s() - cpu0
+    return {"rtf": duration / wall, "cpu_per_sim_s": cpu / duration,
+            "engine": getattr(built.systems["vehicle"], "render_engine", None)}
 
 
 def async_overrides(engine: str) -> list:
