@@ -57,6 +57,15 @@ def test_randomised_values_stay_in_their_ranges():
     assert pads[:, 1].min() < 1.0 and pads[:, 1].max() > 3.0
 
 
+def test_calm_campaigns_draw_no_turbulence():
+    v = values(randomise(load_scenario(GT), run_streams(3, 0), Randomisation(
+        wind_max=0.0, turbulence=("none",))))
+    assert v["vehicle.wind.mean"] == [0, 0, 0]
+    assert not any(k.startswith("vehicle.wind.turbulence") for k in v)
+    flown = load_scenario(GT, [f"{k}={json.dumps(x)}" for k, x in v.items()])
+    assert not flown.vehicle.wind.turbulence.enabled
+
+
 def test_a_moving_pad_keeps_its_path_inside_the_area():
     moving = load_scenario(DIAGRAMS_DIR / "sim_landing_gt.yaml",
                            ["pad.motion.kind=line", "pad.motion.extent=1.0"])
@@ -204,6 +213,8 @@ def test_one_campaign_at_a_time_per_directory(tmp_path):
     (["--address", "auto"], "--address: only with --backend ray"),
     (["--set", "pad.sise=1"], "key 'pad.sise': unknown key"),
     (["--pad-margin", "-1"], "pad_margin: expected >= 0"),
+    (["--turbulence", "light,gusty"], "randomisation turbulence: expected some of"),
+    (["--set", "vehicle.wind.constant=[1, 0, 0]"], "is no longer read"),
 ])
 def test_mc_bad_input_is_one_clear_error(tmp_path, capsys, argv, message):
     assert main(["mc", str(GT), "--out", str(tmp_path / "o"), "--quiet", *argv]) == 2
