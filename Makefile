@@ -18,11 +18,14 @@ $(STAMP): $(BIN)/python pyproject.toml
 demo: $(STAMP)
 	$(BIN)/vioquad sim diagrams/sim_landing.yaml --out out --html out/replay.html --mcap out/run.mcap
 
+# Two workers; the groups that share a fixture stay on one worker (tests/conftest.py).
+XDIST := -n 2 --dist loadgroup --no-loadscope-reorder
+
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q $(XDIST)
 
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(BIN)/python -m pytest -q $(XDIST) -m "not slow"
 
 bench: $(STAMP)
 	$(BIN)/vioquad bench --out out/bench.json

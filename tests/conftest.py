@@ -41,3 +41,52 @@ def offline(vio_flight, tmp_path_factory):
     assert main(["vio", str(vio_flight.euroc), "--out", str(out), "--json", str(report),
                  "--quiet", *replay_args(vio_flight)]) == 0
     return read_tum(out), json.loads(report.read_text())
+
+
+# ---- parallel runs (pytest-xdist, `make test`) ----------------------------------------------
+# `--dist loadgroup` keeps an xdist_group on one worker. Every test that uses one of the
+# project's session fixtures (a rendered flight, the outputs' run) joins that fixture's group,
+# and a module with module- or class-scoped fixtures stays together, so each is computed once
+# per run rather than once per worker; other tests are scheduled one by one. Groups are
+# started in the order of the items (`--no-loadscope-reorder`), and the expensive ones (a
+# session fixture or a slow test) come first so that both workers end near the same time.
+# The tests marked `realtime` (wall-clock behaviour against the peer) form one group: they
+# never run beside each other, only beside one other test on the other core.
+
+
+def _project_fixtures(item, scopes):
+    defs = getattr(item, "_fixtureinfo", None)
+    if defs is None:
+        return {}
+    found = {}
+    for name, fixturedefs in defs.name2fixturedefs.items():
+        fixturedef = fixturedefs[-1]
+        module = getattr(fixturedef.func, "__module__", "") or ""
+        if fixturedef.scope in scopes and module.split(".")[0] == "tests":
+            found[name] = fixturedef
+    return found
+
+
+def xdist_group_of(item):
+    """(group name or None, 0 for a group to start early else 1)."""
+    if item.get_closest_marker("realtime"):
+        return "realtime", 0
+    session = _project_fixtures(item, ("session",))
+    # the root fixtures: those that need no other session fixture (offline needs vio_flight)
+    roots = sorted(name for name, fd in session.items() if not set(fd.argnames) & set(session))
+    if roots:
+        return "session:" + roots[0], 0
+    early = 0 if item.get_closest_marker("slow") else 1
+    if _project_fixtures(item, ("module", "class", "package")):
+        return "module:" + item.nodeid.split("::")[0], early
+    return None, early
+
+
+def pytest_collection_modifyitems(config, items):
+    order = {}
+    for index, item in enumerate(items):
+        group, early = xdist_group_of(item)
+        if group and not item.get_closest_marker("xdist_group"):
+            item.add_marker(pytest.mark.xdist_group(group))
+        order[item.nodeid] = (early, index)
+    items.sort(key=lambda item: order[item.nodeid])

@@ -117,6 +117,7 @@ def test_stereo_pair_is_rectified_to_rows_and_disparity(tmp_path):
         assert cl[0] - cr[0] == pytest.approx(K[0, 0] * baseline / p_rect[2], abs=0.3)
 
 
+@pytest.mark.realtime
 def test_video_file_through_videocapture_as_a_leafsystem(tmp_path):
     path = str(tmp_path / "clip.avi")
     writer = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (160, 120))

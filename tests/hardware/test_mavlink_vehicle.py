@@ -202,7 +202,7 @@ def check_landed_and_disarmed(summary, peer_log, max_speed=0.5, commanded=True):
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(150)
+@pytest.mark.timeout(300)      # lockstep: as slow as the machine
 def test_hardware_hover_in_lockstep_holds_one_metre_lands_and_disarms(tmp_path):
     summary, report, modes, z, peer_log = fly_hover(tmp_path, "vehicle.mavlink.lockstep=true")
     assert modes["landing"] - modes["hover"] == pytest.approx(5.0, abs=0.05)
@@ -213,6 +213,7 @@ def test_hardware_hover_in_lockstep_holds_one_metre_lands_and_disarms(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.realtime
 @pytest.mark.timeout(150)
 def test_hardware_hover_in_real_time_against_the_peer(tmp_path):
     summary, report, modes, z, peer_log = fly_hover(tmp_path)

@@ -20,7 +20,7 @@ SHORT_SITL = ["vehicle.mavlink.url=udpin:127.0.0.1:0", "vehicle.initial_position
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(150)
+@pytest.mark.timeout(300)      # lockstep: as slow as the machine
 def test_lockstep_sitl_landing_ends_on_the_pad(tmp_path):
     """The scripted mission on PX4's estimate lands on the pad's known pose; the error is from
     the peer's HIL_STATE_QUATERNION (1e-7 deg: about 1 cm resolution)."""

@@ -10,6 +10,8 @@ from vioquad_drake.stack.fly import check_lockstep_protocol
 
 from tests.px4_peer_harness import link_and_peer
 
+pytestmark = pytest.mark.realtime      # the peer and the link in real time
+
 
 @pytest.mark.timeout(60)
 def test_lockstep_with_the_peer_that_announces_it():

@@ -20,6 +20,7 @@ from tests.px4_peer_harness import (Px4Params, arm, hover_scenario, link_and_pee
                                     stream_setpoints, wait_command, wait_for)
 
 R = mavlink
+pytestmark = pytest.mark.realtime      # the peer and the link in real time
 
 
 @pytest.mark.timeout(30)
