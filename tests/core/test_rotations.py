@@ -62,6 +62,11 @@ def test_rotation_to_quat_matches_drake_on_every_branch():
     # Drake's own conversion gives the same one-signed quaternion.
     np.testing.assert_allclose(q[[3, 13, 27]], [quat_from_rotation_matrix(mats[i])
                                                 for i in (3, 13, 27)], atol=1e-12)
+    # One matrix at a time (a path of its own) gives the same on every branch.
+    one = np.array([rotation_to_quat(m)[0] for m in mats])
+    np.testing.assert_allclose(np.abs(np.sum(one * np.array(expected), axis=1)), 1.0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(one, axis=1), 1.0, atol=1e-12)
+    assert np.all(one[:, 0] >= 0)
 
 
 @pytest.mark.parametrize("rpy", [(0.0, 0.0, 0.4), (0.3, -0.2, 2.9), (-0.5, 0.7, -3.0),

@@ -52,11 +52,30 @@ def quat_multiply(p, q) -> np.ndarray:
                      pw * qz + px * qy - py * qx + pz * qw], axis=-1)
 
 
+def _one_rotation_to_quat(m) -> np.ndarray:
+    """rotation_to_quat's branches for one matrix (nested lists) in plain floats: at n = 1 the
+    vectorised form's numpy calls cost 30 times more (the VIO's output at the IMU rate, every
+    reference sample)."""
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
+    squares = (1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22,
+               1 - m00 - m11 + m22)
+    b = max(range(4), key=squares.__getitem__)
+    s = 2.0 * math.sqrt(max(squares[b], 1e-300))
+    d21, d02, d10 = m21 - m12, m02 - m20, m10 - m01
+    s01, s02, s12 = m01 + m10, m02 + m20, m12 + m21
+    q = ((s / 4, d21 / s, d02 / s, d10 / s), (d21 / s, s / 4, s01 / s, s02 / s),
+         (d02 / s, s01 / s, s / 4, s12 / s), (d10 / s, s02 / s, s12 / s, s / 4))[b]
+    scale = (-1.0 if q[0] < 0 else 1.0) / math.sqrt(sum(v * v for v in q))
+    return np.array(q) * scale
+
+
 def rotation_to_quat(R) -> np.ndarray:
     """(n, 3, 3) -> (n, 4) [w, x, y, z] with w >= 0 (Shepperd's method: the largest of the four
     squared components picks the stable branch), vectorised in numpy: scipy's Rotation per
     call cost more than the rest of a reference sample."""
     R = np.asarray(R, dtype=float).reshape(-1, 3, 3)
+    if len(R) == 1:
+        return _one_rotation_to_quat(R[0].tolist())[None, :]
     m00, m11, m22 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]
     trace = m00 + m11 + m22
     squares = np.stack([1 + trace, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22,
