@@ -1,6 +1,7 @@
 """The geometric controller closing the loop on SimVehicle (rigid body, rate loop, motors)."""
 
 import numpy as np
+import pytest
 
 from vioquad_drake.config.scenario import Scenario
 from vioquad_drake.control.geometric_controller import (GeometricController, GeometricGains,
@@ -15,6 +16,7 @@ def make_geometric(vehicle):
     return GeometricController(Scenario().controller.geometric, vehicle.params.tau_max)
 
 
+@pytest.mark.slow      # by CPU time: make test-fast leaves it out
 def test_hover_holds_altitude_in_turbulence():
     ref = HoverReference([0.5, -0.3, 1.5], yaw=0.4)
     scenario = Scenario()
@@ -29,6 +31,7 @@ def test_hover_holds_altitude_in_turbulence():
     assert np.max(horizontal) < 0.1               # the turbulence does push it around a little
 
 
+@pytest.mark.slow      # by CPU time: make test-fast leaves it out
 def test_steady_wind_is_rejected_by_the_integrator():
     """In a steady 5 m/s wind (1.58 N of drag, a 6 degree lean) the error is far beyond the
     integrator's clip radius at first; integrating always, the integral still takes up the
@@ -50,6 +53,7 @@ def test_settles_from_an_offset():
     assert np.max(X[:, 2]) < 1.5 + 0.1 * 0.3      # < 10 % overshoot of the 0.3 m climb
 
 
+@pytest.mark.slow      # by CPU time: make test-fast leaves it out
 def test_figure_eight_is_tracked():
     ref = FigureEightReference([0.0, 0.0, 1.5], length=2.0, speed=1.0, laps=2)
     t, X, _ = fly_reference(ref, make_geometric, ref.t_end)

@@ -42,6 +42,7 @@ def test_hover_holds():
     assert in_bounds(controller, u) and not failures(controller)
 
 
+@pytest.mark.slow      # by CPU time: make test-fast leaves it out
 def test_one_metre_step_settles_without_overshoot_beyond_ten_percent():
     controller = mpc()
     t, x, u = fly_rate_model(controller, HoverReference([1.0, 0.0, 1.0]),
@@ -68,6 +69,7 @@ def test_landing_plan_is_tracked_within_one_centimetre_rms():
 
 
 @pytest.mark.parametrize("bias", [(0.2, 0.2), (-0.2, 0.2)])
+@pytest.mark.slow      # by CPU time: make test-fast leaves it out
 def test_perception_term_keeps_the_pad_nearer_the_image_centre(bias):
     """The same plan and the same disturbance (a persistent body-rate bias in the actuation,
     rad/s on x and y): the pad's mean pixel distance to the principal point along the flown
@@ -87,6 +89,7 @@ def test_perception_term_keeps_the_pad_nearer_the_image_centre(bias):
     assert means[True] <= 0.8 * means[False], means
 
 
+@pytest.mark.slow      # by CPU time: make test-fast leaves it out
 def test_disturbance_observer_removes_the_steady_height_error_of_a_thrust_loss():
     """0.5 m/s^2 of thrust lost in the actuation (a thrust-map error): the plain MPC settles
     below the reference (nothing in it integrates); with the observer the error vanishes."""

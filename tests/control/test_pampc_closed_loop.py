@@ -31,6 +31,7 @@ def landing_runs():
     return runs
 
 
+@pytest.mark.slow      # by CPU time: make test-fast leaves it out
 def test_mpc_tracks_the_landing_plan_on_the_rigid_body_within_5_cm(landing_runs):
     run = landing_runs["mpc"]
     assert run["rms"] < 0.05
@@ -41,11 +42,13 @@ def test_mpc_tracks_the_landing_plan_on_the_rigid_body_within_5_cm(landing_runs)
     assert not controller.diagnostics.values(controller, "failures")
 
 
+@pytest.mark.slow      # by CPU time: make test-fast leaves it out
 def test_mpc_tracks_better_than_the_geometric_baseline(landing_runs):
     assert landing_runs["mpc"]["rms"] < landing_runs["geometric"]["rms"], (
         landing_runs["mpc"]["rms"], landing_runs["geometric"]["rms"])
 
 
+@pytest.mark.slow      # by CPU time: make test-fast leaves it out
 def test_disturbance_observer_beats_the_baseline_in_a_steady_wind():
     """A steady 2.3 m/s wind (0.66 N of drag on the 1.5 kg vehicle) from the start: the plain
     MPC (observer off) is blown off the plan (nothing integrates); with the observer (on by

@@ -268,6 +268,7 @@ def test_disturbance_observer_converges_to_a_constant_acceleration():
     assert np.linalg.norm(big) == pytest.approx(3.0)
 
 
+@pytest.mark.slow      # by CPU time: make test-fast leaves it out
 def test_rti_cost_is_within_one_percent_of_the_converged_nlp(problem):
     """20 random initial states near the landing plan, perception on, and a random constant
     disturbance acceleration (|a| < 0.5 m/s^2, as the observer would supply): K = 3

@@ -123,6 +123,7 @@ def test_landing_end_state_rides_a_moving_pad():
     np.testing.assert_allclose(end[2:], 0.0)
 
 
+@pytest.mark.slow      # by CPU time: make test-fast leaves it out
 def test_lands_on_the_known_pad_in_closed_loop():
     from vioquad_drake.stack.build import build_diagram
     scenario = Scenario()
