@@ -50,8 +50,8 @@ def offline(vio_flight, tmp_path_factory):
 # per run rather than once per worker; other tests are scheduled one by one. Groups are
 # started in the order of the items (`--no-loadscope-reorder`), and the expensive ones (a
 # session fixture or a slow test) come first so that both workers end near the same time.
-# The tests marked `realtime` (wall-clock behaviour against the peer) form one group: they
-# never run beside each other, only beside one other test on the other core.
+# The tests marked `realtime` (wall-clock behaviour against the peer) form one group, started
+# last: they never run beside each other, and come after the rendered flights.
 
 
 def _project_fixtures(item, scopes):
@@ -68,9 +68,9 @@ def _project_fixtures(item, scopes):
 
 
 def xdist_group_of(item):
-    """(group name or None, 0 for a group to start early else 1)."""
+    """(group name or None, 0 for a group to start early, 1 in order, 2 last)."""
     if item.get_closest_marker("realtime"):
-        return "realtime", 0
+        return "realtime", 2
     session = _project_fixtures(item, ("session",))
     # the root fixtures: those that need no other session fixture (offline needs vio_flight)
     roots = sorted(name for name, fd in session.items() if not set(fd.argnames) & set(session))
