@@ -200,3 +200,20 @@ def test_gl_renders_the_textured_walls_in_the_forward_cameras(rigs):
     laplacian = np.abs(cv2.Laplacian(grey["gl"], cv2.CV_32F))
     blocks = laplacian.reshape(5, 96, 8, 94).mean(axis=(1, 3))
     assert blocks.min() > 2.0, f"a block of the GL image is flat: {blocks.round(1)}"
+
+
+@pytest.mark.skipif(shutil.which("Xvfb") is None, reason="no Xvfb on PATH")
+def test_an_xvfb_started_from_a_worker_thread_outlives_that_thread():
+    """The server dies with the thread that started it (PR_SET_PDEATHSIG): resolved on a
+    short-lived thread, it must still serve renders after that thread ended."""
+    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
+    code = ("import threading, time\n"
+            "from vioquad_drake.vehicle import render_engine as r\n"
+            "t = threading.Thread(target=r.resolve_engine, args=('gl',)); t.start(); t.join()\n"
+            "time.sleep(1.0)\n"
+            "assert r._process.xvfb.poll() is None, 'Xvfb ended with its thread'\n"
+            "assert r.display_usable(r._process.display)\n"
+            "r.make_render_engine('gl')\n"
+            "print('ok')\n")
+    result = run_python(code, env)
+    assert result.returncode == 0 and result.stdout.strip() == "ok", result.stderr

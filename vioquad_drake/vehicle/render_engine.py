@@ -136,6 +136,29 @@ def start_xvfb(binary: str = "Xvfb", timeout: float = 10.0) -> tuple[subprocess.
     return proc, ":" + text.decode().strip()
 
 
+def _start_from_a_lasting_thread():
+    """start_xvfb() from the main thread, or else from a thread that lives as long as the
+    process: PR_SET_PDEATHSIG fires when the *thread* that started the child ends, and a
+    worker thread that resolved the engine may end long before the renders do."""
+    if threading.current_thread() is threading.main_thread():
+        return start_xvfb()
+    result, started = {}, threading.Event()
+
+    def parent():
+        try:
+            result["value"] = start_xvfb()
+        except RuntimeError as e:
+            result["error"] = e
+        started.set()
+        threading.Event().wait()
+
+    threading.Thread(target=parent, name="xvfb-parent", daemon=True).start()
+    started.wait()
+    if "error" in result:
+        raise result["error"]
+    return result["value"]
+
+
 def _stop_xvfb_quietly():
     # Xvfb outlives the interpreter by design (see the module docstring): not a leak.
     warnings.filterwarnings("ignore", message=r"subprocess \d+ is still running")
@@ -153,7 +176,7 @@ def find_display() -> str | None:
             _process.display = current
         elif shutil.which("Xvfb"):
             try:
-                proc, name = start_xvfb()
+                proc, name = _start_from_a_lasting_thread()
             except RuntimeError as e:
                 print(f"rendering: {e}; using VTK", file=sys.stderr)
                 return None
