@@ -175,7 +175,8 @@ def thirteen(position, velocity=(0.0, 0.0, 0.0)):
 
 
 def test_nan_estimate_holds_the_shifted_plan_then_hovers():
-    controller = mpc()
+    # The estimate is held, not flown: an observer would learn the commands' missing effect.
+    controller = mpc(disturbance_time_constant=0.0)
     run = FixedInputs(controller, thirteen([0.0, 0.0, 1.0], [0.5, 0.0, 0.0]),
                       HoverReference([0.0, 0.0, 1.0]))
     run.advance(0.5)
