@@ -19,8 +19,8 @@ from vioquad_drake.control.pampc_rti import RtiSolver
 from vioquad_drake.core.rate_model import rk4_step
 from vioquad_drake.core.rotations import quat_multiply
 
-from tests.pampc_harness import (CAMERA, TAU_MAX, default_landing_reference, pad_estimate,
-                                 pampc_config)
+from tests.pampc_harness import (CAMERA, LANDING_START, TAU_MAX, default_landing_reference,
+                                 pad_estimate, pampc_config)
 
 
 def random_states(rng, n):
@@ -313,3 +313,38 @@ def test_a_moving_pad_is_predicted_along_the_horizon(problem):
     assert np.all(data.w_perception[:5] == problem.w_perception)
     off = horizon_data(problem, default_landing_reference(), 1.0, pad, False)
     assert np.all(off.w_perception == 0.0)
+
+
+def test_one_iteration_from_the_shifted_solution_reaches_the_converged_nlp(problem):
+    """Pampc's warm step with iterations = 1: along a closed loop on the rate model (2.1) at 50 Hz on the
+    landing plan, perception on, each step is one Gauss-Newton iteration from the previous
+    solution shifted by the period (OSQP's multipliers carried over), the first from a cold
+    start with the cold-start count. At four states on the way, the cost of its inputs on their
+    own rollout is within 1e-4 of the converged NLP's from the same state."""
+    config = pampc_config(iterations=1)
+    reference = default_landing_reference()
+    pad = pad_estimate()
+    solver = RtiSolver(problem)
+    period = 1.0 / config.rate_hz
+    steps = int(reference.duration / period)
+    picks = {10, steps // 3, 2 * steps // 3, steps - 10}
+    x = np.concatenate([LANDING_START, np.zeros(3), [1.0, 0.0, 0.0, 0.0]])
+    previous, gaps = None, []
+    for k in range(steps):
+        data = horizon_data(problem, reference, k * period, pad, True)
+        if previous is None:
+            result = solver.solve(x, *initial_guess(problem, x, data), data,
+                                  config.cold_start_iterations)
+        else:
+            result = solver.solve(x, *shift_solution(problem, *previous, period), data,
+                                  config.iterations)
+        assert result.ok
+        previous = (result.x, result.u)
+        if k in picks:
+            optimum = solve_reference_nlp(problem, x, data, solver="snopt")
+            assert optimum.success
+            gaps.append(trajectory_cost(problem, x, result.u, data) / optimum.cost - 1.0)
+        for _ in range(4):                       # the plant: (2.1) in finer RK4 steps
+            x = model_step(x, result.u[0], period / 4)
+    gaps = np.array(gaps)
+    assert np.all(gaps > -1e-6) and np.all(gaps < 1e-4), gaps

@@ -108,7 +108,7 @@ def run(results: dict, args):
         data = horizon_data(problem, reference, times[k], pad, True)
         x_hat = states[k]
         guess = initial_guess(problem, x_hat, data)
-        rti = solver.solve(x_hat, *guess, data, cfg.iterations)
+        rti = solver.solve(x_hat, *guess, data, cfg.cold_start_iterations)
         optimum = solve_reference_nlp(problem, x_hat, data, solver="snopt")
         nlp_times.append(optimum.solve_time_s)
         if rti.ok and optimum.success:
@@ -123,7 +123,8 @@ def run(results: dict, args):
           f"(converged NLP / one RTI step)")
     if gaps:
         print(f"{'controller_rti_cost_gap_max':28s} {100 * np.max(gaps):8.1e} %  "
-              f"(cold-started K = {cfg.iterations} RTI vs converged NLP, {len(gaps)} states)")
+              f"(cold-started K = {cfg.cold_start_iterations} RTI vs converged NLP, "
+              f"{len(gaps)} states)")
     if not args.quick:
         data = horizon_data(problem, reference, times[picks[1]], pad, True)
         ipopt = solve_reference_nlp(problem, states[picks[1]], data, solver="ipopt")

@@ -200,7 +200,10 @@ class PampcConfig:
     horizon: int = field(20, min=2, max=200, doc="N, steps of the prediction horizon")
     dt: float = field(0.1, min=0.005, max=1.0, doc="step of the horizon, s")
     rate_hz: float = field(50.0, min=1.0, max=1000.0, doc="control rate, Hz")
-    iterations: int = field(3, min=1, max=50, doc="real-time iterations per control step")
+    iterations: int = field(3, min=1, max=50, doc="real-time iterations per control step "
+                            "from the previous solution shifted on (warm)")
+    cold_start_iterations: int = field(3, min=1, max=50, doc="real-time iterations of a step "
+                                       "without a previous solution (the first, after a failure)")
     w_position: float = field(500.0, min=0.0, doc="on the position error")
     w_quaternion: float = field(100.0, min=0.0, doc="on the attitude (quaternion) error")
     w_velocity: float = field(5.0, min=0.0, doc="on the velocity error")

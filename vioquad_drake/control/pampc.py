@@ -3,7 +3,9 @@
 Inputs `state_estimate` (13), `reference` (Reference), `pad_estimate` (PadEstimate, optional);
 outputs `control` (4) [tau, omega_B] and `horizon` (3 (N+1), the predicted positions, for the
 visualisation). A periodic discrete update at the scenario's rate runs K Gauss-Newton
-iterations from the previous solution shifted to the current time (`pampc_qp`). The same
+iterations (`pampc_rti`): `iterations` from the previous solution shifted to the current time
+(one reaches the converged NLP's cost within 1e-6 there, docs/PERFORMANCE.md; 3 by default),
+`cold_start_iterations` from the reference when there is no previous solution. The same
 system with the perception weight at zero is the plain MPC (controller.kind "mpc"); PAMPC
 applies its perception term only on a landing reference with the pad seen.
 
@@ -69,6 +71,7 @@ class Pampc(LeafSystem):
         self.solver = RtiSolver(self.problem, osqp_settings)
         self.perception = perception
         self._iterations = int(config.iterations)
+        self._cold_iterations = int(config.cold_start_iterations)
         self._period = 1.0 / config.rate_hz
         self._hold_steps = int(hold_steps)
         self._perception_hold_s = float(perception_hold_s)
@@ -159,7 +162,8 @@ class Pampc(LeafSystem):
             if np.dot(estimate[6:10], x_guess[0, 6:10]) < 0.0:
                 estimate[6:10] *= -1.0         # the same attitude, on the solution's side
             self.solver.set_warm_start_state(context.get_discrete_state(self._warm).get_value())
-            result = self.solver.solve(estimate, x_guess, u_guess, data, self._iterations)
+            result = self.solver.solve(estimate, x_guess, u_guess, data,
+                                       self._iterations if warm else self._cold_iterations)
             discrete_state.get_mutable_vector(self._warm).SetFromVector(
                 self.solver.warm_start_state())
             d = self.diagnostics
