@@ -125,9 +125,11 @@ def instrumented(ledger: CpuLedger, build_only: bool = False):
     from vioquad_drake.estimation.vio.vio_backend import VioBackend
     patches = [(LeafSystem, name) for name in _DECLARE_METHODS if hasattr(LeafSystem, name)]
     methods = [(StereoFrontEnd, "process", "vio_front_end"),
+               (StereoFrontEnd, "process_tracks", "vio_front_end"),   # measurement-level
                (VioBackend, "add_keyframe", "vio_back_end"),
                (VioBackend, "observe_first", "vio_back_end"),
                (Simulator, "AdvanceTo", ROOT)]
+    methods = [m for m in methods if m[1] in m[0].__dict__]
     saved = [(cls, name, cls.__dict__[name]) for cls, name in patches] + \
             [(cls, name, cls.__dict__[name]) for cls, name, _ in methods]
     try:
