@@ -23,7 +23,8 @@ def tracking_rms(reference, t, states) -> float:
 # the drag (up to 0.3 N on this plan) is a disturbance that changes with the speed, which the
 # MPC's model lacks and its constant-disturbance observer follows only in part: with drag the
 # MPC tracks this plan to 4.0 mm (7.1 mm with the observer off), the geometric controller to
-# 3.4 mm. A drag term in the MPC's model would be the fix.
+# 3.4 mm; without drag the observer costs the MPC a little (1.7 mm, geometric 1.4 mm). A drag
+# term in the MPC's model would be the fix.
 BARE = dataclasses.replace(SCENARIO, vehicle=dataclasses.replace(
     SCENARIO.vehicle, aero=AeroConfig(rotor_drag_coefficient=0.0, body_drag=[0.0, 0.0, 0.0])))
 
@@ -33,7 +34,9 @@ def landing_runs():
     reference = default_landing_reference()
     runs = {}
     for name, make in {
-        "mpc": lambda p: Pampc(SCENARIO.controller.pampc, p.tau_max, CAMERA, perception=False),
+        # The thesis's MPC: no disturbance observer.
+        "mpc": lambda p: Pampc(SCENARIO.controller.pampc, p.tau_max, CAMERA, perception=False,
+                               disturbance_time_constant=0.0),
         "geometric": lambda p: GeometricController(SCENARIO.controller.geometric, p.tau_max),
     }.items():
         t, x, u, controller = fly_sim_vehicle(make, reference, LANDING_START, scenario=BARE)
