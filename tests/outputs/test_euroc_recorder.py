@@ -183,6 +183,7 @@ def test_the_reader_puts_the_export_on_the_simulation_clock(dataset):
     np.testing.assert_allclose(p, gt[:, 0:3], atol=1e-12)
 
 
+@pytest.mark.slow      # by CPU time: make test-fast leaves it out
 def test_command_line_records_a_run(tmp_path):
     code = cli.main(["sim", "diagrams/sim_landing.yaml", "--duration", "0.1", "--quiet",
                      "--out", str(tmp_path / "out"), "--set", "sensors.down_camera_enabled=false",

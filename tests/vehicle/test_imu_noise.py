@@ -119,6 +119,7 @@ def run_noise(diagram, noise, seed, seconds):
     return (noise.GetOutputPort("imu").Eval(c).copy(), noise.GetOutputPort("imu_bias").Eval(c).copy())
 
 
+@pytest.mark.slow      # by CPU time: make test-fast leaves it out
 def test_bias_spread_over_seeds_follows_the_random_walk_law():
     """No white noise: the measurement minus the truth is the bias, whose spread over seeds
     after T seconds is random_walk * sqrt(T) (and zero mean)."""

@@ -57,6 +57,7 @@ def test_raised_still_pad_carries_the_vehicle():
 
 
 @pytest.mark.parametrize("kind", ["line", "circle"])
+@pytest.mark.slow      # by CPU time: make test-fast leaves it out
 def test_moving_pad_follows_its_path_and_the_vehicle_rides_it(kind):
     text = (f"pad: {{position: [2.0, 2.0, 0.0], yaw: 0.3, motion: {{kind: {kind}, speed: 0.4, "
             "extent: 0.6, heading: 0.5, turn_accel: 1.0}}\n")

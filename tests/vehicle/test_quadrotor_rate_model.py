@@ -68,6 +68,7 @@ def test_constant_body_rate_rotates_as_drake_says(omega):
     np.testing.assert_allclose(R_model.matrix(), R_expected.matrix(), atol=1e-7)
 
 
+@pytest.mark.slow      # by CPU time: make test-fast leaves it out
 def test_quaternion_norm_is_kept():
     x0 = np.zeros(10)
     x0[6:10] = [1.0, 0.0, 0.0, 0.0]

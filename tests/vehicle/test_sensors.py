@@ -177,6 +177,7 @@ def test_frames_come_at_the_camera_rate_with_their_capture_time(delay):
     assert held[..., :3].std() > 20       # the textured ground, not a blank frame
 
 
+@pytest.mark.slow      # by CPU time: make test-fast leaves it out
 def test_async_down_camera_beside_the_synchronous_stereo_pair_sees_the_world():
     """The one allowed async camera next to the synchronous stereo renderer: VTK's EGL warns
     on every frame (see bench/cameras.py), but the frame is the one a fresh render gives."""
@@ -212,6 +213,7 @@ def test_bad_camera_settings_are_scenario_errors():
                               "stereo: {camera: {output_delay: 0.01}}}\n")
 
 
+@pytest.mark.slow      # by CPU time: make test-fast leaves it out
 def test_with_gl_every_camera_may_render_asynchronously():
     """RenderEngineGl allows an RgbdSensorAsync per camera (VTK's EGL does not): each held
     frame is what a fresh synchronous render sees and its time is the capture time."""

@@ -142,6 +142,7 @@ def equilibrium_tilt(v: float) -> float:
     return th
 
 
+@pytest.mark.slow      # by CPU time: make test-fast leaves it out
 def test_equilibrium_tilt_in_a_steady_wind_is_the_force_balance():
     """Hovering in a steady 5 m/s wind the vehicle leans into it by atan(D(v) / (m g)) (to
     the small terms of the tilted rotor plane, which the exact balance includes)."""
@@ -167,6 +168,7 @@ def test_without_drag_the_wind_changes_nothing():
     np.testing.assert_array_equal(calm, windy)
 
 
+@pytest.mark.slow      # by CPU time: make test-fast leaves it out
 def test_turbulent_flight_is_reproducible_for_a_seed():
     light = TurbulenceConfig(intensity="light")
     _, a = hover_in_wind([5.0, 0.0, 0.0], t_end=2.0, turbulence=light, seed=4)
