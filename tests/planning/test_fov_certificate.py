@@ -118,6 +118,7 @@ def inside_samples(A, b, c0, rng, count):
 
 
 @pytest.mark.parametrize("mount", list(MOUNTS))
+@pytest.mark.slow      # by CPU time: make test-fast leaves it out
 def test_certified_plans_keep_the_pad_and_its_disc_in_the_cone(scenario, plans, mount):
     cam = camera_for(scenario, mount)
     alpha = min(planner_half_angles(scenario.planner, cam.intrinsics))
@@ -140,6 +141,7 @@ def test_certified_plans_keep_the_pad_and_its_disc_in_the_cone(scenario, plans, 
 
 
 @pytest.mark.parametrize("mount", list(MOUNTS))
+@pytest.mark.slow      # by CPU time: make test-fast leaves it out
 def test_random_coefficients_inside_the_polytope_keep_the_pad_in_the_cone(scenario, plans,
                                                                            mount):
     """Any coefficient vector satisfying a segment's rows, at any yaw, keeps the pad centre and
