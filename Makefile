@@ -21,11 +21,15 @@ demo: $(STAMP)
 # Two workers; the groups that share a fixture stay on one worker (tests/conftest.py).
 XDIST := -n 2 --dist loadgroup --no-loadscope-reorder
 
+# The wall-clock tests against the PX4 peer (marker realtime) run after the others, alone on
+# the machine: beside a busy worker their peer falls behind real time.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q $(XDIST)
+	$(BIN)/python -m pytest -q $(XDIST) -m "not realtime"
+	$(BIN)/python -m pytest -q -m realtime
 
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q $(XDIST) -m "not slow"
+	$(BIN)/python -m pytest -q $(XDIST) -m "not slow and not realtime"
+	$(BIN)/python -m pytest -q -m "realtime and not slow"
 
 bench: $(STAMP)
 	$(BIN)/vioquad bench --out out/bench.json

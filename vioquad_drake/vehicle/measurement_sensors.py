@@ -36,6 +36,7 @@ from pydrake.systems.framework import LeafSystem
 from vioquad_drake.core.camera_model import CameraModel
 from vioquad_drake.core.measurements import StereoFeatures, TagCorners
 from vioquad_drake.core.pad_layout import CELLS
+from vioquad_drake.vehicle.camera_configs import enabled_cameras
 from vioquad_drake.vehicle.image_faults import frame_dropped
 from vioquad_drake.vehicle.world import WALLS
 
@@ -392,7 +393,6 @@ def add_measurement_cameras(builder, vehicle, sensors, world_config, faults=None
     """The measurement-level cameras `sensors` (SensorsConfig) enables, on SimVehicle
     `vehicle` (its plant, body and world handles); returns their CameraModels by port
     prefix, as sensors.add_cameras does."""
-    from vioquad_drake.vehicle.sensors import enabled_cameras
     plant, body = vehicle.plant, vehicle.body
     config = sensors.measurement
     boxes = world_boxes(plant, vehicle.scene_graph)

@@ -24,11 +24,8 @@ camera) are applied here, in the sensor path, so every consumer sees the same fa
 
 from __future__ import annotations
 
-import copy
-
 import numpy as np
 from pydrake.common import RandomDistribution
-from pydrake.common.schema import Transform
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import ColorRenderCamera, RenderCameraCore
 from pydrake.math import RigidTransform
@@ -39,34 +36,14 @@ from pydrake.systems.sensors import (Accelerometer, Gyroscope, ImageRgba8U, Rgbd
 
 from vioquad_drake.config.loader import ScenarioError
 from vioquad_drake.core.camera_model import CameraModel
+from vioquad_drake.vehicle.camera_configs import enabled_cameras, right_camera_config
 from vioquad_drake.vehicle.image_faults import FaultyFrameSampler, faults_active
 from vioquad_drake.vehicle.imu_noise import NOISE_SIZE, ImuNoise
+from vioquad_drake.vehicle.measurement_sensors import add_measurement_cameras
 from vioquad_drake.vehicle.render_engine import SKY, make_render_engine, resolve_engine
 
 __all__ = ["SKY", "add_cameras", "add_imu", "add_sensors", "enabled_cameras",
            "right_camera_config"]
-
-
-def right_camera_config(left, baseline: float):
-    """The stereo pair's right camera: the left one moved `baseline` along its optical +x."""
-    right = copy.deepcopy(left)
-    right.name = (left.name.replace("left", "right") if "left" in left.name
-                  else left.name + "_right")
-    X_PB = left.X_PB.GetDeterministicValue()
-    X_BC = left.X_BC.GetDeterministicValue()
-    right.X_PB = Transform(X_PB @ X_BC @ RigidTransform([baseline, 0.0, 0.0]) @ X_BC.inverse())
-    return right
-
-
-def enabled_cameras(sc) -> dict:
-    """port prefix -> CameraConfig for the cameras the SensorsConfig `sc` turns on."""
-    cameras = {}
-    if sc.down_camera_enabled:
-        cameras["down"] = sc.down_camera
-    if sc.stereo.enabled:
-        cameras["stereo_left"] = sc.stereo.camera
-        cameras["stereo_right"] = right_camera_config(sc.stereo.camera, sc.stereo.baseline)
-    return cameras
 
 
 class CaptureTime(LeafSystem):
@@ -220,7 +197,6 @@ def add_sensors(builder, vehicle, sensors, faults=None, seed: int = 0,
     `sensors.model` measurement the cameras are measurement_sensors' (nothing rendered; they
     need the `world_config`, WorldConfig)."""
     if sensors.model == "measurement":
-        from vioquad_drake.vehicle.measurement_sensors import add_measurement_cameras
         models = add_measurement_cameras(builder, vehicle, sensors, world_config, faults, seed)
     else:
         models = add_cameras(builder, vehicle, sensors, faults, seed)
