@@ -24,7 +24,7 @@ from vioquad_drake.vehicle import render_engine
 from vioquad_drake.vehicle.render_rig import RenderRig
 from vioquad_drake.vehicle.world import pad_pose
 
-from tests.vehicle.test_sensors import detect as aruco_detect
+from tests.vehicle.test_sensors import detect as aruco_detect, worst_corner_error
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -175,14 +175,8 @@ def test_gl_tag_corners_are_where_the_camera_model_projects_them(rigs):
     camera = rig.camera_models["down"]
     position, rpy = POSES["above_1m"]
     X_WB = RigidTransform(RollPitchYaw(rpy), position)
-    checked, worst = 0, 0.0
-    for tag_id, corners in aruco_detect(to_gray(rig.render("down", X_WB))).items():
-        p_W = X_WA.multiply(layout.tag(tag_id).corners_A.T).T
-        uv = np.array([camera.project(p, X_WB)[:2] for p in p_W])
-        if min(np.linalg.norm(uv - np.roll(uv, 1, axis=0), axis=1)) < 60.0:
-            continue
-        checked += 1
-        worst = max(worst, float(np.abs(corners - uv).max()))
+    found = aruco_detect(to_gray(rig.render("down", X_WB)))
+    checked, worst = worst_corner_error(found, layout, X_WA, camera, X_WB)
     assert checked >= 3
     assert worst < 0.5
 

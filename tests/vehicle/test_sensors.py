@@ -44,6 +44,21 @@ def detect(grey):
     return {} if ids is None else {int(i): c[0] for c, i in zip(corners, ids.ravel())}
 
 
+def worst_corner_error(found, layout, X_WA, camera, X_WB, min_side_px: float = 60.0):
+    """(tags judged, largest |detected - projected| corner coordinate, px) over the detected
+    tags whose projected sides are all at least `min_side_px`: small tags (a few px per cell,
+    blurred by texture filtering) are located less precisely by any detector."""
+    worst, checked = 0.0, 0
+    for tag_id, corners in found.items():
+        p_W = X_WA.multiply(layout.tag(tag_id).corners_A.T).T
+        uv = np.array([camera.project(p, X_WB)[:2] for p in p_W])
+        if min(np.linalg.norm(uv - np.roll(uv, 1, axis=0), axis=1)) < min_side_px:
+            continue
+        checked += 1
+        worst = max(worst, float(np.abs(corners - uv).max()))
+    return checked, worst
+
+
 POSES = {   # body poses: (position, roll-pitch-yaw)
     "level": ((4.0, 4.0, 1.05), (0.0, 0.0, 0.3)),
     "tilted_20deg": ((4.2, 3.9, 1.2), (math.radians(20.0), 0.0, 1.0)),
@@ -60,16 +75,7 @@ def test_tag_corners_where_the_camera_model_projects_them(rig, pad, name):
     found = detect(rig.grey("down", X_WB))
     assert len(found) >= 4, f"{name}: only tags {sorted(found)} detected"
     assert set(found) <= set(layout.ids)
-    worst, checked = 0.0, 0
-    for tag_id, corners in found.items():
-        p_W = X_WA.multiply(layout.tag(tag_id).corners_A.T).T
-        uv = np.array([camera.project(p, X_WB)[:2] for p in p_W])
-        # Small tags (a few px per cell, blurred by texture filtering) are located less
-        # precisely by any detector; the convention is judged on well-resolved ones.
-        if min(np.linalg.norm(uv - np.roll(uv, 1, axis=0), axis=1)) < 60.0:
-            continue
-        checked += 1
-        worst = max(worst, float(np.abs(corners - uv).max()))
+    checked, worst = worst_corner_error(found, layout, X_WA, camera, X_WB)
     assert checked >= 3
     assert worst < 0.5, f"{name}: a detected corner is {worst:.2f} px from its projection"
 
