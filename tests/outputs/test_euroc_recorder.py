@@ -22,7 +22,9 @@ from vioquad_drake.outputs.sim_clock import SIM_EPOCH_NS
 from vioquad_drake.vehicle.render_rig import RenderRig
 from vioquad_drake.config.scenario import scenario_from_text
 
-SCENARIO = "sensors: {down_camera_enabled: false}\n"
+# In vacuum (no rotor or body drag), so that free fall reads zero specific force.
+SCENARIO = ("sensors: {down_camera_enabled: false}\n"
+            "vehicle: {aero: {rotor_drag_coefficient: 0.0, body_drag: [0.0, 0.0, 0.0]}}\n")
 SECONDS = 0.45
 SPIN = 0.8     # rad/s about body z
 
@@ -39,7 +41,7 @@ def read_yaml(path):
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
-    """A tossed, spinning, disarmed vehicle falling through the world, recorded."""
+    """A tossed, spinning, disarmed vehicle falling through the world (in vacuum), recorded."""
     from vioquad_drake.vehicle.sim_vehicle import SimVehicle
     out = tmp_path_factory.mktemp("euroc")
     scenario = scenario_from_text(SCENARIO)

@@ -17,12 +17,16 @@ from vioquad_drake.vehicle.imu_noise import NOISE_SIZE, ImuNoise, walk_step_std,
 RATE = 200.0
 
 
+# No rotor or body drag: a free fall then reads exactly zero specific force.
+VACUUM = "vehicle: {aero: {rotor_drag_coefficient: 0.0, body_drag: [0.0, 0.0, 0.0]}}\n"
+
+
 def imu_flight(imu_yaml, seconds, setup, seed=1):
     """SimVehicle with only the IMU (`imu_yaml`: its settings); returns (times, imu (n, 6))
     of every IMU sample."""
     from vioquad_drake.vehicle.sim_vehicle import SimVehicle
     scenario = scenario_from_text("sensors: {down_camera_enabled: false, stereo: {enabled: false}, "
-                                  f"imu: {{{imu_yaml}}}}}\n")
+                                  f"imu: {{{imu_yaml}}}}}\n" + VACUUM * setup.get("vacuum", False))
     builder = DiagramBuilder()
     vehicle = builder.AddNamedSystem("vehicle", SimVehicle(scenario.vehicle, scenario.world, scenario.pad,
                                                            sensors=scenario.sensors, faults=scenario.faults, seed=scenario.seed))
@@ -85,10 +89,10 @@ def test_hover_specific_force_is_plus_g_and_the_noise_has_its_density(hover):
 
 
 def test_free_fall_reads_zero_and_the_gyro_reads_the_spin():
-    """Disarmed, high up, spinning about the body z (a principal axis): no specific force, and
-    the gyro's mean is the spin (Drake's Accelerometer with gravity, Gyroscope in B)."""
-    t, imu = imu_flight(NO_WALK, 1.0, {"arm": 0.0, "position": [0.0, 0.0, 30.0],
-                                          "omega_W": [0.0, 0.0, 1.5]})
+    """Disarmed, high up, in vacuum, spinning about the body z (a principal axis): no specific
+    force, and the gyro's mean is the spin (Drake's Accelerometer with gravity, Gyroscope in B)."""
+    t, imu = imu_flight(NO_WALK, 1.0, {"arm": 0.0, "position": [0.0, 0.0, 30.0], "vacuum": True,
+                                       "omega_W": [0.0, 0.0, 1.5]})
     late = imu[t > 0.3]      # the rotors' thrust has decayed (30 ms lag)
     np.testing.assert_allclose(late[:, 0:3].mean(axis=0), 0.0, atol=0.01)
     np.testing.assert_allclose(late[:, 3:6].mean(axis=0), [0.0, 0.0, 1.5], atol=2e-3)

@@ -25,6 +25,7 @@ import time
 import gtsam
 import numpy as np
 
+from vioquad_drake.core.measurements import StereoFeatures
 from vioquad_drake.core.port_types import GRAVITY, VioStatus
 from vioquad_drake.core.rotations import rotation_to_quat, skew
 from vioquad_drake.estimation.vio.stereo_front_end import (FrontEndParams, StereoFrontEnd,
@@ -178,7 +179,7 @@ class VioEstimator:
         if self.p.vision:
             R = None if first else R_prev_cur
             T = None if first else self._motion_since_keyframe()
-            if right is None:                     # measured tracks (add_features)
+            if isinstance(left, StereoFeatures):  # measured tracks (add_features)
                 frame = self.frontend.process_tracks(t, left, R, T)
             else:
                 frame = self.frontend.process(t, left, right, R, T)
