@@ -93,7 +93,8 @@ def test_in_air_disarm_is_refused_and_lost_setpoints_mean_hold_then_land():
         times = {text: t for t, text in log}
         t_hold = times["mode hold (failsafe: offboard lost)"]
         t_land = times["mode land (failsafe action)"]
-        assert 1.0 <= t_hold - last_setpoint <= 1.0 + 0.02        # COM_OF_LOSS_T, 5 ms ticks
+        # COM_OF_LOSS_T on the peer's 5 ms ticks (times are sums of ticks: allow rounding)
+        assert 1.0 - 1e-9 <= t_hold - last_setpoint <= 1.0 + 0.02 + 1e-9
         assert t_land - t_hold == pytest.approx(0.5, abs=0.011)    # COM_FAIL_ACT_T
         assert times["landed"] > t_land
         assert "disarmed (auto-disarm after landing)" in times
