@@ -9,7 +9,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from vioquad_drake.core.port_types import CONTROL_SIZE, VEHICLE_COMMAND_SIZE
-from vioquad_drake.core.rotations import quat_to_rotation
+from vioquad_drake.core.rotations import quat_to_rotation, skew
 
 
 def allocation_matrix(rotor_xy, moment_ratio: float, spin) -> np.ndarray:
@@ -90,7 +90,7 @@ class BodyRateController(LeafSystem):
         d_raw = -(omega - omega_prev) / self._dt
         d_filt = d_filt + self._d_alpha * (d_raw - d_filt)
         alpha = self._kp * error + self._ki * integral + self._kd * d_filt
-        torque = self._J @ alpha + np.cross(omega, self._J @ omega)
+        torque = self._J @ alpha + skew(omega) @ (self._J @ omega)   # at 500 Hz: no np.cross
         thrusts = mix(self._mass * max(u[0], 0.0), torque, self._A_inv, self._max_thrust)
         discrete_state.get_mutable_vector(self._state).SetFromVector(
             np.concatenate([integral, d_filt, omega, thrusts]))

@@ -13,7 +13,7 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem
 
-from vioquad_drake.core.rotations import quat_to_rotation
+from vioquad_drake.core.rotations import quat_to_rotation, skew
 
 
 def rotor_speeds(thrusts, thrust_coefficient: float) -> np.ndarray:
@@ -42,7 +42,7 @@ def aerodynamic_forces(plant_state, thrusts, wind_W, rotor_positions_B, thrust_c
     R = quat_to_rotation(q / np.linalg.norm(q))
     air = v - wind_W
     hubs_W = rotor_positions_B @ R.T                       # hub offsets from the CoM, in W
-    air_hubs = air + np.cross(w, hubs_W)
+    air_hubs = air + hubs_W @ skew(w).T                  # w x h per hub (np.cross is slow)
     omega = rotor_speeds(thrusts, thrust_coefficient)
     return (rotor_drag(R, air_hubs, omega, rotor_drag_coefficient),
             body_drag(R, air, body_drag_coefficients))

@@ -236,7 +236,7 @@ class VioEstimator:
             # GTSAM rotates the step's specific force with the attitude at its start: give it
             # the mid-step force seen from there (first order in the half-step rotation)
             w = gyro - self._kf_pim.biasHat().gyroscope()
-            accel = accel + np.cross(w, accel) * (0.5 * dt)
+            accel = accel + (skew(w) @ accel) * (0.5 * dt)
             self._kf_pim.integrateMeasurement(accel, gyro, dt)
         self._t_integrated = float(t_end)
 
