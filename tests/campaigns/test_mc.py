@@ -141,6 +141,7 @@ def test_flight_checks_tilt_after_takeoff():
     X[:, 6:10] *= 3.0                                        # not unit: normalised first
     modes = np.where(t < 1.0, 0, 1)[:, None]                 # idle, then takeoff
     contact = ((t < 1.2) | (t > 4.0)).astype(float)[:, None]
+    X[:, 2] = np.where(contact[:, 0] > 0.5, 0.0, 1.0)      # on the ground, else 1 m up
     checks = flight_checks({"true_state": (t, X), "mode": (t, modes),
                             "gear_contact": (t, contact)})
     assert checks["max_tilt_deg"] == pytest.approx(30.0, abs=0.01)   # 80 deg before take-off

@@ -84,3 +84,36 @@ def test_sweep_rejects_a_bad_value_before_running(tmp_path, capsys):
                  "--out", str(tmp_path), "--quiet"]) == 2
     assert "planner.fov_method" in capsys.readouterr().err
     assert not (tmp_path / "results.jsonl").exists()
+
+
+def test_a_sweep_over_the_drawn_wind_speed_keeps_each_runs_heading(tmp_path):
+    """randomisation.wind_speed is a campaign axis, not a scenario key: every run of a cell flies
+    at that mean speed exactly, at the heading its own stream draws (the same in every cell)."""
+    import math
+
+    import yaml
+
+    from vioquad_drake.campaigns.campaign import Randomisation, plan_runs
+    cells = grid(parse_params(["randomisation.wind_speed=0,2.5,6", "planner.fov=true"]))
+    specs = plan_runs(GT, 4, 3, Randomisation(), tmp_path, cells=[o for _, o in cells])
+    winds = {}
+    for s in specs:
+        assert not any(o.startswith("randomisation.") for o in s.overrides)
+        mean = [yaml.safe_load(o.split("=", 1)[1]) for o in s.overrides
+                if o.startswith("vehicle.wind.mean=")][-1]
+        winds.setdefault(s.index, []).append(mean)
+    for i, means in winds.items():
+        assert [math.hypot(w[0], w[1]) for w in means] == pytest.approx([0.0, 2.5, 6.0],
+                                                                          abs=1e-4)
+        heading = [math.atan2(w[1], w[0]) for w in means[1:]]
+        assert heading[0] == pytest.approx(heading[1], abs=1e-3)
+    assert len({round(math.atan2(m[1][1], m[1][0]), 3) for m in winds.values()}) == 4
+
+
+def test_an_unknown_randomisation_key_names_the_known_ones(tmp_path):
+    from vioquad_drake.campaigns.campaign import Randomisation, plan_runs
+    from vioquad_drake.config.loader import ScenarioError
+    with pytest.raises(ScenarioError, match="randomisation.gust.*wind_speed"):
+        plan_runs(GT, 1, 0, Randomisation(), tmp_path, cells=[["randomisation.gust=1"]])
+    with pytest.raises(ScenarioError, match="wind_speed"):
+        plan_runs(GT, 1, 0, Randomisation(), tmp_path, cells=[["randomisation.wind_speed=-1"]])

@@ -115,3 +115,38 @@ def test_pixel_statistics_leave_out_the_frames_without_the_pad_in_the_image():
     in_window = np.count_nonzero(window)
     assert s["pad_in_view_fraction"] == pytest.approx(
         1.0 - s["pad_out_of_image_frames"] / in_window, abs=1e-9)
+
+
+def test_touchdown_reports_the_sideways_speed_and_the_lean_at_contact():
+    """The known descent, now sliding at (0.3, -0.4) m/s and rolled 12 deg about x: the lateral
+    speed is 0.5 m/s, the 3D speed sqrt(0.5^2 + 0.3^2), the tilt 12 deg."""
+    arrays, _ = synthetic_flight()
+    t, X = arrays["true_state"]
+    X = X.copy()
+    X[:, 3], X[:, 4] = 0.3, -0.4
+    roll = np.radians(12.0)
+    X[:, 6:10] = [np.cos(roll / 2), np.sin(roll / 2), 0.0, 0.0]
+    arrays["true_state"] = (t, X)
+    scenario = Scenario()
+    s = compute_summary(arrays, scenario, CameraModel.from_camera_config(
+        scenario.sensors.down_camera), 1.0, {})
+    assert s["touchdown_lateral_speed_mps"] == pytest.approx(0.5, abs=1e-9)
+    assert s["touchdown_speed_mps"] == pytest.approx(np.hypot(0.5, 0.3), abs=1e-6)
+    assert s["touchdown_tilt_deg"] == pytest.approx(12.0, abs=1e-6)
+
+
+def test_a_leg_scraping_the_ground_at_lift_off_is_not_the_touchdown():
+    """One log sample of gear contact just after lift-off (a leg dipping as the vehicle leans
+    into a wind, 5 mm above its rest height): the touchdown is still the landing's."""
+    arrays, touch = synthetic_flight()
+    t, contact = arrays["gear_contact"]
+    _, X = arrays["true_state"]
+    X[(t >= 1.0) & (t < 1.5), 2] = 0.105            # lifting off slowly
+    scraped = contact.copy()
+    scraped[np.argmin(abs(t - 1.2))] = 1.0
+    arrays["gear_contact"] = (t, scraped)
+    scenario = Scenario()
+    s = compute_summary(arrays, scenario, CameraModel.from_camera_config(
+        scenario.sensors.down_camera), 1.0, {})
+    assert s["time_to_land_s"] == pytest.approx(touch - 0.5, abs=0.011)
+    assert s["landing_error_m"] == pytest.approx(0.05, abs=1e-9)

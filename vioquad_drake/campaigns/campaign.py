@@ -32,7 +32,8 @@ RESULTS_JSONL = "results.jsonl"
 WALL_TIME_FIELDS = ("wall_time_s", "realtime_factor", "controller_solve_ms_median",
                     "controller_solve_ms_p99", "planner_solve_ms_median")
 # The table's metrics (summary.json keys, plus the run's own checks).
-TABLE_METRICS = ("landing_error_m", "touchdown_speed_mps", "time_to_land_s",
+TABLE_METRICS = ("landing_error_m", "touchdown_speed_mps", "touchdown_lateral_speed_mps",
+                 "touchdown_tilt_deg", "time_to_land_s",
                  "pad_in_view_fraction", "pad_pixel_dist_mean_px", "pad_pixel_dist_max_px",
                  "pad_estimate_error_m", "max_tilt_deg")
 
@@ -44,12 +45,13 @@ class Randomisation:
     pad_margin: float = 0.5        # pad centre this far inside the search area
     pad_yaw: bool = True           # pad yaw uniform in [-pi, pi)
     wind_max: float = 5.0          # mean horizontal wind speed uniform in [0, max], any heading
+    wind_speed: float | None = None  # this mean speed exactly instead, any heading (a sweep's axis)
     turbulence: tuple = ("light",)  # Dryden intensity drawn uniformly from these ("" for none)
     seed: bool = True              # scenario seed (sensor noise, turbulence) drawn per run
 
     def __post_init__(self):
-        for name in ("start_radius", "pad_margin", "wind_max"):
-            if getattr(self, name) < 0:
+        for name in ("start_radius", "pad_margin", "wind_max", "wind_speed"):
+            if getattr(self, name) is not None and getattr(self, name) < 0:
                 raise ValueError(f"randomisation {name}: expected >= 0, got {getattr(self, name)}")
         from vioquad_drake.config.wind_config import W20_OF_INTENSITY_KT
         allowed = ("", "none") + tuple(W20_OF_INTENSITY_KT)
@@ -130,6 +132,8 @@ def randomise(scenario, streams: dict, cfg: Randomisation) -> list:
 
     rng = streams["wind"]
     wind, heading = cfg.wind_max * rng.uniform(), rng.uniform(-math.pi, math.pi)
+    if cfg.wind_speed is not None:   # the same heading draw: cells of a sweep differ by speed
+        wind = cfg.wind_speed
     base = scenario.vehicle.wind.mean
     out.append("vehicle.wind.mean=[" + ", ".join(_fmt(v) for v in (
         base[0] + wind * math.cos(heading), base[1] + wind * math.sin(heading), base[2])) + "]")
@@ -141,6 +145,35 @@ def randomise(scenario, streams: dict, cfg: Randomisation) -> list:
     if cfg.seed:
         out.append(f"seed={int(streams['seed'].integers(0, 2**31 - 1))}")
     return out
+
+
+RANDOMISATION_PREFIX = "randomisation."
+
+
+def randomisation_overrides(cfg: Randomisation, cell) -> tuple:
+    """(Randomisation, scenario overrides) of a sweep cell: `randomisation.<field>=value`
+    entries set what the campaign draws (e.g. randomisation.wind_speed=4: a 4 m/s mean wind
+    at the drawn heading), the rest are scenario keys."""
+    import yaml
+
+    from vioquad_drake.config.loader import ScenarioError
+    changes, rest = {}, []
+    names = {f.name for f in dataclasses.fields(Randomisation)}
+    for o in cell:
+        key, _, text = o.partition("=")
+        if not key.startswith(RANDOMISATION_PREFIX):
+            rest.append(o)
+            continue
+        name = key[len(RANDOMISATION_PREFIX):]
+        if name not in names:
+            raise ScenarioError(f"{key}: not a randomisation setting; expected one of "
+                                f"{sorted(names)}")
+        value = yaml.safe_load(text)
+        changes[name] = tuple(value) if isinstance(value, list) else value
+    try:
+        return dataclasses.replace(cfg, **changes), rest
+    except (TypeError, ValueError) as e:
+        raise ScenarioError(f"sweep cell {list(cell)}: {e}") from None
 
 
 def plan_runs(scenario_path, runs: int, campaign_seed: int, cfg: Randomisation, out_dir,
@@ -159,11 +192,12 @@ def plan_runs(scenario_path, runs: int, campaign_seed: int, cfg: Randomisation, 
     out_dir = Path(out_dir).resolve()
     specs = []
     for c, cell in enumerate(cells if cells is not None else [[]]):
+        cell_cfg, cell = randomisation_overrides(cfg, cell)
         # The campaign's --set and the cell's values win over the randomised ones.
         fixed = list(base_overrides) + list(cell)
         scenario = load_scenario(scenario_path, fixed)
         for i in range(runs):
-            overrides = randomise(scenario, run_streams(campaign_seed, i), cfg) + fixed
+            overrides = randomise(scenario, run_streams(campaign_seed, i), cell_cfg) + fixed
             key = f"r{i:04d}" if cells is None else f"c{c:02d}-r{i:04d}"
             seeds = [o.split("=", 1)[1] for o in overrides if o.startswith("seed=")]
             seed = int(seeds[-1]) if seeds else int(scenario.seed)

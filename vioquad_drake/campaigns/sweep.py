@@ -21,6 +21,9 @@ PLOTTED = (("success_rate", ("success_rate",), "success rate"),
             "pad-in-view fraction (mean)"))
 
 
+AXIS_LABELS = {"randomisation.wind_speed": "mean wind speed (m/s), at the drawn headings"}
+
+
 def split_values(text: str) -> list:
     """`a,b,[1, 2],{x: 1}` -> ['a', 'b', '[1, 2]', '{x: 1}']: commas inside brackets stay."""
     out, depth, cur = [], 0, ""
@@ -138,12 +141,12 @@ def plot_sweep(params, cells, out_dir) -> list:
             ax.set_xticklabels(values0)
         if name == "success_rate" or name == "pad_in_view_fraction":
             ax.set_ylim(-0.05, 1.05)
-        ax.set_xlabel(key0)
+        ax.set_xlabel(AXIS_LABELS.get(key0, key0))
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
         if others:
             ax.legend(fontsize=8)
-        ax.set_title(f"{ylabel} against {key0}", fontsize=10)
+        ax.set_title(f"{ylabel} against {AXIS_LABELS.get(key0, key0)}", fontsize=10)
         fig.tight_layout()
         p = out_dir / f"sweep_{name}.png"
         fig.savefig(p, dpi=110)

@@ -48,6 +48,9 @@ def add_campaign_arguments(parser: argparse.ArgumentParser, default_out: str):
     parser.add_argument("--no-pad-yaw", action="store_true", help="keep the scenario's pad yaw")
     parser.add_argument("--wind-max", type=float, default=5.0,
                         help="mean horizontal wind speed up to this (any heading), m/s")
+    parser.add_argument("--wind-speed", type=float, default=None,
+                        help="mean horizontal wind speed exactly this (any heading), m/s; "
+                             "overrides --wind-max")
     parser.add_argument("--turbulence", default="light",
                         help="Dryden intensities drawn per run, comma-separated among none, "
                              "light, moderate, severe (MIL-F-8785C W20 15, 30, 45 kt)")
@@ -66,6 +69,7 @@ def randomisation(args):
     try:
         return Randomisation(start_radius=args.start_radius, pad_margin=args.pad_margin,
                              pad_yaw=not args.no_pad_yaw, wind_max=args.wind_max,
+                             wind_speed=args.wind_speed,
                              turbulence=tuple(t.strip() for t in args.turbulence.split(",")))
     except ValueError as e:
         raise ScenarioError(str(e))

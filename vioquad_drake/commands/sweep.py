@@ -2,12 +2,17 @@
 parsed as YAML, as `--set`; commas inside [...] stay), --runs randomised runs per cell, on the
 local process pool or Ray, exactly as `vioquad mc` (same randomisation, records, resume).
 Run i of every cell draws the same start, pad pose, wind and seed, so cells differ by their
-parameters, not by luck. Writes DIR/sweep.json (cells with aggregates, and every run),
+parameters, not by luck. A key `randomisation.<name>` sweeps what the campaign draws
+instead of a scenario key: `randomisation.wind_speed=0,2,4` flies every cell's runs at that
+mean wind speed, at the headings the runs draw (the landing envelope in wind). Writes DIR/sweep.json (cells with aggregates, and every run),
 DIR/sweep.md (one row per cell) and DIR/sweep_<metric>.png (success rate, landing error p95,
 pad-in-view fraction against the first swept key, a line per value of the others).
 
 Example: vioquad sweep diagrams/sim_landing_gt.yaml --param controller.pampc.w_perception=0,100
 --param planner.fov=true,false --runs 10 --jobs 2
+
+The wind envelope: vioquad sweep sim_landing --param randomisation.wind_speed=0,2,4,6,8
+--param vehicle.wind.turbulence.sigma=0.5,1.5 --turbulence none --pad-margin 0 --runs 5
 """
 
 import argparse

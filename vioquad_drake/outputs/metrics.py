@@ -8,7 +8,8 @@ from vioquad_drake.core.rotations import quat_to_rotation
 
 SUMMARY_KEYS = (
     "scenario", "seed", "sim_time_s", "wall_time_s", "realtime_factor", "landed",
-    "landing_error_m", "touchdown_speed_mps", "time_to_land_s", "pad_in_view_fraction",
+    "landing_error_m", "touchdown_speed_mps", "touchdown_lateral_speed_mps", "touchdown_tilt_deg",
+    "time_to_land_s", "pad_in_view_fraction",
     "pad_pixel_dist_mean_px", "pad_pixel_dist_max_px", "pad_out_of_image_frames",
     "pad_estimate_error_m", "vio_ate_rmse_m",
     "vio_ate_se3_rmse_m", "vio_ate_posyaw_rmse_m", "planner_solves", "planner_solve_ms_median",
@@ -38,16 +39,22 @@ def first_time(t, mask):
     return (float(t[idx[0]]), int(idx[0])) if len(idx) else (None, None)
 
 
+CLEAR_HEIGHT_M = 0.2   # above its take-off height: the vehicle has left the ground for good
+
+
 def touchdown(arrays, takeoff_time):
-    """(time, index) of the first gear contact after the vehicle left the ground."""
+    """(time, index) of the first gear contact after the vehicle, having taken off, rose
+    CLEAR_HEIGHT_M above where it started: a leg scraping the ground as the vehicle leans into
+    a wind while lifting off is not a touchdown."""
     t, contact = arrays["gear_contact"]
     if takeoff_time is None or len(t) == 0:
         return None, None
-    airborne = (t > takeoff_time) & (contact[:, 0] < 0.5)
-    t_air, i_air = first_time(t, airborne)
-    if t_air is None:
+    t_x, X = arrays["true_state"]
+    z0 = float(np.interp(takeoff_time, t_x, X[:, 2]))
+    t_clear, _ = first_time(t_x, (t_x > takeoff_time) & (X[:, 2] > z0 + CLEAR_HEIGHT_M))
+    if t_clear is None:
         return None, None
-    return first_time(t, (t > t_air) & (contact[:, 0] > 0.5))
+    return first_time(t, (t > t_clear) & (contact[:, 0] > 0.5))
 
 
 def pad_image_track(arrays, camera_model, t_start, t_end):
@@ -125,6 +132,11 @@ def compute_summary(arrays, scenario, camera_model, wall_time_s: float, extra: d
         if lands_on_pad(scenario):
             summary["landing_error_m"] = float(np.linalg.norm(p_body[:2] - p_pad[:2]))
         summary["touchdown_speed_mps"] = float(np.linalg.norm(v_body - v_pad))
+        # What tips a vehicle over in wind: sliding sideways and leaning at contact.
+        summary["touchdown_lateral_speed_mps"] = float(np.linalg.norm((v_body - v_pad)[:2]))
+        q = _interp_rows(t_c[i_before], t_state, X[:, 6:10])[0]
+        summary["touchdown_tilt_deg"] = float(np.degrees(np.arccos(np.clip(
+            quat_to_rotation(q / np.linalg.norm(q))[2, 2], -1.0, 1.0))))
         summary["time_to_land_s"] = float(t_touch - takeoff_time)
     t_contact, contact = arrays["gear_contact"]
     summary["landed"] = bool(landed_mode is not None and t_touch is not None
