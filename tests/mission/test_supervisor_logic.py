@@ -323,7 +323,89 @@ def test_failed_regeneration_with_the_plan_no_longer_valid_recentres(regeneratio
     f = regenerating()
     f.answer_with(status)
     f.step()
-    assert f.mem.mode == "recenter" and f.request.kind == "goto" and f.mem.retries == 1
+    assert f.mem.mode == "recenter" and f.request.kind == "goto" and f.mem.recoveries == 1
+
+
+@pytest.fixture(scope="module")
+def fast_approach():
+    """Real planner answers: 1.0 m above the ground, 0.5 m short of the pad and flying at it at
+    1.5 m/s, the certified plan is refused (its deceleration tilts the camera off the pad);
+    stopped where braking at SLOW_DOWN_DECEL ends (0.75 m on, 0.25 m past the pad), from rest
+    it is certified."""
+    from vioquad_drake.config.planner_config import flight_envelope
+    from vioquad_drake.core.camera_model import CameraModel
+    from vioquad_drake.core.port_types import PlanRequest
+    from vioquad_drake.planning.fov_min_snap_planner import FovMinSnapPlanner
+    sc = Scenario()
+    planner = FovMinSnapPlanner(sc.planner, sc.search,
+                                CameraModel.from_camera_config(sc.sensors.down_camera), 0.1,
+                                envelope=flight_envelope(sc.controller.pampc, 18.67))
+    request = PlanRequest(seq=1, kind="landing", time=0.0)
+    _, fast = planner.plan(0.0, request, state([3.5, 4.0, 1.0], [1.5, 0, 0]), pad(0.0), None)
+    assert not fast.success and fast.refused_family, fast.message
+    _, stopped = planner.plan(0.0, request, state([4.25, 4.0, 1.0]), pad(0.0), None)
+    assert stopped.success, stopped.message
+    return fast, stopped
+
+
+def test_a_plan_refused_at_speed_brakes_then_lands_from_rest(fast_approach):
+    refused, accepted = fast_approach
+    f = regenerating()
+    f.x = state([3.5, 4.0, 1.0], [1.5, 0, 0])
+    f.pad = pad(t_last=f.t)
+    f.answer_with(dataclasses.replace(refused, current_plan_valid=False))
+    f.step()
+    assert f.mem.mode == "slow_down" and f.request.kind == "goto" and f.mem.recoveries == 1
+    assert f.request.target[:3] == pytest.approx((4.25, 4.0, 1.0), abs=1e-6)
+    f.answer(duration=2.0)
+    f.x = state([4.25, 4.0, 1.0])
+    for _ in range(int(2.6 / DT)):
+        f.pad = pad(t_last=f.t)
+        f.step()
+    assert f.mem.mode == "plan_landing" and f.request.kind == "landing"
+    f.answer_with(accepted)
+    f.step()
+    assert f.mem.mode == "landing" and f.mem.recoveries == 0
+
+
+def test_slowly_or_with_the_pad_out_of_view_a_refusal_recentres(fast_approach):
+    refused, _ = fast_approach
+    f = regenerating()
+    f.x = state([3.5, 4.0, 1.0], [0.2, 0, -0.3])
+    f.pad = pad(t_last=f.t)
+    f.answer_with(dataclasses.replace(refused, current_plan_valid=False))
+    f.step()
+    assert f.mem.mode == "recenter"
+    # Braking, then the pad is not seen at the stop: recentre above its estimate.
+    f = regenerating()
+    f.x = state([3.5, 4.0, 1.0], [1.5, 0, 0])
+    f.pad = pad(t_last=f.t)
+    f.answer_with(dataclasses.replace(refused, current_plan_valid=False))
+    f.step()
+    assert f.mem.mode == "slow_down"
+    f.answer(duration=2.0)
+    f.pad = pad(t_last=f.t - 1.0, visible=False)
+    f.run_until(f.t + 2.6)
+    assert f.mem.mode == "recenter" and f.request.target[:2] == pytest.approx((4.0, 4.0))
+
+
+def test_refusals_in_a_row_abort_after_the_retries(fast_approach):
+    refused, _ = fast_approach
+    f = regenerating()
+    f.x = state([3.5, 4.0, 1.0])
+    for attempt in range(f.cfg.max_retries):
+        f.pad = pad(t_last=f.t)
+        f.answer_with(dataclasses.replace(refused, current_plan_valid=False))
+        f.step()
+        assert f.mem.mode == "recenter" and f.mem.recoveries == attempt + 1
+        f.answer(duration=2.0)
+        for _ in range(int(2.6 / DT)):
+            f.pad = pad(t_last=f.t)
+            f.step()
+        assert f.mem.mode == "plan_landing"
+    f.answer_with(refused)
+    f.step()
+    assert f.mem.mode == "abort_land" and "retries used" in f.mem.log[-1][2]
 
 
 def test_moving_pad_is_replanned_often():

@@ -187,7 +187,7 @@ class PlanStatus:
 # these names; a new mode is appended, never inserted, so that old logs keep their meaning.
 MODES = ("idle", "takeoff", "hover", "waypoints", "search", "plan_landing", "landing",
          "regain_view", "recenter", "abort_land", "fallback_pad_relative", "fallback_descend",
-         "landed", "aborted")
+         "landed", "aborted", "slow_down")
 
 
 def mode_code(name: str) -> int:

@@ -4,7 +4,12 @@
 Nominal flow: idle (estimator ready) -> takeoff -> search -> (pad seen) plan_landing ->
 landing (regenerate at 0.6 of the plan while the thesis's t_dur > 0.6 s) -> touchdown ->
 disarm -> landed. Failure paths, after PX4's precision landing:
-- an infeasible FOV check or a failed plan: recenter above the pad estimate, then try again;
+- an infeasible FOV check or a failed plan: a recovery (`_recover`). Moving faster than
+  SLOW_DOWN_SPEED with the pad in view: slow_down (brake to a stop along the way, plan again
+  from rest: the lower-speed re-entry; from speed the plan's deceleration is what tilts the
+  camera off the pad); otherwise recenter (hover above the pad estimate, holding position
+  into any wind, then plan again). `max_retries` refusals in a row abort; a landing
+  plan accepted after a recovery starts the count again (the time limit bounds the whole);
 - the pad lost for longer than `pad_lost_timeout` during the landing: regain_view (climb), then
   plan again, up to `max_retries` times; then abort_land (land in place) -> aborted;
 - the search finished without a pad: fly it again (reversed) `search.repeats` times, then abort;
@@ -37,6 +42,8 @@ RECENTER_AFTER_S = 1.0         # infeasible this long (or out of view again): re
 RECENTER_SPEED = 0.5           # m/s, the goto above the pad
 MOVING_PAD_SPEED = 0.05        # m/s: a pad estimated faster than this is moving
 MOVING_PAD_REPLAN_S = 0.5      # and its landing plan is regenerated at least this often
+SLOW_DOWN_SPEED = 0.3          # m/s horizontal: above it a refused plan brakes first
+SLOW_DOWN_DECEL = 1.5          # m/s^2: the stop is where this deceleration would end
 
 
 @dataclasses.dataclass
@@ -78,7 +85,8 @@ class SupervisorMemory:
     mode_since: float = 0.0
     request: PlanRequest = dataclasses.field(default_factory=PlanRequest)
     armed: bool = False
-    retries: int = 0
+    retries: int = 0                 # climbs to regain a lost pad, this landing
+    recoveries: int = 0              # refused plans in a row (slow_down, recenter)
     search_passes: int = 0
     touchdown_timer: float = 0.0
     plan_t: float = 0.0              # start of the reference being flown
@@ -170,9 +178,26 @@ def _recenter(mem, inp, cfg, why):
     _set_mode(mem, inp.t, "recenter", why)
 
 
-def _retry_or_abort(mem, inp, cfg, next_step, why):
-    mem.retries += 1
-    if mem.retries > cfg.max_retries:
+def _slow_down(mem, inp, cfg, why):
+    p, v = inp.x[0:3], np.array([inp.x[3], inp.x[4], 0.0])
+    stop = p + v * float(np.linalg.norm(v)) / (2.0 * SLOW_DOWN_DECEL)
+    _goto(mem, inp, GOTO, stop, RECENTER_SPEED)
+    _set_mode(mem, inp.t, "slow_down", why)
+
+
+def _recover(mem, inp, cfg, why):
+    """After a landing plan was refused: brake first when moving fast with the pad in view,
+    else recentre above the pad estimate."""
+    speed = float(np.linalg.norm(inp.x[3:5]))
+    if speed > SLOW_DOWN_SPEED and pad_in_view(inp):
+        _slow_down(mem, inp, cfg, f"{why} (at {speed:.2f} m/s: stop, plan again from rest)")
+    else:
+        _recenter(mem, inp, cfg, why)
+
+
+def _retry_or_abort(mem, inp, cfg, next_step, why, counter: str = "retries"):
+    setattr(mem, counter, getattr(mem, counter) + 1)
+    if getattr(mem, counter) > cfg.max_retries:
         _abort(mem, inp, cfg, f"{why}; {cfg.max_retries} retries used")
     else:
         next_step(mem, inp, cfg, why)
@@ -238,7 +263,7 @@ def supervisor_step(mem: SupervisorMemory, inp: SupervisorInputs, cfg: Superviso
     elif mode == "search":
         checking = mem.request.kind == KIND_LANDING
         if checking and arrived is True:
-            mem.retries = 0
+            mem.retries = mem.recoveries = 0
             mem.landing_started = t
             _set_mode(mem, t, "landing", "pad detected, landing plan feasible")
         elif checking and arrived is False and mem.infeasible_since is None:
@@ -261,10 +286,12 @@ def supervisor_step(mem: SupervisorMemory, inp: SupervisorInputs, cfg: Superviso
                 _set_mode(mem, t, "search", "search again")
     elif mode == "plan_landing" and not mem.plan_ok:
         if arrived is False:   # the plan came back without a reference
-            _retry_or_abort(mem, inp, cfg, _recenter, f"no landing plan: {inp.plan.message}")
+            _retry_or_abort(mem, inp, cfg, _recover, f"no landing plan: {inp.plan.message}",
+                            "recoveries")
     elif mode in ("plan_landing", "landing", "fallback_pad_relative"):
         if mode == "plan_landing":
             _set_mode(mem, t, "landing", "landing plan")
+            mem.recoveries = 0   # recovered: the next refusal has its retries again
             if mem.landing_started is None:
                 mem.landing_started = t
         elif mode == "fallback_pad_relative" and inp.source == SOURCE_PRIMARY:
@@ -275,8 +302,8 @@ def supervisor_step(mem: SupervisorMemory, inp: SupervisorInputs, cfg: Superviso
                     and height > PAD_LOST_MIN_HEIGHT):
                 # No new plan, and the one being flown no longer keeps the pad in view with
                 # the newest estimate (a moving pad turned back, a gust): recentre, plan again.
-                _retry_or_abort(mem, inp, cfg, _recenter,
-                                f"regeneration failed: {inp.plan.message}")
+                _retry_or_abort(mem, inp, cfg, _recover,
+                                f"regeneration failed: {inp.plan.message}", "recoveries")
                 return mem
             mem.plan_t = t        # the current plan is still valid (or too low to matter): fly on
         if _check_touchdown(mem, inp, cfg, dt, "landed"):
@@ -294,6 +321,14 @@ def supervisor_step(mem: SupervisorMemory, inp: SupervisorInputs, cfg: Superviso
         if not mem.awaiting and due and t_dur > cfg.regen_min_tdur and not lost:
             # Regenerate with the newest pad estimate, flying the current plan meanwhile.
             _request(mem, t, KIND_LANDING, keep_flying=True)
+    elif mode == "slow_down":
+        if arrived is False:
+            _abort(mem, inp, cfg, f"slow_down plan failed: {inp.plan.message}")
+        elif _reference_done(mem, inp):
+            if pad_in_view(inp):
+                _plan_landing(mem, inp, "stopped, the pad in view")
+            else:
+                _recenter(mem, inp, cfg, "stopped, the pad out of view")
     elif mode in ("recenter", "regain_view"):
         if arrived is False:
             _abort(mem, inp, cfg, f"{mode} plan failed: {inp.plan.message}")

@@ -32,7 +32,8 @@ MODE_COLOURS = {
     "hover": Rgba(0.5, 0.5, 0.5, 1), "waypoints": Rgba(1.0, 0.75, 0.1, 1),
     "search": Rgba(1.0, 0.75, 0.1, 1), "plan_landing": Rgba(0.1, 0.85, 0.3, 1),
     "landing": Rgba(0.9, 0.15, 0.1, 1), "regain_view": Rgba(1.0, 0.4, 0.0, 1),
-    "recenter": Rgba(1.0, 0.4, 0.0, 1), "abort_land": Rgba(0.4, 0.0, 0.0, 1),
+    "recenter": Rgba(1.0, 0.4, 0.0, 1), "slow_down": Rgba(1.0, 0.4, 0.0, 1),
+    "abort_land": Rgba(0.4, 0.0, 0.0, 1),
     "fallback_pad_relative": Rgba(0.8, 0.0, 0.8, 1), "fallback_descend": Rgba(0.4, 0.0, 0.4, 1),
     "landed": Rgba(0.2, 0.2, 0.2, 1), "aborted": Rgba(0.2, 0.2, 0.2, 1),
 }
