@@ -17,4 +17,5 @@ PARTS = [
     "vioquad_drake.bench.campaign",
     "vioquad_drake.bench.components",
     "vioquad_drake.bench.pampc_iterations",
+    "vioquad_drake.bench.wind_hover",
 ]
