@@ -74,7 +74,7 @@ def test_sweep_on_a_tiny_grid(tmp_path, capsys):
             line.startswith("| false")]
     assert len(rows) == 4 and table.count("| planner.fov | search.speed | runs |") == 1
     assert f"| false | 1.2 | 3 | {100 * rate[('false', '1.2')]:.1f} |" in table
-    for name in ("success_rate", "landing_error_p95", "pad_in_view_fraction"):
+    for name in ("success_rate", "landing_error_p95", "pad_in_view_fraction", "overview"):
         assert (tmp_path / f"sweep_{name}.png").stat().st_size > 5_000
     assert "| planner.fov |" in capsys.readouterr().out
 

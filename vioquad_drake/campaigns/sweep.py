@@ -111,8 +111,9 @@ def _as_number(text):
 
 
 def plot_sweep(params, cells, out_dir) -> list:
-    """One PNG per metric: x = the first swept key (numeric axis when its values are
-    numbers, else categorical), one line per combination of the other keys."""
+    """One PNG per metric, and sweep_overview.png with the success rate and the landing error
+    side by side (the envelope at a glance): x = the first swept key (numeric axis when its
+    values are numbers, else categorical), one line per combination of the other keys."""
     from pathlib import Path
     out_dir = Path(out_dir)
     key0, values0 = params[0]
@@ -125,31 +126,43 @@ def plot_sweep(params, cells, out_dir) -> list:
         label = ", ".join(f"{k}={c['values'][k]}" for k in others)
         groups.setdefault(label, {})[c["values"][key0]] = c["aggregates"]
     paths = []
+    fig, axes = plt.subplots(1, 2, figsize=(11.0, 4.2))
+    for ax, (name, path, ylabel) in zip(axes, PLOTTED[:2]):
+        _draw_metric(ax, name, path, ylabel, groups, values0, xs, numeric, key0, others)
+    fig.tight_layout()
+    paths.append(out_dir / "sweep_overview.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
     for name, path, ylabel in PLOTTED:
         fig, ax = plt.subplots(figsize=(7.0, 4.2))
-        for label, by_value in groups.items():
-            ys = [_get(by_value.get(v, {}), path) for v in values0]
-            y = [math.nan if v is None else v for v in ys]
-            line, = ax.plot(xs, y, "o-", label=label or None)
-            if name == "success_rate":
-                lo = [by_value[v]["success_rate_ci95"][0] for v in values0 if v in by_value]
-                hi = [by_value[v]["success_rate_ci95"][1] for v in values0 if v in by_value]
-                if len(lo) == len(xs) and None not in lo:
-                    ax.fill_between(xs, lo, hi, color=line.get_color(), alpha=0.15, lw=0)
-        if not numeric:
-            ax.set_xticks(xs)
-            ax.set_xticklabels(values0)
-        if name == "success_rate" or name == "pad_in_view_fraction":
-            ax.set_ylim(-0.05, 1.05)
-        ax.set_xlabel(AXIS_LABELS.get(key0, key0))
-        ax.set_ylabel(ylabel)
-        ax.grid(alpha=0.3)
-        if others:
-            ax.legend(fontsize=8)
-        ax.set_title(f"{ylabel} against {AXIS_LABELS.get(key0, key0)}", fontsize=10)
+        _draw_metric(ax, name, path, ylabel, groups, values0, xs, numeric, key0, others)
         fig.tight_layout()
         p = out_dir / f"sweep_{name}.png"
         fig.savefig(p, dpi=110)
         plt.close(fig)
         paths.append(p)
     return paths
+
+
+def _draw_metric(ax, name, path, ylabel, groups, values0, xs, numeric, key0, others):
+    """One metric's lines (and the success rate's Wilson band) on `ax`."""
+    for label, by_value in groups.items():
+        ys = [_get(by_value.get(v, {}), path) for v in values0]
+        y = [math.nan if v is None else v for v in ys]
+        line, = ax.plot(xs, y, "o-", label=label or None)
+        if name == "success_rate":
+            lo = [by_value[v]["success_rate_ci95"][0] for v in values0 if v in by_value]
+            hi = [by_value[v]["success_rate_ci95"][1] for v in values0 if v in by_value]
+            if len(lo) == len(xs) and None not in lo:
+                ax.fill_between(xs, lo, hi, color=line.get_color(), alpha=0.15, lw=0)
+    if not numeric:
+        ax.set_xticks(xs)
+        ax.set_xticklabels(values0)
+    if name == "success_rate" or name == "pad_in_view_fraction":
+        ax.set_ylim(-0.05, 1.05)
+    ax.set_xlabel(AXIS_LABELS.get(key0, key0))
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    if others:
+        ax.legend(fontsize=8)
+    ax.set_title(f"{ylabel} against {AXIS_LABELS.get(key0, key0)}", fontsize=10)
