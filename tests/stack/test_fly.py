@@ -99,3 +99,42 @@ def test_a_diagram_that_keeps_up_never_skips(monkeypatch):
     # The lag is the work of one step (done after its time came), never more.
     assert t == 4.0 and skips == [] and np.max(lags) <= fly_module.STEP_S
     assert runs == round(4.0 / PERIOD)          # every update from 0 to 3.99 s ran
+
+
+SPAWNER = """
+import socket, sys, time, types
+from pathlib import Path
+from vioquad_drake.config.scenario import load_scenario
+from vioquad_drake.core.paths import DIAGRAMS_DIR
+from vioquad_drake.stack.fly import start_peer
+sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); sock.bind(("127.0.0.1", 0))
+link = types.SimpleNamespace(url=f"udpin:127.0.0.1:{sock.getsockname()[1]}",
+                             conn=types.SimpleNamespace(port=sock))
+peer = start_peer(load_scenario(DIAGRAMS_DIR / "hardware_hover.yaml"), link, Path(sys.argv[1]))
+print(peer.pid, flush=True)
+time.sleep(120)
+"""
+
+
+def test_the_spawned_peer_ends_when_vioquad_fly_is_killed(tmp_path):
+    """`vioquad fly --spawn-peer` killed hard (SIGKILL: no finally runs) takes its
+    PX4-semantics peer with it instead of leaving it on the port."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from tests.core.test_child_process import alive
+    spawner = subprocess.Popen([sys.executable, "-c", SPAWNER, str(tmp_path)],
+                               stdout=subprocess.PIPE, text=True,
+                               env={**os.environ, "PYTHONPATH": os.getcwd()})
+    peer = int(spawner.stdout.readline())
+    time.sleep(1.0)
+    assert alive(peer)
+    spawner.send_signal(signal.SIGKILL)
+    spawner.wait(timeout=10)
+    deadline = time.monotonic() + 10.0
+    while alive(peer) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not alive(peer)

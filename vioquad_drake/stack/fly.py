@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vioquad_drake.core.child_process import die_with_parent, from_a_lasting_thread
 from vioquad_drake.core.errors import LinkError
 from vioquad_drake.stack.simulate import SETTLE_AFTER_END_S, Progress
 
@@ -38,7 +39,11 @@ def start_peer(scenario, link, out: Path):
                "--url", f"udpout:127.0.0.1:{port}", "--verbose", "--priority", "-10"]
     if scenario.vehicle.mavlink.lockstep:
         command.append("--lockstep")
-    return subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=(out / "peer.log").open("w"))
+    # It ends with us, however we end (core.child_process): a hard-killed `vioquad fly` left
+    # its peer running, holding the port.
+    return from_a_lasting_thread(lambda: subprocess.Popen(
+        command, stdout=subprocess.DEVNULL, stderr=(out / "peer.log").open("w"),
+        preexec_fn=die_with_parent), errors=(OSError,))
 
 
 def message_rates(scenario) -> dict:

@@ -27,7 +27,6 @@ import ctypes
 import ctypes.util
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import threading
@@ -38,12 +37,12 @@ from pydrake.geometry import (LightParameter, MakeRenderEngineGl, MakeRenderEngi
                               RenderEngineGlParams, RenderEngineVtkParams, Rgba)
 
 from vioquad_drake.config.loader import ScenarioError
+from vioquad_drake.core.child_process import die_with_parent, from_a_lasting_thread
 from vioquad_drake.core.errors import MissingDependencyError
 
 ENGINES = ("auto", "gl", "vtk")
 SKY = Rgba(0.78, 0.86, 0.95, 1.0)
 ENGINE_CLASS = {"gl": "RenderEngineGl", "vtk": "RenderEngineVtk"}
-_PR_SET_PDEATHSIG = 1
 
 
 def world_lights() -> list:
@@ -97,10 +96,6 @@ def display_usable(name: str) -> bool:
     return True
 
 
-def _die_with_parent():        # runs in the child between fork and exec
-    ctypes.CDLL(None).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-
-
 def start_xvfb(binary: str = "Xvfb", timeout: float = 10.0) -> tuple[subprocess.Popen, str]:
     """Start Xvfb on the first free display number (it writes the number on a pipe once it
     listens); returns (process, ":N"). Raises RuntimeError if it does not come up."""
@@ -111,7 +106,7 @@ def start_xvfb(binary: str = "Xvfb", timeout: float = 10.0) -> tuple[subprocess.
             # refuses connections meanwhile (our probe is such a client).
             [binary, "-displayfd", str(write_fd), "-nolisten", "tcp", "-noreset", "-screen",
              "0", "1280x1024x24"], pass_fds=(write_fd,), stdin=subprocess.DEVNULL,
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, preexec_fn=_die_with_parent)
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, preexec_fn=die_with_parent)
     except OSError as e:
         os.close(read_fd)
         os.close(write_fd)
@@ -137,26 +132,8 @@ def start_xvfb(binary: str = "Xvfb", timeout: float = 10.0) -> tuple[subprocess.
 
 
 def _start_from_a_lasting_thread():
-    """start_xvfb() from the main thread, or else from a thread that lives as long as the
-    process: PR_SET_PDEATHSIG fires when the *thread* that started the child ends, and a
-    worker thread that resolved the engine may end long before the renders do."""
-    if threading.current_thread() is threading.main_thread():
-        return start_xvfb()
-    result, started = {}, threading.Event()
-
-    def parent():
-        try:
-            result["value"] = start_xvfb()
-        except RuntimeError as e:
-            result["error"] = e
-        started.set()
-        threading.Event().wait()
-
-    threading.Thread(target=parent, name="xvfb-parent", daemon=True).start()
-    started.wait()
-    if "error" in result:
-        raise result["error"]
-    return result["value"]
+    """start_xvfb() from a thread that lives as long as the process (core.child_process)."""
+    return from_a_lasting_thread(start_xvfb)
 
 
 def _stop_xvfb_quietly():
