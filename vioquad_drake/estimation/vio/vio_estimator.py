@@ -25,7 +25,6 @@ import time
 import gtsam
 import numpy as np
 
-from vioquad_drake.core.measurements import StereoFeatures
 from vioquad_drake.core.port_types import GRAVITY, VioStatus
 from vioquad_drake.core.rotations import rotation_to_quat, skew
 from vioquad_drake.estimation.vio.stereo_front_end import (FrontEndParams, StereoFrontEnd,
@@ -124,9 +123,9 @@ class VioEstimator:
             return
         sample = (float(t), accel, gyro)
         while self._pending and self._pending[0][0] <= t:
-            t_c, left, right = self._pending.popleft()
+            t_c, measure = self._pending.popleft()
             self._integrate(self._held, sample, t_c)
-            self._process(t_c, left, right)
+            self._process(t_c, measure)
         self._integrate(self._held, sample, t)
         self._held = sample
         if not self.initialised:
@@ -142,30 +141,32 @@ class VioEstimator:
         if self.p.vision and left is not None:
             # own grey copies: a frame may wait, and Drake's image memory is not ours to keep
             left, right = to_gray(left).copy(), to_gray(right).copy()
-        if self._held is not None and t <= self._held[0]:
-            return self._process(t, left, right)
-        self._pending.append((t, left, right))
-        return None
+        return self._queue(t, lambda R, T: self.frontend.process(t, left, right, R, T))
 
     def add_features(self, t: float, features):
         """A measurement-level stereo capture at t (core.measurements.StereoFeatures): the
         front end's `process_tracks` takes it where KLT and matching would end; queued and
         processed as `add_stereo`'s frames."""
         t = float(t)
+        return self._queue(t, lambda R, T: self.frontend.process_tracks(t, features, R, T))
+
+    def _queue(self, t: float, measure):
+        """A capture at t: processed now if an IMU sample at or after t is held, else queued.
+        `measure(R_prev_cur, T)` runs its front end (on images or on measured tracks)."""
         if self._held is not None and t <= self._held[0]:
-            return self._process(t, features, None)
-        self._pending.append((t, features, None))
+            return self._process(t, measure)
+        self._pending.append((t, measure))
         return None
 
     def flush(self):
         """Process frames still waiting for IMU (end of data), holding the newest sample."""
         while self._pending:
-            t_c, left, right = self._pending.popleft()
+            t_c, measure = self._pending.popleft()
             if self._held is not None:
                 self._integrate(self._held, self._held, t_c)
-            self._process(t_c, left, right)
+            self._process(t_c, measure)
 
-    def _process(self, t: float, left, right):
+    def _process(self, t: float, measure):
         if not self.initialised:
             if not self._try_initialise(t):
                 return None
@@ -179,10 +180,7 @@ class VioEstimator:
         if self.p.vision:
             R = None if first else R_prev_cur
             T = None if first else self._motion_since_keyframe()
-            if isinstance(left, StereoFeatures):  # measured tracks (add_features)
-                frame = self.frontend.process_tracks(t, left, R, T)
-            else:
-                frame = self.frontend.process(t, left, right, R, T)
+            frame = measure(R, T)
             self.tracked = len(frame.ids)
         t_front = time.perf_counter()
         if first:
