@@ -128,7 +128,8 @@ def plot_sweep(params, cells, out_dir) -> list:
     paths = []
     fig, axes = plt.subplots(1, 2, figsize=(11.0, 4.2))
     for ax, (name, path, ylabel) in zip(axes, PLOTTED[:2]):
-        _draw_metric(ax, name, path, ylabel, groups, values0, xs, numeric, key0, others)
+        _draw_metric(ax, name, path, ylabel, groups, values0, xs, numeric, key0, others,
+                     title=False)
     fig.tight_layout()
     paths.append(out_dir / "sweep_overview.png")
     fig.savefig(paths[-1], dpi=110)
@@ -144,7 +145,8 @@ def plot_sweep(params, cells, out_dir) -> list:
     return paths
 
 
-def _draw_metric(ax, name, path, ylabel, groups, values0, xs, numeric, key0, others):
+def _draw_metric(ax, name, path, ylabel, groups, values0, xs, numeric, key0, others,
+                 title=True):
     """One metric's lines (and the success rate's Wilson band) on `ax`."""
     for label, by_value in groups.items():
         ys = [_get(by_value.get(v, {}), path) for v in values0]
@@ -165,4 +167,5 @@ def _draw_metric(ax, name, path, ylabel, groups, values0, xs, numeric, key0, oth
     ax.grid(alpha=0.3)
     if others:
         ax.legend(fontsize=8)
-    ax.set_title(f"{ylabel} against {AXIS_LABELS.get(key0, key0)}", fontsize=10)
+    if title:
+        ax.set_title(f"{ylabel} against {AXIS_LABELS.get(key0, key0)}", fontsize=10)
