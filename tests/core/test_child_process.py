@@ -35,17 +35,23 @@ def alive(pid: int) -> bool:
         return False
 
 
+def kill_parent_then_child_is_gone(script, args, settle_s=0.5, timeout_s=5.0) -> bool:
+    """Run `python -c script *args` (it prints its child's pid), check the child lives,
+    SIGKILL the parent: whether the child is gone within `timeout_s`."""
+    parent = subprocess.Popen([sys.executable, "-c", script, *args], stdout=subprocess.PIPE,
+                              text=True, env={**os.environ, "PYTHONPATH": os.getcwd()})
+    child = int(parent.stdout.readline())
+    time.sleep(settle_s)
+    assert alive(child)           # it is running (and outlives the thread that started it)
+    parent.send_signal(signal.SIGKILL)
+    parent.wait(timeout=10)
+    deadline = time.monotonic() + timeout_s
+    while alive(child) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return not alive(child)
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
 @pytest.mark.parametrize("where", ["main", "thread"])
 def test_a_child_ends_when_its_parent_is_killed(where):
-    parent = subprocess.Popen([sys.executable, "-c", PARENT, where], stdout=subprocess.PIPE,
-                              text=True, env={**os.environ, "PYTHONPATH": os.getcwd()})
-    child = int(parent.stdout.readline())
-    time.sleep(0.5)
-    assert alive(child)           # outlives the thread that started it
-    parent.send_signal(signal.SIGKILL)
-    parent.wait(timeout=10)
-    deadline = time.monotonic() + 5.0
-    while alive(child) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert not alive(child)
+    assert kill_parent_then_child_is_gone(PARENT, [where])

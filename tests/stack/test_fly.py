@@ -119,22 +119,5 @@ time.sleep(120)
 def test_the_spawned_peer_ends_when_vioquad_fly_is_killed(tmp_path):
     """`vioquad fly --spawn-peer` killed hard (SIGKILL: no finally runs) takes its
     PX4-semantics peer with it instead of leaving it on the port."""
-    import os
-    import signal
-    import subprocess
-    import sys
-    import time
-
-    from tests.core.test_child_process import alive
-    spawner = subprocess.Popen([sys.executable, "-c", SPAWNER, str(tmp_path)],
-                               stdout=subprocess.PIPE, text=True,
-                               env={**os.environ, "PYTHONPATH": os.getcwd()})
-    peer = int(spawner.stdout.readline())
-    time.sleep(1.0)
-    assert alive(peer)
-    spawner.send_signal(signal.SIGKILL)
-    spawner.wait(timeout=10)
-    deadline = time.monotonic() + 10.0
-    while alive(peer) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert not alive(peer)
+    from tests.core.test_child_process import kill_parent_then_child_is_gone
+    assert kill_parent_then_child_is_gone(SPAWNER, [str(tmp_path)], settle_s=1.0, timeout_s=10.0)
