@@ -4,9 +4,11 @@ local process pool or Ray, exactly as `vioquad mc` (same randomisation, records,
 Run i of every cell draws the same start, pad pose, wind and seed, so cells differ by their
 parameters, not by luck. A key `randomisation.<name>` sweeps what the campaign draws
 instead of a scenario key: `randomisation.wind_speed=0,2,4` flies every cell's runs at that
-mean wind speed, at the headings the runs draw (the landing envelope in wind). Writes DIR/sweep.json (cells with aggregates, and every run),
-DIR/sweep.md (one row per cell) and DIR/sweep_<metric>.png (success rate, landing error p95,
-pad-in-view fraction against the first swept key, a line per value of the others).
+mean wind speed, at the headings the runs draw (the landing envelope in wind). Writes
+DIR/sweep.json (cells with aggregates, and every run), DIR/sweep.md (one row per cell),
+DIR/sweep_<metric>.png (success rate, landing error p95, pad-in-view fraction against the
+first swept key, a line per value of the others) and DIR/sweep_overview.png (the first two
+side by side).
 
 Example: vioquad sweep diagrams/sim_landing_gt.yaml --param controller.pampc.w_perception=0,100
 --param planner.fov=true,false --runs 10 --jobs 2

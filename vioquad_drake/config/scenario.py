@@ -327,7 +327,9 @@ class MissionConfig:
     land_on: str = field("pad", choices=("pad", "here"), doc="scripted: the known pad or in place")
     time_limit: float = field(120.0, min=1.0, doc="search_and_land: abort, land in place after, s")
     pad_lost_timeout: float = field(1.0, min=0.05, doc="pad unseen this long: climb, retry, s")
-    max_retries: int = field(2, min=0, max=10, doc="climbs to regain a lost pad per landing, and refused plans in a row (recentre or slow down), before abort")
+    max_retries: int = field(2, min=0, max=10,
+                             doc="climbs to regain a lost pad per landing, and refused plans "
+                                 "in a row (recentre or slow down), before abort")
     climb_height: float = field(0.5, min=0.0, max=10.0, doc="climb to regain the view, m")
     fallback_descent_speed: float = field(0.2, min=0.05, max=1.0,
                                           doc="blind descent with no position, m/s")

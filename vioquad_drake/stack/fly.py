@@ -41,9 +41,10 @@ def start_peer(scenario, link, out: Path):
         command.append("--lockstep")
     # It ends with us, however we end (core.child_process): a hard-killed `vioquad fly` left
     # its peer running, holding the port.
-    return from_a_lasting_thread(lambda: subprocess.Popen(
-        command, stdout=subprocess.DEVNULL, stderr=(out / "peer.log").open("w"),
-        preexec_fn=die_with_parent), errors=(OSError,))
+    with (out / "peer.log").open("w") as log:      # the child keeps its own descriptor
+        return from_a_lasting_thread(lambda: subprocess.Popen(
+            command, stdout=subprocess.DEVNULL, stderr=log, preexec_fn=die_with_parent),
+            errors=(OSError,))
 
 
 def message_rates(scenario) -> dict:

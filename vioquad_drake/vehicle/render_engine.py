@@ -131,11 +131,6 @@ def start_xvfb(binary: str = "Xvfb", timeout: float = 10.0) -> tuple[subprocess.
     return proc, ":" + text.decode().strip()
 
 
-def _start_from_a_lasting_thread():
-    """start_xvfb() from a thread that lives as long as the process (core.child_process)."""
-    return from_a_lasting_thread(start_xvfb)
-
-
 def _stop_xvfb_quietly():
     # Xvfb outlives the interpreter by design (see the module docstring): not a leak.
     warnings.filterwarnings("ignore", message=r"subprocess \d+ is still running")
@@ -153,7 +148,7 @@ def find_display() -> str | None:
             _process.display = current
         elif shutil.which("Xvfb"):
             try:
-                proc, name = _start_from_a_lasting_thread()
+                proc, name = from_a_lasting_thread(start_xvfb)   # outlives a worker thread
             except RuntimeError as e:
                 print(f"rendering: {e}; using VTK", file=sys.stderr)
                 return None

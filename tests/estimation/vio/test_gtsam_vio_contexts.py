@@ -15,7 +15,7 @@ from pydrake.systems.sensors import ImageRgba8U
 from pydrake.trajectories import PiecewisePolynomial
 
 from vioquad_drake.estimation.vio.gtsam_vio import GtsamVio, VioContextError
-from vioquad_drake.estimation.vio.stereo_front_end import StereoRig
+from vioquad_drake.estimation.vio.stereo_rig import StereoRig
 from vioquad_drake.estimation.vio.vio_estimator import VioParams
 
 from tests.vio_synthetic import lawnmower_flight, truth_at

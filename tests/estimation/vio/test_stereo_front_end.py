@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from vioquad_drake.estimation.vio.stereo_front_end import (FrontEndParams, StereoFrontEnd,
-                                                           StereoRig, two_point_ransac)
+                                                           two_point_ransac)
+from vioquad_drake.estimation.vio.stereo_rig import StereoRig
 
 from tests.vio_synthetic import TexturedRoom, pixel_rays, scenario_stereo
 

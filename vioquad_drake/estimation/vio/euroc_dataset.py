@@ -190,7 +190,7 @@ class EurocDataset:
 
     def stereo_rig(self):
         """The rectified rig in the IMU frame I (the estimator's body)."""
-        from vioquad_drake.estimation.vio.stereo_front_end import StereoRig
+        from vioquad_drake.estimation.vio.stereo_rig import StereoRig
         c0, c1 = self.cameras
         if (c0.width, c0.height) != (c1.width, c1.height):
             raise EurocError(f"{self.root}: cam0 and cam1 resolutions differ")

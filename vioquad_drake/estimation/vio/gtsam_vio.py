@@ -42,7 +42,7 @@ from pydrake.systems.sensors import ImageRgba8U
 from vioquad_drake.core.errors import VioquadError
 from vioquad_drake.core.measurements import StereoFeatures
 from vioquad_drake.core.port_types import IMU_SIZE, STATE_SIZE, VioStatus
-from vioquad_drake.estimation.vio.stereo_front_end import StereoRig
+from vioquad_drake.estimation.vio.stereo_rig import StereoRig
 from vioquad_drake.estimation.vio.vio_estimator import VioEstimator, VioParams
 
 

@@ -16,10 +16,9 @@ import cv2
 import numpy as np
 
 from vioquad_drake.estimation.vio.measured_tracks import lookup, spread_out
-from vioquad_drake.estimation.vio.stereo_rig import StereoRig, to_gray
+from vioquad_drake.estimation.vio.stereo_rig import StereoRig
 
-__all__ = ["FrontEndParams", "StereoFrame", "StereoFrontEnd", "StereoRig", "to_gray",
-           "two_point_ransac"]
+__all__ = ["FrontEndParams", "StereoFrame", "StereoFrontEnd", "two_point_ransac"]
 
 
 @dataclasses.dataclass(frozen=True)

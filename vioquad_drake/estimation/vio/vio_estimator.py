@@ -27,8 +27,8 @@ import numpy as np
 
 from vioquad_drake.core.port_types import GRAVITY, VioStatus
 from vioquad_drake.core.rotations import rotation_to_quat, skew
-from vioquad_drake.estimation.vio.stereo_front_end import (FrontEndParams, StereoFrontEnd,
-                                                           StereoRig, to_gray)
+from vioquad_drake.estimation.vio.stereo_front_end import FrontEndParams, StereoFrontEnd
+from vioquad_drake.estimation.vio.stereo_rig import StereoRig, to_gray
 from vioquad_drake.estimation.vio.vio_backend import BackendParams, VioBackend
 
 
