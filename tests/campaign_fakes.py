@@ -3,7 +3,8 @@ spawned pool workers and Ray workers. Each is a pure function of the run's overr
 test can predict its result from the spec alone, independently of the campaign code.
 
 The model: the vehicle lands `0.02 s x |mean wind|` from the pad centre (x 2 with
-planner.fov false), at 0.3 m/s, after flying from the start to the pad at 1 m/s plus 5 s.
+planner.fov false), at 0.3 m/s, upright (3 deg), after flying from the start to the pad at
+1 m/s plus 5 s. `faulty_run` adds the drawn faults: see expected_touchdown_speed.
 """
 
 import math
@@ -34,7 +35,30 @@ def fake_run(spec) -> dict:
             "touchdown_time_s": time_to_land + 1.0, "time_limit_s": 120.0,
             "pad_in_view_fraction": 1.0, "pad_pixel_dist_max_px": 100.0 + o["seed"] % 50,
             "max_tilt_deg": 5.0, "lands_on_pad": True, "seed": o["seed"],
+            "touchdown_tilt_deg": 3.0, "touchdown_lateral_speed_mps": 0.05,
+            "on_ground_at_end": True, "final_tilt_deg": 1.0, "touchdown_mode": "landing",
             "wall_time_s": 0.01 + 0.001 * os.getpid() % 7}   # a wall time: differs per worker
+
+
+def expected_touchdown_speed(overrides) -> float:
+    """faulty_run's touchdown: 0.3 m/s plus 40 s x |gyro bias step| (rad/s): a step above
+    0.005 rad/s lands hard, above 0.0175 rad/s crashes (> 1 m/s)."""
+    gyro = overrides_dict(overrides).get("faults.imu_bias_step.gyro", [0.0, 0.0, 0.0])
+    return 0.3 + 40.0 * math.sqrt(sum(g * g for g in gyro))
+
+
+def expected_faulty_error(overrides) -> float:
+    """faulty_run's landing error: fake_run's plus 0.5 m x the dropped-frame fraction."""
+    drop = overrides_dict(overrides).get("faults.dropped_frame_fraction", 0.0)
+    return expected_landing_error(overrides) + 0.5 * drop
+
+
+def faulty_run(spec) -> dict:
+    """fake_run with the faults of the spec's overrides (the model above)."""
+    m = fake_run(spec)
+    m.update(touchdown_speed_mps=expected_touchdown_speed(spec.overrides),
+             landing_error_m=expected_faulty_error(spec.overrides))
+    return m
 
 
 def raising_run(spec) -> dict:

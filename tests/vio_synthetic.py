@@ -228,8 +228,12 @@ class ProjectingFrontEnd:
     `interval` s. Tests the back end without images."""
 
     def __init__(self, flight, camera_model, baseline, landmarks, noise_px=0.5,
-                 max_features=150, interval=0.3, seed=0):
+                 max_features=150, interval=0.3, seed=0, vision_noise=(1e-3, 5e-3)):
         self.flight, self.model, self.b = flight, camera_model, baseline
+        # keyframes carry vision's own motion since the previous one (what PnP gives the real
+        # front end): the true camera motion with (rad, m) noise, None for none
+        self.vision_noise = vision_noise
+        self._kf_pose = None
         self.landmarks, self.noise, self.max = landmarks, noise_px, max_features
         self.interval = interval
         self.rng = np.random.default_rng(seed)
@@ -250,10 +254,22 @@ class ProjectingFrontEnd:
         fx = self.model.intrinsics.fx
         u_right = uv[:, 0] - fx * self.b / z[ids] + self.rng.normal(0, self.noise, len(ids))
         keyframe = t - self.kf_t >= self.interval - 1e-9
+        vision = None
         if keyframe:
             self.kf_t = t
+            T_WC = np.eye(4)
+            T_WC[:3, :3] = R[0] @ self.model.R_BC
+            T_WC[:3, 3] = p[0] + R[0] @ self.model.p_BC
+            if self._kf_pose is not None and self.vision_noise is not None:
+                from vioquad_drake.core.rotations import rot_exp
+                vision = np.linalg.inv(T_WC) @ self._kf_pose
+                s_rot, s_pos = self.vision_noise
+                vision[:3, :3] = rot_exp(self.rng.normal(0, s_rot, 3)) @ vision[:3, :3]
+                vision[:3, 3] += self.rng.normal(0, s_pos, 3)
+            self._kf_pose = T_WC
         return StereoFrame(t=t, keyframe=keyframe, ids=ids.astype(np.int64), uv=uv,
-                           u_right=u_right)
+                           u_right=u_right, vision_T_cur_kf=vision,
+                           vision_inlier_fraction=None if vision is None else 0.9)
 
 
 def scenario_stereo():

@@ -9,9 +9,14 @@ Like PX4 SITL it sends from its own port to the offboard API port (udpout to the
 udpin). It heartbeats with PX4's custom_mode, answers COMMAND_LONGs with COMMAND_ACKs, applies
 SET_ATTITUDE_TARGET body rates + thrust (through the inverse thrust map) only when armed in
 OFFBOARD, and streams HIGHRES_IMU, ATTITUDE_QUATERNION, LOCAL_POSITION_NED, ODOMETRY,
-EXTENDED_SYS_STATE, SYS_STATUS, ACTUATOR_OUTPUT_STATUS, ATTITUDE_TARGET, TIMESYNC and, as PX4
+EXTENDED_SYS_STATE, SYS_STATUS, ACTUATOR_OUTPUT_STATUS, ATTITUDE_TARGET, TIMESYNC, and from
+the scenario's simulated barometer and rangefinder (sensors.barometer, sensors.rangefinder,
+with their noise) ALTITUDE and a downward DISTANCE_SENSOR (10 Hz each, PX4's onboard profile;
+DISTANCE_SENSOR as PX4 forwards a reading: cm, an invalid one with signal_quality 1) and, as PX4
 SITL does, the ground truth as HIL_STATE_QUATERNION (lat/lon about a home at W's origin). The
-rules are tools/px4_commander.py's. Rates follow MAV_CMD_SET_MESSAGE_INTERVAL.
+peer has no EKF: its LOCAL_POSITION_NED is exact, its ALTITUDE's altitude_local the barometer's
+(PX4's default height reference, EKF2_HGT_REF baro). The rules are tools/px4_commander.py's.
+Rates follow MAV_CMD_SET_MESSAGE_INTERVAL.
 
 Lockstep (--lockstep): the peer's simulated clock drives the diagram, as PX4 SITL's lockstep
 does with its simulator (PX4 never offers lockstep to an offboard client: this protocol is the
@@ -51,6 +56,7 @@ STREAMS = {   # message id -> default rate (Hz), about PX4's onboard profile
     R.MAVLINK_MSG_ID_ODOMETRY: 30.0, R.MAVLINK_MSG_ID_HIL_STATE_QUATERNION: 50.0,
     R.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 10.0, R.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0,
     R.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0, R.MAVLINK_MSG_ID_TIMESYNC: 1.0,
+    R.MAVLINK_MSG_ID_ALTITUDE: 10.0, R.MAVLINK_MSG_ID_DISTANCE_SENSOR: 10.0,
 }
 NAN21 = [float("nan")] + [0.0] * 20
 
@@ -73,12 +79,13 @@ class FakePx4:
         # time on a loaded machine, as an autopilot with a CPU of its own would.
         sim_scenario.vehicle.time_step = max(sim_scenario.vehicle.time_step, tick)
         self.vehicle = SimVehicle(sim_scenario.vehicle, sim_scenario.world, sim_scenario.pad,
-                                  sensors=imu_only(sim_scenario.sensors),
+                                  sensors=peer_sensors(sim_scenario.sensors),
                                   faults=sim_scenario.faults, seed=sim_scenario.seed)
         self.simulator = Simulator(self.vehicle)
         self.context = self.simulator.get_mutable_context()
         self.vehicle.SetRandomContext(self.context, RandomGenerator(scenario.seed + 7))
         self.has_imu = self.vehicle.HasOutputPort("imu")
+        self.rangefinder_config = scenario.sensors.rangefinder
         self.plant_context = self.vehicle.plant.GetMyContextFromRoot(self.context)
         self.control_port = self.vehicle.GetInputPort("control")
         self.command_port = self.vehicle.GetInputPort("vehicle_command")
@@ -395,6 +402,10 @@ class FakePx4:
                 self._send_msg(mav.system_time_send, int(time.time() * 1e6), t_ms)
             elif k == R.MAVLINK_MSG_ID_TIMESYNC:
                 self._send_msg(mav.timesync_send, 0, int(self.clock() * 1e9))
+            elif k == R.MAVLINK_MSG_ID_DISTANCE_SENSOR:
+                self._distance_sensor(t_ms)
+            elif k == R.MAVLINK_MSG_ID_ALTITUDE:
+                self._altitude(t_us, state)
 
     def _imu(self, state):
         """Specific force and rates in FRD: the sensors' noisy IMU where the scenario enables
@@ -409,6 +420,41 @@ class FakePx4:
         specific_force_B = R_WB.T @ (vdot[3:6] - GRAVITY_W)
         return frames_ned.flu_to_frd(specific_force_B), frames_ned.flu_to_frd(state[10:13])
 
+    def _distance_sensor(self, t_ms: int):
+        """DISTANCE_SENSOR as PX4 forwards its distance_sensor topic: cm, downward, variance in
+        cm^2 (at most 255), signal_quality 100 or 1 (invalid, with distance 0)."""
+        if not self.vehicle.HasOutputPort("rangefinder"):
+            return                         # PX4 without a rangefinder sends none
+        distance, valid = self.vehicle.GetOutputPort("rangefinder").Eval(self.context)
+        c = self.rangefinder_config
+        sigma_cm = (c.noise_std + c.noise_per_metre * distance) * 100.0
+        fov = 2.0 * c.beam_half_angle
+        self._send_msg(self.conn.mav.distance_sensor_send, t_ms, int(round(c.min_range * 100)),
+                       int(round(c.max_range * 100)), int(round(distance * 100)) if valid else 0,
+                       R.MAV_DISTANCE_SENSOR_LASER, 0, R.MAV_SENSOR_ROTATION_PITCH_270,
+                       int(min(sigma_cm ** 2, 255)), fov, fov, [0.0, 0.0, 0.0, 0.0],
+                       100 if valid else 1)
+
+    def _altitude(self, t_us: int, state):
+        """ALTITUDE as PX4 fills it: altitude_monotonic the baro's (AMSL), altitude_local up from
+        the local origin (here the baro's), bottom_clearance the rangefinder's vertical range;
+        NaN what is unknown."""
+        if not self.vehicle.HasOutputPort("barometer"):
+            return
+        nan = float("nan")
+        baro, baro_valid = self.vehicle.GetOutputPort("barometer").Eval(self.context)
+        home_alt = frames_ned.GeoHome().alt_m
+        local = baro - self.spawn[2] if baro_valid else nan
+        monotonic = home_alt + baro if baro_valid else nan
+        bottom = nan
+        if self.vehicle.HasOutputPort("rangefinder"):
+            distance, valid = self.vehicle.GetOutputPort("rangefinder").Eval(self.context)
+            if valid:
+                q = state[6:10] / np.linalg.norm(state[6:10])
+                bottom = float(distance * quat_to_rotation(q)[2, 2])    # cos(tilt)
+        self._send_msg(self.conn.mav.altitude_send, t_us, monotonic, monotonic, local, local,
+                       local - bottom, bottom)
+
     def _send_heartbeat(self):
         if self.lockstep:          # the lockstep protocol is ours: say so with every heartbeat
             self._send_msg(self.conn.mav.named_value_int_send, int(self.t * 1e3) & 0xFFFFFFFF,
@@ -422,10 +468,10 @@ class FakePx4:
                        base, c.custom_mode, status)
 
 
-def imu_only(sensors):
-    """The peer's sensors: the scenario's IMU (when enabled), no cameras (the fly diagram
-    renders those from HIL_STATE_QUATERNION); None when there is no IMU either."""
-    if not sensors.imu.enabled:
+def peer_sensors(sensors):
+    """The peer's sensors: the scenario's IMU, barometer and rangefinder (those enabled), no
+    cameras (the fly diagram renders those from HIL_STATE_QUATERNION); None without any."""
+    if not (sensors.imu.enabled or sensors.barometer.enabled or sensors.rangefinder.enabled):
         return None
     sensors = copy.deepcopy(sensors)
     sensors.down_camera_enabled = False

@@ -6,7 +6,9 @@ pose, wind and sensor-noise seed, then any sweep cell and `--set` values). The o
 whole difference from the file, so a record can be flown again with `vioquad sim SCENARIO --set
 ...`. Randomisation draws from numpy's SeedSequence([campaign seed, run index]) (one child
 stream per quantity): a run's draws depend on nothing else (not the number of runs, the order
-they finish or the backend).
+they finish or the backend). A fault campaign (Randomisation.faults) adds a drawn fault per run
+from streams of its own (fault_draws.py); the outcomes beyond success (landed safely, crash)
+and their rates are outcomes.py.
 
 Executing runs (process pool or Ray) is campaign_exec.py; this module is pure bookkeeping.
 """
@@ -21,6 +23,10 @@ import shlex
 from pathlib import Path
 
 import numpy as np
+
+from vioquad_drake.campaigns.fault_draws import FaultRanges
+from vioquad_drake.campaigns.outcomes import (landing_outcome, outcome_aggregates, outcome_lines,
+                                              wilson_interval)
 
 # Success of a run: disarmed on the pad, accurate, soft, upright, in time.
 MAX_LANDING_ERROR_M = 0.10
@@ -48,6 +54,7 @@ class Randomisation:
     wind_speed: float | None = None  # this mean speed exactly instead, any heading (a sweep's axis)
     turbulence: tuple = ("light",)  # Dryden intensity drawn uniformly from these ("" for none)
     seed: bool = True              # scenario seed (sensor noise, turbulence) drawn per run
+    faults: FaultRanges | None = None  # a fault per run drawn from these (None: no fault draws)
 
     def __post_init__(self):
         for name in ("start_radius", "pad_margin", "wind_max", "wind_speed"):
@@ -59,6 +66,8 @@ class Randomisation:
         if bad or not self.turbulence:
             raise ValueError(f"randomisation turbulence: expected some of {list(allowed)}, got "
                              f"{list(self.turbulence)}")
+        if self.faults is not None and not isinstance(self.faults, FaultRanges):
+            raise ValueError(f"randomisation faults: expected FaultRanges, got {self.faults!r}")
 
 
 @dataclasses.dataclass
@@ -72,6 +81,7 @@ class RunSpec:
     cell: int | None = None  # sweep cell
     timeout_s: float | None = None
     scenario_text: str = ""  # the file's text, for workers that do not share the driver's files
+    fault: dict | None = None  # the drawn fault (fault_draws.draw_fault), in a fault campaign
 
     def command(self) -> str:
         """The `vioquad sim` line that flies this run again."""
@@ -148,29 +158,41 @@ def randomise(scenario, streams: dict, cfg: Randomisation) -> list:
 
 
 RANDOMISATION_PREFIX = "randomisation."
+FAULTS_PREFIX = "faults."   # randomisation.faults.<FaultRanges field>: a sweep over fault draws
 
 
 def randomisation_overrides(cfg: Randomisation, cell) -> tuple:
     """(Randomisation, scenario overrides) of a sweep cell: `randomisation.<field>=value`
     entries set what the campaign draws (e.g. randomisation.wind_speed=4: a 4 m/s mean wind
-    at the drawn heading), the rest are scenario keys."""
+    at the drawn heading; randomisation.faults.kinds=camera: every run draws a camera fault),
+    the rest are scenario keys."""
     import yaml
 
     from vioquad_drake.config.loader import ScenarioError
-    changes, rest = {}, []
-    names = {f.name for f in dataclasses.fields(Randomisation)}
+    changes, rest, faults = {}, [], {}
+    names = {f.name for f in dataclasses.fields(Randomisation)} - {"faults"}
     for o in cell:
         key, _, text = o.partition("=")
         if not key.startswith(RANDOMISATION_PREFIX):
             rest.append(o)
             continue
         name = key[len(RANDOMISATION_PREFIX):]
+        if name.startswith(FAULTS_PREFIX):
+            faults[name[len(FAULTS_PREFIX):]] = yaml.safe_load(text)
+            continue
         if name not in names:
             raise ScenarioError(f"{key}: not a randomisation setting; expected one of "
                                 f"{sorted(names)}")
         value = yaml.safe_load(text)
         changes[name] = tuple(value) if isinstance(value, list) else value
     try:
+        if faults:
+            fields = {f.name for f in dataclasses.fields(FaultRanges)}
+            bad = sorted(set(faults) - fields)
+            if bad:
+                raise ValueError(f"{RANDOMISATION_PREFIX}{FAULTS_PREFIX}{bad[0]}: not a fault "
+                                 f"range; expected one of {sorted(fields)}")
+            changes["faults"] = dataclasses.replace(cfg.faults or FaultRanges(), **faults)
         return dataclasses.replace(cfg, **changes), rest
     except (TypeError, ValueError) as e:
         raise ScenarioError(f"sweep cell {list(cell)}: {e}") from None
@@ -181,6 +203,7 @@ def plan_runs(scenario_path, runs: int, campaign_seed: int, cfg: Randomisation, 
     """The campaign's RunSpecs. `cells`: a list of override lists (a sweep), else one cell.
     Randomisation is drawn from the scenario as each cell changes it; run i of every cell uses
     stream i (common random numbers: cells differ by their overrides, not by luck)."""
+    from vioquad_drake.campaigns.fault_draws import draw_fault, fault_overrides, fault_streams
     from vioquad_drake.config.loader import ScenarioError
     from vioquad_drake.config.scenario import load_scenario
     from vioquad_drake.core.paths import ScenarioNotFound, find_scenario
@@ -197,21 +220,27 @@ def plan_runs(scenario_path, runs: int, campaign_seed: int, cfg: Randomisation, 
         fixed = list(base_overrides) + list(cell)
         scenario = load_scenario(scenario_path, fixed)
         for i in range(runs):
-            overrides = randomise(scenario, run_streams(campaign_seed, i), cell_cfg) + fixed
+            overrides = randomise(scenario, run_streams(campaign_seed, i), cell_cfg)
+            fault = None
+            if cell_cfg.faults is not None:
+                fault = draw_fault(fault_streams(campaign_seed, i), cell_cfg.faults)
+                overrides += fault_overrides(fault)
+            overrides += fixed
             key = f"r{i:04d}" if cells is None else f"c{c:02d}-r{i:04d}"
             seeds = [o.split("=", 1)[1] for o in overrides if o.startswith("seed=")]
             seed = int(seeds[-1]) if seeds else int(scenario.seed)
             specs.append(RunSpec(key=key, index=i, scenario=scenario_path, overrides=overrides,
                                  seed=seed, run_dir=str(out_dir / "runs" / key),
                                  cell=None if cells is None else c, timeout_s=timeout_s,
-                                 scenario_text=text))
+                                 scenario_text=text, fault=fault))
     return specs
 
 
 # ---- one run's checks -------------------------------------------------------------------------
 
 def flight_checks(arrays: dict) -> dict:
-    """From a run's log: the largest tilt from take-off on (deg) and the touchdown time."""
+    """From a run's log: the largest tilt from take-off on (deg), the touchdown time, and how
+    it ended: on the ground (the last contact sample) and its tilt there (deg)."""
     from vioquad_drake.core.port_types import mode_code
     from vioquad_drake.outputs.metrics import first_time, touchdown
     t_mode, modes = arrays["mode"]
@@ -224,14 +253,32 @@ def flight_checks(arrays: dict) -> dict:
     sel = t >= takeoff if takeoff is not None else np.zeros(len(t), bool)
     tilt = float(np.degrees(np.arccos(cos_tilt[sel].min()))) if np.any(sel) else 0.0
     t_touch, _ = touchdown(arrays, takeoff)
-    return {"max_tilt_deg": tilt, "touchdown_time_s": t_touch}
+    _, contact = arrays["gear_contact"]
+    return {"max_tilt_deg": tilt, "touchdown_time_s": t_touch,
+            "on_ground_at_end": bool(len(contact) and contact[-1, 0] > 0.5),
+            "final_tilt_deg": float(np.degrees(np.arccos(cos_tilt[-1]))) if len(t) else None}
+
+
+def mode_at(modes, t):
+    """The mode at time t of summary.json's mode changes [[t, name], ...] (None before any)."""
+    current = None
+    for t_change, name in modes or []:
+        if t_change > t + 1e-9:
+            break
+        current = name
+    return current
 
 
 def run_metrics(summary: dict, arrays: dict, scenario) -> dict:
     """What `judge` reads about a run: its summary.json, the log's checks, and the scenario's
     landing target and time limit."""
     from vioquad_drake.outputs.metrics import lands_on_pad
-    return {**summary, **flight_checks(arrays), "lands_on_pad": lands_on_pad(scenario),
+    checks = flight_checks(arrays)
+    t_touch = checks["touchdown_time_s"]
+    # Which mode met the ground: a contact outside a descent is a crash (outcomes.py).
+    touch_mode = mode_at(summary.get("modes"), t_touch) if t_touch is not None else None
+    return {**summary, **checks, "touchdown_mode": touch_mode,
+            "lands_on_pad": lands_on_pad(scenario),
             "time_limit_s": min(scenario.mission.time_limit, scenario.duration)}
 
 
@@ -334,18 +381,9 @@ def _stats(values) -> dict:
             "p95": float(np.percentile(v, 95)), "max": float(np.max(v))}
 
 
-def wilson_interval(k: int, n: int, z: float = 1.96):
-    if n == 0:
-        return None, None
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return max(0.0, c - h), min(1.0, c + h)
-
-
 def aggregate(records) -> dict:
-    """Over a list of records (any order): counts, success rate, per-metric statistics."""
+    """Over a list of records (any order): counts, success rate, the landed-safely and crash
+    rates (and per drawn fault kind: outcomes.py), per-metric statistics."""
     records = sorted(records, key=lambda r: r["key"])
     n = len(records)
     ok = [r for r in records if r["status"] == "ok"]
@@ -357,7 +395,7 @@ def aggregate(records) -> dict:
     lo, hi = wilson_interval(k, n)
     agg = {"runs": n, "completed": len(ok), "errors": n - len(ok), "successes": k,
            "success_rate": k / n if n else None, "success_rate_ci95": [lo, hi],
-           "failure_reasons": dict(sorted(reasons.items()))}
+           "failure_reasons": dict(sorted(reasons.items())), **outcome_aggregates(records)}
     for name in TABLE_METRICS:
         agg[name] = _stats(r["metrics"].get(name) for r in ok)
     return agg
@@ -372,7 +410,8 @@ def _pct(x) -> str:
 
 
 def metrics_table(agg: dict, title: str = "") -> str:
-    """Markdown: the success line, then one row per metric."""
+    """Markdown: the success line, the landed-safely and crash rates (and per fault kind), then
+    one row per metric."""
     lo, hi = agg["success_rate_ci95"]
     lines = [f"## {title}", ""] if title else []
     lines += [f"success {agg['successes']} / {agg['runs']} = {_pct(agg['success_rate'])} % "
@@ -381,6 +420,7 @@ def metrics_table(agg: dict, title: str = "") -> str:
     if agg["failure_reasons"]:
         lines += ["failures: " + ", ".join(f"{k} {v}" for k, v in agg["failure_reasons"].items()),
                   ""]
+    lines += outcome_lines(agg)
     lines += ["| metric | n | mean | median | p95 | max |", "|---|---|---|---|---|---|"]
     for name in TABLE_METRICS:
         s = agg[name]
@@ -390,17 +430,23 @@ def metrics_table(agg: dict, title: str = "") -> str:
 
 
 def runs_table(records) -> str:
-    """Markdown: one row per run (key, seed, success and the main metrics)."""
-    cols = ("landing_error_m", "touchdown_speed_mps", "time_to_land_s", "pad_in_view_fraction",
-            "pad_pixel_dist_max_px", "max_tilt_deg")
-    lines = ["| run | seed | status | success | " + " | ".join(cols) + " | reasons |",
-             "|" + "---|" * (len(cols) + 5)]
+    """Markdown: one row per run (key, seed, success, outcome, the main metrics and, in a
+    fault campaign, the drawn fault)."""
+    from vioquad_drake.campaigns.fault_draws import describe
+    cols = ("landing_error_m", "touchdown_speed_mps", "touchdown_tilt_deg", "time_to_land_s",
+            "pad_in_view_fraction", "pad_pixel_dist_max_px", "max_tilt_deg")
+    records = list(records)
+    faulty = any(r.get("fault") for r in records)
+    lines = ["| run | seed | status | success | outcome | " + " | ".join(cols) + " | "
+             + ("fault | " if faulty else "") + "reasons |",
+             "|" + "---|" * (len(cols) + 6 + faulty)]
     for r in sorted(records, key=lambda r: r["key"]):
         m = r.get("metrics") or {}
         why = ", ".join(r["reasons"]) if r["status"] == "ok" else (r.get("error") or "")[:80]
         lines.append(f"| {r['key']} | {r['seed']} | {r['status']} | "
-                     f"{'yes' if r['success'] else 'no'} | "
-                     + " | ".join(format_cell(m.get(c)) for c in cols) + f" | {why} |")
+                     f"{'yes' if r['success'] else 'no'} | {landing_outcome(r)} | "
+                     + " | ".join(format_cell(m.get(c)) for c in cols)
+                     + (f" | {describe(r.get('fault'))}" if faulty else "") + f" | {why} |")
     return "\n".join(lines) + "\n"
 
 

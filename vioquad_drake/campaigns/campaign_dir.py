@@ -45,7 +45,8 @@ class CampaignSettings:
             scenario = str(Path(self.scenario).resolve())
         return {"kind": kind, "scenario": scenario, "runs": self.runs,
                 "seed": self.seed, "overrides": list(self.overrides),
-                "randomisation": vars(self.randomisation), "timeout_s": self.timeout_s}
+                "randomisation": dataclasses.asdict(self.randomisation),
+                "timeout_s": self.timeout_s}
 
     def plan(self, out_dir, cells=None) -> list:
         """The campaign's RunSpecs into `out_dir` (`cells`: a sweep's override lists)."""

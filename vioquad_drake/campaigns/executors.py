@@ -80,7 +80,8 @@ def base_record(spec) -> dict:
     return {"key": spec.key, "index": spec.index, "cell": spec.cell, "seed": spec.seed,
             "scenario": spec.scenario, "overrides": list(spec.overrides),
             "run_dir": spec.run_dir, "command": spec.command(), "status": "error",
-            "success": False, "reasons": [], "error": None, "metrics": {}}
+            "success": False, "reasons": [], "error": None, "metrics": {},
+            "fault": spec.fault}
 
 
 def _scalars(metrics: dict) -> dict:

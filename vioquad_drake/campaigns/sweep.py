@@ -1,5 +1,6 @@
 """Parameter sweeps (`vioquad sweep`): the cartesian grid of `--param key=v1,v2,...` scenario
-overrides, its per-cell aggregates, the table and a plot per metric against the swept values."""
+overrides, its per-cell aggregates, the table (success, landed-safely and crash rates: as
+`vioquad mc`, campaigns/outcomes.py) and a plot per metric against the swept values."""
 
 from __future__ import annotations
 
@@ -21,7 +22,10 @@ PLOTTED = (("success_rate", ("success_rate",), "success rate"),
             "pad-in-view fraction (mean)"))
 
 
-AXIS_LABELS = {"randomisation.wind_speed": "mean wind speed (m/s), at the drawn headings"}
+AXIS_LABELS = {"randomisation.wind_speed": "mean wind speed (m/s), at the drawn headings",
+               "randomisation.faults.kinds": "fault kind drawn",
+               "randomisation.faults.gyro_step": "gyro bias step magnitude (rad/s)",
+               "randomisation.faults.accel_step": "accelerometer bias step magnitude (m/s^2)"}
 
 
 def split_values(text: str) -> list:
@@ -81,7 +85,8 @@ def _get(agg, path):
 def sweep_table(params, cells) -> str:
     """Markdown: one row per cell. `cells`: dicts with 'values' and 'aggregates'."""
     keys = [k for k, _ in params]
-    cols = ["runs", "success %", "landing error mean", "landing error p95",
+    cols = ["runs", "success %", "landed safely %", "crash %", "landing error mean",
+            "landing error p95",
             "touchdown speed p95", "time to land mean", "pad in view mean",
             "pad px dist max median"]
     lines = ["| " + " | ".join(keys + cols) + " |", "|" + "---|" * (len(keys) + len(cols))]
@@ -90,6 +95,7 @@ def sweep_table(params, cells) -> str:
         rate = a["success_rate"]
         row = [c["values"][k] for k in keys] + [
             str(a["runs"]), "-" if rate is None else f"{100 * rate:.1f}",
+            _pct(a.get("landed_safely_rate")), _pct(a.get("crash_rate")),
             format_cell(_get(a, ("landing_error_m", "mean"))),
             format_cell(_get(a, ("landing_error_m", "p95"))),
             format_cell(_get(a, ("touchdown_speed_mps", "p95"))),
@@ -98,6 +104,10 @@ def sweep_table(params, cells) -> str:
             format_cell(_get(a, ("pad_pixel_dist_max_px", "median")), 1)]
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _pct(x) -> str:
+    return "-" if x is None else f"{100 * x:.1f}"
 
 
 def _as_number(text):

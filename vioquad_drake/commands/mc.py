@@ -12,6 +12,16 @@ skipped). At the end: DIR/mc.json (records + aggregates) and DIR/mc.md (the tabl
 rate, landing error mean/p95, touchdown speed, time to land, pad-in-view fraction, ...).
 A run succeeds when it ends disarmed on the pad with landing error <= 0.10 m, touchdown speed
 <= 0.5 m/s, no tilt above 45 deg after take-off, within min(mission.time_limit, duration).
+The table also gives the landed-safely rate (touched down at <= 0.5 m/s, <= 30 deg tilt, and
+ended upright on the ground, on the pad or not) and the crash rate (touchdown > 1.0 m/s, > 60
+deg tilt, flipped, or the ground met outside a descent): campaigns/outcomes.py.
+
+Fault campaigns: `--faults KIND[,KIND]` draws a fault per run, its kind uniformly among the
+KINDs ("none", "imu_bias_step", "camera" = dropped frames + motion blur + image noise, or atoms
+joined by "+", e.g. "imu_bias_step+camera"), its sizes uniformly on the ranges of
+--bias-time, --gyro-step, --accel-step, --dropped-frames, --motion-blur and --image-noise
+(campaigns/fault_draws.py), written as `faults.*` overrides; mc.md breaks the rates down by
+kind. Off by default: without --faults a campaign draws exactly what it drew before.
 """
 
 import argparse
@@ -54,7 +64,60 @@ def add_campaign_arguments(parser: argparse.ArgumentParser, default_out: str):
     parser.add_argument("--turbulence", default="light",
                         help="Dryden intensities drawn per run, comma-separated among none, "
                              "light, moderate, severe (MIL-F-8785C W20 15, 30, 45 kt)")
+    faults = parser.add_argument_group(
+        "fault campaigns", "a fault per run (off without --faults); a range is LO,HI, uniform; "
+        "a single number is 0..MAX for a size")
+    faults.add_argument("--faults", metavar="KIND[,KIND]",
+                        help="fault kinds drawn uniformly per run: none, imu_bias_step, camera "
+                             "(dropped_frames+motion_blur+image_noise), or atoms joined by +, "
+                             "e.g. none,imu_bias_step,camera,imu_bias_step+camera")
+    faults.add_argument("--bias-time", metavar="T0,T1", help="IMU bias step time, s of "
+                        "simulated time (default 5,20; a single value: exactly then)")
+    faults.add_argument("--gyro-step", metavar="[LO,]MAX",
+                        help="gyro bias step magnitude, rad/s, random direction (default 0.03)")
+    faults.add_argument("--accel-step", metavar="[LO,]MAX", help="accelerometer bias step "
+                        "magnitude, m/s^2, random direction (default 0.15)")
+    faults.add_argument("--dropped-frames", metavar="[LO,]MAX",
+                        help="faults.dropped_frame_fraction (default 0.3)")
+    faults.add_argument("--motion-blur", metavar="[LO,]MAX",
+                        help="faults.motion_blur_px, px (default 2)")
+    faults.add_argument("--image-noise", metavar="[LO,]MAX",
+                        help="faults.image_noise_std, grey levels (default 3)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+FAULT_RANGE_FLAGS = (("bias_time", "--bias-time"), ("gyro_step", "--gyro-step"),
+                     ("accel_step", "--accel-step"), ("dropped_frames", "--dropped-frames"),
+                     ("motion_blur", "--motion-blur"), ("image_noise", "--image-noise"))
+
+
+def fault_ranges(args):
+    """The FaultRanges of --faults and the range flags (None without --faults)."""
+    from vioquad_drake.campaigns.fault_draws import FaultRanges
+    from vioquad_drake.config.loader import ScenarioError
+    given = {name: getattr(args, name) for name, _ in FAULT_RANGE_FLAGS
+             if getattr(args, name, None) is not None}
+    if not getattr(args, "faults", None):
+        if given:
+            flag = dict(FAULT_RANGE_FLAGS)[next(iter(given))]
+            raise ScenarioError(f"{flag}: only with --faults KIND[,KIND]")
+        return None
+    ranges = {}
+    for name, flag in FAULT_RANGE_FLAGS:
+        if name not in given:
+            continue
+        try:
+            values = [float(v) for v in given[name].split(",")]
+        except ValueError:
+            raise ScenarioError(f"{flag} {given[name]!r}: expected a number or LO,HI") from None
+        if len(values) not in (1, 2):
+            raise ScenarioError(f"{flag} {given[name]!r}: expected a number or LO,HI")
+        ranges[name] = values[0] if len(values) == 1 else tuple(values)
+    try:
+        return FaultRanges(kinds=tuple(k.strip() for k in args.faults.split(",")), **ranges)
+    except ValueError as e:
+        flag = next((f for n, f in FAULT_RANGE_FLAGS if f"faults {n}:" in str(e)), "--faults")
+        raise ScenarioError(f"{flag}: {e}") from None
 
 
 def add_arguments(parser: argparse.ArgumentParser):
@@ -70,7 +133,8 @@ def randomisation(args):
         return Randomisation(start_radius=args.start_radius, pad_margin=args.pad_margin,
                              pad_yaw=not args.no_pad_yaw, wind_max=args.wind_max,
                              wind_speed=args.wind_speed,
-                             turbulence=tuple(t.strip() for t in args.turbulence.split(",")))
+                             turbulence=tuple(t.strip() for t in args.turbulence.split(",")),
+                             faults=fault_ranges(args))
     except ValueError as e:
         raise ScenarioError(str(e))
 

@@ -4,8 +4,13 @@ local process pool or Ray, exactly as `vioquad mc` (same randomisation, records,
 Run i of every cell draws the same start, pad pose, wind and seed, so cells differ by their
 parameters, not by luck. A key `randomisation.<name>` sweeps what the campaign draws
 instead of a scenario key: `randomisation.wind_speed=0,2,4` flies every cell's runs at that
-mean wind speed, at the headings the runs draw (the landing envelope in wind). Writes
-DIR/sweep.json (cells with aggregates, and every run), DIR/sweep.md (one row per cell),
+mean wind speed, at the headings the runs draw (the landing envelope in wind);
+`randomisation.faults.<range>` sweeps a fault campaign's draws (`--faults`, as `vioquad mc`):
+`randomisation.faults.kinds=none,imu_bias_step,camera` gives each cell one kind, run i drawing
+the same bias time, directions and sizes in every cell. (A scenario key `faults.<field>` sweeps
+a fixed fault, as any key.) Writes
+DIR/sweep.json (cells with aggregates, and every run), DIR/sweep.md (one row per cell: success,
+landed-safely and crash rates, landing error, ...),
 DIR/sweep_<metric>.png (success rate, landing error p95, pad-in-view fraction against the
 first swept key, a line per value of the others) and DIR/sweep_overview.png (the first two
 side by side).

@@ -132,12 +132,54 @@ class ImuConfig:
 
 
 @dataclasses.dataclass
+class BarometerConfig:
+    """A MS5611-class barometer's pressure altitude (vehicle/barometer.py)."""
+    enabled: bool = field(True, doc="the simulated barometer (port `barometer`)")
+    rate_hz: float = field(50.0, min=1.0, max=1000.0, doc="sample rate, Hz")
+    noise_std: float = field(0.1, min=0.0, max=10.0, doc="white noise per sample, m (MS5611 "
+                             "at its finest oversampling: about 0.1 m RMS)")
+    drift: float = field(0.02, min=0.0, max=1.0, doc="random walk of the offset, m/sqrt(s) "
+                         "(weather and self-heating: about 1 m in an hour)")
+    ground_effect: bool = field(False, doc="rotor wash near the surface reads low")
+    ground_effect_height: float = field(0.5, min=0.01, max=10.0, doc="height above the surface "
+                                        "below which the wash reaches the baro (~2 rotor "
+                                        "diameters; PX4's EKF2_GND_MAX_HGT), m")
+    ground_effect_max: float = field(0.3, min=0.0, max=10.0,
+                                     doc="the error on the surface, m (altitude reads low)")
+
+
+@dataclasses.dataclass
+class RangefinderConfig:
+    """A downward single-point lidar (TFmini-S class) on the body's -z (vehicle/rangefinder.py)."""
+    enabled: bool = field(True, doc="the simulated rangefinder (port `rangefinder`)")
+    rate_hz: float = field(20.0, min=1.0, max=1000.0, doc="sample rate, Hz")
+    min_range: float = field(0.1, min=0.0, max=100.0, doc="shorter returns are invalid, m")
+    max_range: float = field(8.0, min=0.05, max=200.0, doc="longer returns are invalid, m")
+    noise_std: float = field(0.02, min=0.0, max=1.0, doc="a of the noise std a + b range, m")
+    noise_per_metre: float = field(0.01, min=0.0, max=1.0, doc="b of the noise std, m/m")
+    max_tilt: float = field(math.radians(30.0), min=0.0, max=math.pi / 2,
+                            doc="beam angle from vertical beyond which returns are invalid, "
+                                "rad (30 deg)")
+    beam_half_angle: float = field(math.radians(1.0), min=0.0, max=0.5,
+                                   doc="half-angle of the beam's cone, rad (1 deg: a "
+                                       "TFmini-S's 2 deg field of view)")
+    dropout_fraction: float = field(0.01, min=0.0, max=1.0, doc="returns lost at random")
+    edge_dropout_probability: float = field(0.5, min=0.0, max=1.0,
+                                            doc="a return whose footprint straddles the pad's "
+                                                "edge is lost with this probability")
+
+
+@dataclasses.dataclass
 class SensorsConfig:
     down_camera_enabled: bool = field(True, doc="the down camera (search_and_land needs it)")
     down_camera: CameraConfig = field(default_factory=default_down_camera,
                                       doc="looking down, image up = body forward")
     stereo: StereoConfig = field(default_factory=StereoConfig, doc="the forward stereo pair")
     imu: ImuConfig = field(default_factory=ImuConfig, doc="the IMU at the body origin")
+    barometer: BarometerConfig = field(default_factory=BarometerConfig,
+                                       doc="pressure altitude, independent of the cameras")
+    rangefinder: RangefinderConfig = field(default_factory=RangefinderConfig,
+                                           doc="downward range to the ground or the pad")
     render_engine: str = field("auto", choices=("auto", "gl", "vtk"),
                                doc="auto: RenderEngineGl where an X display can be had ($DISPLAY, "
                                    "or Xvfb started for the run), else RenderEngineVtk; gl: "
@@ -268,6 +310,10 @@ class VioConfig:
     init_duration_s: float = field(0.5, min=0.05, doc="IMU at rest before the first keyframe, s")
     imu_noise_scale: float = field(1.0, min=0.1, max=100.0,
                                    doc="inflates the IMU noise densities the smoother assumes")
+    consistency_check: bool = field(True, doc="test vision against the IMU each keyframe: detects "
+                                    "bias jumps and divergence (estimation/vio/consistency.py)")
+    bias_adaptation: bool = field(True, doc="on a detected bias jump, loosen the bias random walk "
+                                  "for 2 s so the smoother absorbs it (false: detect only)")
 
 
 @dataclasses.dataclass
@@ -384,7 +430,8 @@ class Scenario:
     duration: float = field(60.0, min=0.01, max=3600.0,
                             doc="simulated time at most, s (a run ends 2 s after landing)")
     vehicle: VehicleConfig = field(default_factory=VehicleConfig, doc="the vehicle")
-    sensors: SensorsConfig = field(default_factory=SensorsConfig, doc="cameras and IMU (sim)")
+    sensors: SensorsConfig = field(default_factory=SensorsConfig,
+                                   doc="cameras, IMU, barometer, rangefinder (sim)")
     world: WorldConfig = field(default_factory=WorldConfig, doc="the world around the pad")
     pad: PadConfig = field(default_factory=PadConfig, doc="the landing pad")
     search: SearchConfig = field(default_factory=SearchConfig, doc="the lawnmower search")

@@ -143,11 +143,22 @@ class VioStatus:
     resets: int = 0                   # smoother resets after a degenerate system
     landmarks: int = 0                # smart factors (>= 2 views) in the window
     t_initialised: float | None = None
+    # vision-IMU consistency (estimation/vio/consistency.py): the newest window's chi-square,
+    # bias jumps detected, whether the bias walk is loosened now, and why it is unhealthy
+    consistency_chi2: float = 0.0
+    bias_jumps: int = 0
+    bias_adapting: bool = False
+    health_reason: str = ""
     # The smoother's marginals at the newest keyframe, of the body B of `state_estimate`
     # (None: unknown): pose 6x6 in B's tangent space [rotation, translation] (GTSAM's Pose3
     # order, right perturbation), velocity 3x3 in W.
     pose_covariance: object = None
     velocity_covariance: object = None
+
+
+# GtsamVio's `vio_health` vector (VioStatus's numbers, for log.npz)
+VIO_HEALTH_COLUMNS = ["initialised", "healthy", "consistency_chi2", "bias_jumps",
+                      "bias_adapting", "landmarks", "tracked_features"]
 
 
 @dataclasses.dataclass

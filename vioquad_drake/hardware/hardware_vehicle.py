@@ -2,6 +2,8 @@
 SimVehicle's port names, so that a scenario swaps one for the other.
 
 Outputs: `imu`, `fcu_state`, `vehicle_status`, `true_state`, `gear_contact`, `rotor_thrusts`,
+`barometer` and `rangefinder` (PX4's ALTITUDE and DISTANCE_SENSOR, always: valid 0 while PX4
+sends none, whatever `sensors.barometer` and `sensors.rangefinder` say),
 `query_object` (the render world, posed from `true_state`), `true_pad_state` (the scenario's
 pad), and the camera images: rendered from the render world in SITL, from the camera drivers
 (vehicle.mavlink.cameras) on hardware. Inputs: `control`, `vehicle_command`, `state_estimate`,
@@ -20,7 +22,7 @@ from vioquad_drake.hardware.mavlink_vehicle import LatchConfig, MavlinkVehicle
 from vioquad_drake.vehicle.render_world import RenderWorld
 
 _CORE_OUTPUTS = ("imu", "imu_time", "fcu_state", "vehicle_status", "true_state", "gear_contact",
-                 "rotor_thrusts")
+                 "rotor_thrusts", "barometer", "rangefinder")
 
 
 def fcu_origin(vehicle, rest_height: float) -> np.ndarray:

@@ -15,9 +15,15 @@ caught up (see tools/fake_px4.py). That protocol is the project peer's own, anno
 NAMED_VALUE_INT "VQLOCKSTEP": `vioquad fly` refuses lockstep with anything that does not
 announce it (PX4 SITL never offers lockstep to an offboard client: it is flown in real time,
 its clock followed through TIMESYNC).
+
+Beside the state, PX4's altitude sensors as it streams them: DISTANCE_SENSOR from a downward
+rangefinder (orientation MAV_SENSOR_ROTATION_PITCH_270; distances in cm; a reading outside
+[min_distance, max_distance] or with signal_quality 1, PX4's "invalid", is kept as invalid) and
+ALTITUDE's altitude_local (m up from PX4's local origin, NaN while PX4 has no height).
 """
 
 import collections
+import dataclasses
 import select
 import threading
 import time
@@ -28,6 +34,28 @@ from vioquad_drake.hardware import frames_ned, px4_modes
 from vioquad_drake.hardware.mavlink_common import (  # noqa: F401  (re-exported)
     LOCKSTEP_ANNOUNCE, MAV_RESULT_NAMES, STREAM_GAP_S, TYPE_MASK_BODY_RATES, CommandHandle,
     Telemetry, local_port, mavlink, mavutil, open_connection, receive_wait)
+
+DISTANCE_SENSOR_DOWN = mavlink.MAV_SENSOR_ROTATION_PITCH_270      # 25
+SIGNAL_QUALITY_INVALID = 1         # DISTANCE_SENSOR: 0 unknown, 1 invalid, 100 perfect
+
+
+@dataclasses.dataclass
+class LinkTelemetry(Telemetry):
+    """Telemetry and PX4's altitude sensors: (t stamped, value, valid, t arrived), flight
+    clock."""
+    distance: collections.deque = dataclasses.field(
+        default_factory=lambda: collections.deque(maxlen=16))   # value: distance, m
+    altitude: collections.deque = dataclasses.field(
+        default_factory=lambda: collections.deque(maxlen=16))   # value: altitude_local, m
+
+
+def distance_reading(msg) -> tuple | None:
+    """(distance m, valid) of a downward DISTANCE_SENSOR, None for another orientation."""
+    if msg.orientation != DISTANCE_SENSOR_DOWN:
+        return None
+    valid = (msg.min_distance <= msg.current_distance <= msg.max_distance
+             and msg.signal_quality != SIGNAL_QUALITY_INVALID)
+    return msg.current_distance * 1e-2, valid
 
 
 class MavlinkLink:
@@ -43,7 +71,7 @@ class MavlinkLink:
         self.conn = open_connection(self.url, config.source_system, config.source_component)
         self.target_system = config.target_system
         self.target_component = 1                     # MAV_COMP_ID_AUTOPILOT1
-        self.telemetry = Telemetry()
+        self.telemetry = LinkTelemetry()
         self.lock = threading.Lock()
         self._send_lock = threading.Lock()
         self._clock_changed = threading.Condition(self.lock)
@@ -390,6 +418,15 @@ class MavlinkLink:
                                  np.array(msg.actuator[:max(msg.active, 4)][:4]))
             elif kind == "HIL_STATE_QUATERNION":
                 self._truth(msg, arrival)
+            elif kind == "DISTANCE_SENSOR":
+                reading = distance_reading(msg)
+                if reading is not None:
+                    tel.distance.append((self.to_ours(msg.time_boot_ms * 1e-3, arrival),
+                                         *reading, arrival))
+            elif kind == "ALTITUDE":
+                altitude = float(msg.altitude_local)
+                tel.altitude.append((self.to_ours(msg.time_usec * 1e-6, arrival), altitude,
+                                     bool(np.isfinite(altitude)), arrival))
             elif kind == "COMMAND_ACK":
                 handle = self._commands.get(msg.command)
                 if handle is None:

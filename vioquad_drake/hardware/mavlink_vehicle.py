@@ -6,8 +6,12 @@ optional: when connected it goes to PX4 as external-vision ODOMETRY at `odometry
 covariances and quality).
 Out: `imu` (HIGHRES_IMU, FLU), `fcu_state` (PX4's own estimate: ATTITUDE_QUATERNION +
 LOCAL_POSITION_NED or ODOMETRY, in W), `vehicle_status` (HEARTBEAT, EXTENDED_SYS_STATE,
-SYS_STATUS), and for logs and metrics `true_state` (SITL: HIL_STATE_QUATERNION ground truth;
-hardware: the same as `fcu_state`, there being no truth), `gear_contact`, `rotor_thrusts`.
+SYS_STATUS), `barometer` (2: [altitude m in W, valid] from ALTITUDE's altitude_local, PX4's
+baro-referenced height, plus the local origin's z) and `rangefinder` (2: [range m, valid] from
+a downward DISTANCE_SENSOR), each valid while its newest message is in range and at most
+ALTITUDE_SENSOR_MAX_AGE_S old (never received: valid 0, value 0), and for logs and metrics
+`true_state` (SITL: HIL_STATE_QUATERNION ground truth; hardware: the same as `fcu_state`, there
+being no truth), `gear_contact`, `rotor_thrusts`.
 
 Nothing here blocks: `MavlinkLink`'s receive thread fills the telemetry; a periodic update at
 the IMU rate latches it into the state (so outputs are functions of the context), a periodic
@@ -42,6 +46,7 @@ from vioquad_drake.hardware.thrust_map import ThrustMap
 _IMU, _FCU, _TRUTH, _GEAR, _ROTORS, _IMU_TIME = (slice(0, 6), slice(6, 19), slice(19, 32),
                                                  slice(32, 33), slice(33, 37), slice(37, 38))
 _LATCH_SIZE = 38
+ALTITUDE_SENSOR_MAX_AGE_S = 0.5           # older ALTITUDE / DISTANCE_SENSOR: not valid
 LANDED_ON_GROUND = 1                      # MAV_LANDED_STATE_ON_GROUND
 
 COMMANDS = {   # policy request -> (MAV_CMD, params)
@@ -109,6 +114,29 @@ def latch_telemetry(tel, t_flight: float, lockstep: bool, cfg: LatchConfig, prev
     return out
 
 
+def _fresh_value(samples, t_flight: float, lockstep: bool):
+    """The newest sample's value if valid and fresh, else None. Fresh: at most
+    ALTITUDE_SENSOR_MAX_AGE_S since it was stamped or, later, arrived (a peer behind real time
+    stamps its data late, but while its messages come they are PX4's newest)."""
+    sample = _newest(samples, t_flight, lockstep)
+    if sample is None or not sample[2]:
+        return None
+    return sample[1] if t_flight - max(sample[0], sample[3]) <= ALTITUDE_SENSOR_MAX_AGE_S else None
+
+
+def latch_altitude_sensors(tel, t_flight: float, lockstep: bool, origin_z: float) -> np.ndarray:
+    """[baro altitude in W, valid, range, valid] from the newest ALTITUDE and DISTANCE_SENSOR
+    (`tel`: LinkTelemetry), each invalid (and 0) when stale, absent or invalid (pure)."""
+    out = np.zeros(4)
+    altitude = _fresh_value(tel.altitude, t_flight, lockstep)
+    if altitude is not None:
+        out[0:2] = altitude + origin_z, 1.0
+    distance = _fresh_value(tel.distance, t_flight, lockstep)
+    if distance is not None:
+        out[2:4] = distance, 1.0
+    return out
+
+
 QUALITY_BEST_STD_M, QUALITY_WORST_STD_M = 0.01, 1.0
 
 
@@ -166,6 +194,7 @@ class MavlinkVehicle(LeafSystem):
         initial = np.full(_LATCH_SIZE, np.nan)
         initial[_GEAR], initial[_ROTORS], initial[_IMU_TIME] = 1.0, 0.0, -np.inf
         self._latched = self.DeclareDiscreteState(BasicVector(initial))
+        self._altitude_sensors = self.DeclareDiscreteState(BasicVector(np.zeros(4)))
         self._status = self.DeclareAbstractState(AbstractValue.Make(VehicleStatus(link_ok=False)))
         self._policy = self.DeclareAbstractState(AbstractValue.Make(PolicyState()))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._update_latch)
@@ -181,6 +210,11 @@ class MavlinkVehicle(LeafSystem):
                 name, part.stop - part.start,
                 lambda c, out, part=part: out.SetFromVector(
                     c.get_discrete_state(self._latched).get_value()[part]),
+                prerequisites_of_calc={self.xd_ticket()})
+        for name, part in (("barometer", slice(0, 2)), ("rangefinder", slice(2, 4))):
+            self.DeclareVectorOutputPort(
+                name, 2, lambda c, out, part=part: out.SetFromVector(
+                    c.get_discrete_state(self._altitude_sensors).get_value()[part]),
                 prerequisites_of_calc={self.xd_ticket()})
         # The sample time of `imu` on the diagram's clock (-1 before the first), as SimVehicle's.
         self.DeclareVectorOutputPort(
@@ -211,8 +245,11 @@ class MavlinkVehicle(LeafSystem):
             previous = context.get_discrete_state(self._latched).get_value()
             latched = latch_telemetry(tel, self.flight_time(context), link.lockstep, self._latch,
                                       previous)
+            altitude_sensors = latch_altitude_sensors(tel, self.flight_time(context),
+                                                      link.lockstep, self._latch.fcu_origin_W[2])
             status = status_from(tel, link.link_ok)
         state.get_mutable_discrete_state(self._latched).set_value(latched)
+        state.get_mutable_discrete_state(self._altitude_sensors).set_value(altitude_sensors)
         state.get_mutable_abstract_state(self._status).set_value(status)
 
     def _update_policy(self, context, state):

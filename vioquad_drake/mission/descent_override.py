@@ -1,7 +1,14 @@
 """`DescentOverride`: between the controller and the vehicle, the blind descent of the
 fallback: when the mission is in `fallback_descend` (no trustworthy position), the command is
-level attitude at the current yaw and a slow descent on the IMU-propagated vertical speed,
+level attitude at the current yaw and a slow descent on the state estimate's vertical speed,
 whatever the position controller would do. Otherwise the controller's command passes through.
+
+The state it gets in the fallback is the state-source switch's: attitude from the
+FallbackEstimator's Mahony filter and v_z from its baro/rangefinder Kalman filter (IMU dead
+reckoning only without them), never the failed VIO's. The law,
+    tau = (g + K_VZ (-v_d - v_z)) / cos(tilt),   omega = -K_ATTITUDE e_R (level, same yaw),
+sinks at v_d (0.2 m/s by default) whatever the height: it does not need z, so a drifting height
+cannot make it land hard; the touchdown speed is v_d plus the v_z estimate's error.
 """
 
 import numpy as np
@@ -11,7 +18,10 @@ from vioquad_drake.core.flatness import attitude_from_thrust
 from vioquad_drake.core.port_types import CONTROL_SIZE, GRAVITY, STATE_SIZE, mode_code
 from vioquad_drake.core.rotations import quat_to_rotation, quat_to_yaw
 
-K_VZ = 2.0        # 1/s, vertical speed loop
+# 1/s, vertical speed loop. On the gear (v_z = 0) the command is g - K_VZ v_d, which must be
+# below the touchdown test's 0.95 g (mission/touchdown.py) for the contact to show in the
+# command as well as in the landed flag: K_VZ v_d > 0.05 g, i.e. K_VZ > 2.45 at 0.2 m/s.
+K_VZ = 3.0
 K_ATTITUDE = 6.0  # 1/s, levelling
 
 

@@ -11,6 +11,19 @@
 - Neither: dead reckoning on the IMU, reported as `inertial` so that the mission levels and
   descends instead of holding a position it no longer knows.
 
+With a `FallbackEstimator` (constructor `with_fallback`, inputs `fallback_attitude` (7) and
+`fallback_vertical` (3)) the fallback leans on nothing of the failed VIO but the last good
+horizontal position and velocity: attitude and body rate come from its Mahony filter on the raw
+IMU (its own gyro bias: the VIO's may be the fault), z and v_z from its baro/rangefinder Kalman
+filter while that is valid; the horizontal dead reckoning and the pad-relative pose use the
+Mahony attitude, and the pad-relative correction then acts on x, y only (one vertical source, so
+that the vertical speed the descent regulates does not jump per camera frame). Until the
+fallback is initialised (q = 0) or while its vertical is invalid, the gyro integration and the
+IMU's vertical dead reckoning of before are used. The Mahony yaw (nothing measures it) is
+turned onto the last good primary's: the offset between the two is kept while the primary is ok,
+so that the attitude does not jump in yaw at the switch and the pad-relative pose, which rotates
+the camera's view by it, stays in the frame of the pad estimate.
+
 Output `source`: 0 primary, 1 pad-relative, 2 inertial, 3 primary not ready yet.
 """
 
@@ -19,23 +32,13 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from vioquad_drake.core.port_types import GRAVITY_W, IMU_SIZE, STATE_SIZE, PadEstimate, PadRelative
-from vioquad_drake.core.rotations import quat_multiply, quat_to_rotation
+from vioquad_drake.core.rotations import quat_multiply, quat_to_rotation, quat_to_yaw, yaw_to_quat
+from vioquad_drake.estimation.fallback.mahony import integrate_gyro
 from vioquad_drake.mission.supervisor_logic import (SOURCE_INERTIAL, SOURCE_NOT_READY,
                                                     SOURCE_PAD_RELATIVE, SOURCE_PRIMARY)
 
 PAD_RELATIVE_FRESH_S = 0.3
 ALPHA, BETA = 0.5, 0.2   # alpha-beta gains per pad-relative frame
-
-
-def integrate_gyro(q, omega_B, dt: float) -> np.ndarray:
-    """q_WB advanced by a constant body rate over dt (exact for constant omega)."""
-    angle = float(np.linalg.norm(omega_B)) * dt
-    if angle < 1e-12:
-        return q
-    axis = np.asarray(omega_B) / np.linalg.norm(omega_B)
-    dq = np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
-    q = quat_multiply(q, dq)
-    return q / np.linalg.norm(q)
 
 
 def body_from_pad_relative(p_WA, p_CA, R_WB, R_BC, p_BC) -> np.ndarray:
@@ -52,9 +55,11 @@ def primary_ok(x, vio_status) -> bool:
 
 class StateSourceSwitch(LeafSystem):
     """Inputs `primary_state` (13), `vio_status` (optional), `pad_relative`, `pad_estimate`,
-    `imu` (6). Outputs `state_estimate` (13) and `source` (1)."""
+    `imu` (6), `fallback_attitude` (7) and `fallback_vertical` (3) (both with `with_fallback`).
+    Outputs `state_estimate` (13) and `source` (1)."""
 
-    def __init__(self, camera_X_BC, rate_hz: float = 200.0, with_vio_status: bool = True):
+    def __init__(self, camera_X_BC, rate_hz: float = 200.0, with_vio_status: bool = True,
+                 with_fallback: bool = False):
         super().__init__()
         from vioquad_drake.core.port_types import VioStatus
         self._R_BC = camera_X_BC.rotation().matrix()
@@ -68,8 +73,13 @@ class StateSourceSwitch(LeafSystem):
                                                           AbstractValue.Make(PadRelative()))
         self._pad_in = self.DeclareAbstractInputPort("pad_estimate", AbstractValue.Make(PadEstimate()))
         self._imu_in = self.DeclareVectorInputPort("imu", IMU_SIZE)
-        # [p (3), v (3), q (4), omega (3), source, last pad-relative time, p_WA (3), pad valid]
-        initial = np.zeros(19)
+        self._attitude_in = (self.DeclareVectorInputPort("fallback_attitude", 7)
+                             if with_fallback else None)
+        self._vertical_in = (self.DeclareVectorInputPort("fallback_vertical", 3)
+                             if with_fallback else None)
+        # [p (3), v (3), q (4), omega (3), source, last pad-relative time, p_WA (3), pad valid,
+        #  yaw of the primary minus the fallback's]
+        initial = np.zeros(20)
         initial[6] = 1.0
         initial[13] = SOURCE_NOT_READY
         initial[14] = -np.inf
@@ -104,35 +114,61 @@ class StateSourceSwitch(LeafSystem):
             s[13] = SOURCE_PRIMARY
             if pad.valid:
                 s[15:18], s[18] = pad.X_WA.translation(), 1.0
+            attitude, _ = self._fallback(context)
+            if attitude is not None:
+                s[19] = quat_to_yaw(x[6:10] / np.linalg.norm(x[6:10])) - quat_to_yaw(attitude[0:4])
         elif int(s[13]) == SOURCE_NOT_READY:
             pass   # never flown yet: nothing to fall back from
         else:
-            self._dead_reckon(s, imu)
+            attitude, vertical = self._fallback(context)
+            self._dead_reckon(s, imu, attitude, vertical)
             relative = self._relative_in.Eval(context)
             if (s[18] > 0.5 and relative.visible and relative.capture_time > s[14]
                     and np.all(np.isfinite(relative.X_CA.translation()))):
-                self._correct(s, relative)
+                self._correct(s, relative, horizontal_only=vertical is not None)
             fresh = context.get_time() - s[14] < PAD_RELATIVE_FRESH_S
             s[13] = SOURCE_PAD_RELATIVE if fresh else SOURCE_INERTIAL
         discrete_state.get_mutable_vector(self._state).SetFromVector(s)
 
-    def _dead_reckon(self, s, imu):
-        q = s[6:10]
-        omega, specific_force = imu[3:6], imu[0:3]
-        R = quat_to_rotation(q)
+    def _fallback(self, context):
+        """(attitude (7) or None, vertical [z, v_z] or None): the FallbackEstimator's where it
+        has them (initialised, finite, valid)."""
+        if self._attitude_in is None:
+            return None, None
+        attitude = self._attitude_in.Eval(context)
+        vertical = self._vertical_in.Eval(context)
+        attitude = (attitude if np.all(np.isfinite(attitude))
+                    and np.linalg.norm(attitude[0:4]) > 0.5 else None)
+        vertical = (vertical[0:2] if np.all(np.isfinite(vertical)) and vertical[2] > 0.5
+                    else None)
+        return attitude, vertical
+
+    def _dead_reckon(self, s, imu, attitude=None, vertical=None):
+        specific_force = imu[0:3]
+        if attitude is not None:
+            q = quat_multiply(yaw_to_quat(s[19]), attitude[0:4])   # onto the primary's yaw
+            s[6:10] = q / np.linalg.norm(q)
+            s[10:13] = attitude[4:7]
+        R = quat_to_rotation(s[6:10])
         a_W = R @ specific_force + GRAVITY_W
         s[0:3] += s[3:6] * self._dt + 0.5 * a_W * self._dt ** 2
         s[3:6] += a_W * self._dt
-        s[6:10] = integrate_gyro(q, omega, self._dt)
-        s[10:13] = omega
+        if attitude is None:
+            omega = imu[3:6]
+            s[6:10] = integrate_gyro(s[6:10], omega, self._dt)
+            s[10:13] = omega
+        if vertical is not None:
+            s[2], s[5] = vertical
 
-    def _correct(self, s, relative):
+    def _correct(self, s, relative, horizontal_only: bool = False):
         R_WB = quat_to_rotation(s[6:10])
         measured = body_from_pad_relative(s[15:18], relative.X_CA.translation(), R_WB,
                                           self._R_BC, self._p_BC)
         interval = min(max(relative.capture_time - s[14], 1.0 / 30.0), 0.5) \
             if np.isfinite(s[14]) else 1.0 / 30.0
         residual = measured - s[0:3]
+        if horizontal_only:
+            residual[2] = 0.0       # z has its own (baro/rangefinder) source
         s[0:3] += ALPHA * residual
         s[3:6] += BETA / interval * residual
         s[14] = relative.capture_time

@@ -11,7 +11,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
 
-from vioquad_drake.core.port_types import MODES, REFERENCE_KINDS, kind_code
+from vioquad_drake.core.port_types import MODES, REFERENCE_KINDS, VIO_HEALTH_COLUMNS, kind_code
 from vioquad_drake.core.references import HoverReference
 
 REFERENCE_SAMPLE_SIZE = 15   # [kind code, x_d (10), u_d (4)]
@@ -73,7 +73,8 @@ class FlightLog:
             "reference": ["kind"] + STATE_NAMES[:10] + ["tau", "wx", "wy", "wz"],
             "mode": ["mode"], "gear_contact": ["contact"],
             "rotor_thrusts": ["f1", "f2", "f3", "f4"],
-            "pad_estimate": PAD_ESTIMATE_COLUMNS,
+            "pad_estimate": PAD_ESTIMATE_COLUMNS, "vio_estimate": STATE_NAMES,
+            "vio_health": VIO_HEALTH_COLUMNS, "state_source": ["source"],
         }
         return cls(sinks=sinks, channel_names={k: names.get(k, []) for k in sinks})
 

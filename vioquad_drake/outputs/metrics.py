@@ -14,7 +14,8 @@ SUMMARY_KEYS = (
     "pad_estimate_error_m", "vio_ate_rmse_m",
     "vio_ate_se3_rmse_m", "vio_ate_posyaw_rmse_m", "planner_solves", "planner_solve_ms_median",
     "controller_solve_ms_median", "controller_solve_ms_p99", "render_engine", "render_display",
-    "modes")
+    "vio_bias_jumps", "vio_unhealthy_t_s", "vio_unhealthy_error_m", "vio_max_error_m",
+    "fallback_time_s", "modes")
 
 
 def _interp_rows(t_query, t, data):
@@ -102,6 +103,27 @@ def image_metrics(arrays, camera_model, t_start, t_end):
             int(np.count_nonzero(~in_view)))
 
 
+def vio_health_summary(t_err, err, t_h, health) -> dict:
+    """The VIO's health over a run (log.npz `vio_health`, VIO_HEALTH_COLUMNS): bias jumps
+    detected, the first time it went unhealthy after having been healthy (None: never) and
+    its position error then, and its largest position error before that."""
+    healthy = health[:, 1] > 0.5
+    out = {"vio_bias_jumps": int(health[-1, 3]) if len(health) else 0,
+           "vio_unhealthy_t_s": None, "vio_unhealthy_error_m": None, "vio_max_error_m": None}
+    was = np.flatnonzero(healthy)
+    if len(was):
+        later = np.flatnonzero(~healthy[was[0]:])
+        t_bad = float(t_h[was[0] + later[0]]) if len(later) else None
+        before = t_err <= (t_bad if t_bad is not None else np.inf)
+        finite = before & np.isfinite(err)
+        if np.any(finite):
+            out["vio_max_error_m"] = float(np.max(err[finite]))
+        if t_bad is not None:
+            out["vio_unhealthy_t_s"] = t_bad
+            out["vio_unhealthy_error_m"] = float(_interp_rows(t_bad, t_err, err[:, None])[0][0])
+    return out
+
+
 def lands_on_pad(scenario) -> bool:
     """Pad metrics apply unless a scripted mission lands in place (hover.yaml)."""
     return not (scenario.mission.kind == "scripted" and scenario.mission.land_on == "here")
@@ -147,11 +169,23 @@ def compute_summary(arrays, scenario, camera_model, wall_time_s: float, extra: d
          summary["pad_pixel_dist_max_px"], summary["pad_out_of_image_frames"]) = image_metrics(
             arrays, camera_model, landing_start, landing_end)
     if "state_estimate" in arrays and scenario.estimator.kind != "ground_truth":
-        t_e, E = arrays["state_estimate"]
+        # the VIO's own estimate where it is logged (state_estimate is the fallback's when
+        # the VIO was unhealthy)
+        t_e, E = arrays["vio_estimate" if "vio_estimate" in arrays else "state_estimate"]
         truth = _interp_rows(t_e, t_state, X[:, 0:3])
         err = np.linalg.norm(E[:, 0:3] - truth, axis=1)
-        err = err[np.isfinite(err)]
-        summary["vio_ate_rmse_m"] = float(np.sqrt(np.mean(err ** 2))) if len(err) else None
+        finite = err[np.isfinite(err)]
+        summary["vio_ate_rmse_m"] = float(np.sqrt(np.mean(finite ** 2))) if len(finite) else None
+        if "vio_health" in arrays:
+            summary.update(vio_health_summary(t_e, err, *arrays["vio_health"]))
+    if "state_source" in arrays and takeoff_time is not None:
+        t_s, source = arrays["state_source"]
+        flying = t_s >= takeoff_time
+        if t_touch is not None:
+            flying &= t_s < t_touch
+        off = flying & (source[:, 0] != 0)
+        summary["fallback_time_s"] = float(np.sum(np.diff(t_s, append=t_s[-1])[off])) \
+            if len(t_s) else 0.0
     step_ms = np.asarray(extra.get("controller_step_s", []), dtype=float) * 1e3
     if len(step_ms):
         summary["controller_solve_ms_median"] = float(np.median(step_ms))

@@ -124,9 +124,11 @@ def add_controller(builder, controller, params, camera: CameraModel, state_estim
 
 
 def add_flight_log(builder, visualization, frame_fps: float, vehicle: VehiclePorts,
-                   mission: MissionPorts, control):
+                   mission: MissionPorts, control, estimate: EstimatorPorts = None):
     """The logged signals of log.npz: control, reference, mode, estimate; the truth when there
-    is one; the pad estimate when a mission estimates the pad. Returns (FlightLog, the sampled
+    is one; the pad estimate when a mission estimates the pad; with a VIO its own estimate
+    (`vio_estimate`: what the mission flew on is `state_estimate`, which the fallback replaces)
+    and `vio_health`; the state source when there is a switch. Returns (FlightLog, the sampled
     reference port, which the MCAP log shares)."""
     sampler = builder.AddNamedSystem("reference_sampler", ReferenceSampler())
     builder.Connect(mission.reference, sampler.get_input_port())
@@ -136,6 +138,11 @@ def add_flight_log(builder, visualization, frame_fps: float, vehicle: VehiclePor
              "true_pad_state": vehicle.port("true_pad_state"),
              "gear_contact": vehicle.port("gear_contact"),
              "rotor_thrusts": vehicle.port("rotor_thrusts")}
+    if estimate is not None and estimate.vio is not None:
+        ports["vio_estimate"] = estimate.vio.GetOutputPort("state_estimate")
+        ports["vio_health"] = estimate.vio.GetOutputPort("vio_health")
+    if "state_source" in mission.systems:
+        ports["state_source"] = mission.systems["state_source"].GetOutputPort("source")
     if mission.pad_estimate is not None:
         pad_sampler = builder.AddNamedSystem("pad_estimate_sampler", PadEstimateSampler())
         builder.Connect(mission.pad_estimate, pad_sampler.get_input_port())
@@ -279,7 +286,7 @@ def build_diagram(scenario, meshcat=None, link=None, euroc_dir=None,
         builder.Connect(mission.pad_estimate, vehicle.system.GetInputPort("pad_estimate"))
 
     log, reference_sample = add_flight_log(builder, s.visualization, s.sensors.down_camera.fps,
-                                           vehicle, mission, control)
+                                           vehicle, mission, control, estimate)
     visualizer = overlay = None
     if meshcat is not None:
         visualizer, overlay = add_meshcat(

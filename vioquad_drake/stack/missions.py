@@ -4,7 +4,8 @@
 - `add_search_and_land` (Figures 1.1 and 4.2):
 
   estimator --primary_state--> StateSourceSwitch --state_estimate--> planner, controller,
-  pad estimator, supervisor;  down camera --> LandingPadEstimator --pad_estimate--> planner,
+  pad estimator, supervisor;  IMU, baro, rangefinder --> FallbackEstimator --fallback_attitude,
+  fallback_vertical--> StateSourceSwitch (what it falls back on, independent of the VIO);  down camera --> LandingPadEstimator --pad_estimate--> planner,
   controller (PAMPC), supervisor, switch;  LandingSupervisor --request--> FovMinSnapPlanner
   --reference--> controller --control--> DescentOverride (`add_descent_override`) --> vehicle.
 
@@ -67,9 +68,26 @@ def add_search_and_land(builder, mission, planner, search, pad, pad_estimator_co
     vio = estimate.vio
     rest_height = vehicle.params.rest_height
 
+    fallback = None
+    if vehicle.port("imu") is not None:
+        # Attitude and height from the raw IMU, baro and rangefinder, never from the VIO.
+        from vioquad_drake.estimation.fallback.fallback_estimator import FallbackEstimator
+        p0 = vehicle_config.initial_position
+        fallback = builder.AddNamedSystem("fallback_estimator", FallbackEstimator(
+            rate_hz=imu_config.rate_hz, initial_yaw=vehicle_config.initial_yaw,
+            initial_height=p0[2] if len(p0) == 3 else rest_height,
+            with_barometer=vehicle.port("barometer") is not None,
+            with_rangefinder=vehicle.port("rangefinder") is not None))
+        for name in ("imu", "barometer", "rangefinder"):
+            if vehicle.port(name) is not None:
+                builder.Connect(vehicle.port(name), fallback.GetInputPort(name))
     switch = builder.AddNamedSystem("state_source", StateSourceSwitch(
-        camera.X_BC, rate_hz=imu_config.rate_hz, with_vio_status=vio is not None))
+        camera.X_BC, rate_hz=imu_config.rate_hz, with_vio_status=vio is not None,
+        with_fallback=fallback is not None))
     builder.Connect(estimate.state_estimate, switch.GetInputPort("primary_state"))
+    if fallback is not None:
+        builder.Connect(fallback.GetOutputPort("attitude"), switch.GetInputPort("fallback_attitude"))
+        builder.Connect(fallback.GetOutputPort("vertical"), switch.GetInputPort("fallback_vertical"))
     if vio is not None:
         builder.Connect(vio.GetOutputPort("vio_status"), switch.GetInputPort("vio_status"))
     if vehicle.port("imu") is not None:
@@ -111,13 +129,15 @@ def add_search_and_land(builder, mission, planner, search, pad, pad_estimator_co
     builder.Connect(vehicle.port("vehicle_status"), supervisor.GetInputPort("vehicle_status"))
     builder.Connect(switch.GetOutputPort("source"), supervisor.GetInputPort("source"))
     builder.Connect(supervisor.GetOutputPort("request"), planner_system.GetInputPort("request"))
+    systems = {"planner": planner_system, "supervisor": supervisor,
+               "pad_estimator": pad_estimator, "state_source": switch}
+    if fallback is not None:
+        systems["fallback_estimator"] = fallback
     return MissionPorts(
         state_estimate=state, reference=planner_system.GetOutputPort("reference"),
         vehicle_command=supervisor.GetOutputPort("vehicle_command"),
         mode=supervisor.GetOutputPort("mode"), control_input=supervisor.GetInputPort("control"),
-        pad_estimate=pad_estimate, supervisor=supervisor,
-        systems={"planner": planner_system, "supervisor": supervisor,
-                 "pad_estimator": pad_estimator, "state_source": switch})
+        pad_estimate=pad_estimate, supervisor=supervisor, systems=systems)
 
 
 def add_descent_override(builder, mission, pampc, params, control, mode, state_estimate):

@@ -1,5 +1,6 @@
 """The simulated vehicle's sensors, wired inside `SimVehicle`: the down camera, the forward
-stereo pair and the IMU (`add_sensors`, from the scenario's `sensors` and `faults` sections).
+stereo pair, the IMU, the barometer and the downward rangefinder (`add_sensors`, from the
+scenario's `sensors` and `faults` sections).
 
 Cameras are Drake `RgbdSensor`s on the body, rendered by one engine with the world's lights
 (`sensors.render_engine`: RenderEngineGl where a display can be had, else RenderEngineVtk;
@@ -15,7 +16,10 @@ Exported ports (SimVehicle):
 - `down_image_time`, `stereo_left_image_time`, `stereo_right_image_time` (1): the capture time
   of the image now on the port, s (before the first frame: -1, and the image is empty, 0 x 0);
 - `imu` (6): [specific force a_B, omega_B] with noise, `imu_time` (1): its sample time,
-  `imu_bias` (6): the true bias in that sample (truth, for logs and EuRoC ground truth).
+  `imu_bias` (6): the true bias in that sample (truth, for logs and EuRoC ground truth);
+- `barometer` (2): [altitude m, valid] (vehicle/barometer.py), `rangefinder` (2): [range m along
+  the body's -z to the ground or the pad, valid] (vehicle/rangefinder.py), both from
+  `true_state` and the pad's true state, with noise from their own RandomSources.
 A disabled sensor has no ports. `add_sensors` and `add_cameras` return the `CameraModel` of each
 enabled camera by "down", "stereo_left", "stereo_right" (SimVehicle keeps it as
 `camera_models`). Camera faults (dropped frames, blur, noise, and tag occlusions of the down
@@ -36,14 +40,15 @@ from pydrake.systems.sensors import (Accelerometer, Gyroscope, ImageRgba8U, Rgbd
 
 from vioquad_drake.config.loader import ScenarioError
 from vioquad_drake.core.camera_model import CameraModel
+from vioquad_drake.vehicle import barometer, rangefinder
 from vioquad_drake.vehicle.camera_configs import enabled_cameras, right_camera_config
 from vioquad_drake.vehicle.image_faults import FaultyFrameSampler, faults_active
 from vioquad_drake.vehicle.imu_noise import NOISE_SIZE, ImuNoise
 from vioquad_drake.vehicle.measurement_sensors import add_measurement_cameras
 from vioquad_drake.vehicle.render_engine import SKY, make_render_engine, resolve_engine
 
-__all__ = ["SKY", "add_cameras", "add_imu", "add_sensors", "enabled_cameras",
-           "right_camera_config"]
+__all__ = ["SKY", "add_altitude_sensors", "add_cameras", "add_imu", "add_sensors",
+           "enabled_cameras", "right_camera_config"]
 
 
 class CaptureTime(LeafSystem):
@@ -190,9 +195,31 @@ def add_imu(builder, vehicle, config, bias_step=None):
         builder.ExportOutput(noise.GetOutputPort(name), name)
 
 
+def add_altitude_sensors(builder, vehicle, sensors):
+    """The barometer and the rangefinder `sensors` (SensorsConfig) enables, on SimVehicle's
+    `true_state` and `true_pad_state` systems (the pad's pose and top height, moving or not)."""
+    kinds = (("barometer", sensors.barometer, barometer.Barometer, barometer.NOISE_SIZE),
+             ("rangefinder", sensors.rangefinder, rangefinder.Rangefinder, rangefinder.NOISE_SIZE))
+    kinds = [k for k in kinds if k[1].enabled]
+    if not kinds:
+        return
+    true_state = builder.GetSubsystemByName("true_state").GetOutputPort("true_state")
+    pad_state = builder.GetSubsystemByName("true_pad_state").get_output_port()
+    for name, config, system, noise_size in kinds:
+        # Added after the IMU's: SetRandomContext seeds the IMU's noise as before.
+        random = builder.AddNamedSystem(f"{name}_random", RandomSource(
+            RandomDistribution.kGaussian, noise_size, 1.0 / config.rate_hz))
+        sensor = builder.AddNamedSystem(name, system(config, vehicle.world.pad_config.size))
+        builder.Connect(true_state, sensor.GetInputPort("true_state"))
+        builder.Connect(pad_state, sensor.GetInputPort("pad_state"))
+        builder.Connect(random.get_output_port(), sensor.GetInputPort("noise"))
+        builder.ExportOutput(sensor.GetOutputPort(name), name)
+
+
 def add_sensors(builder, vehicle, sensors, faults=None, seed: int = 0,
                 world_config=None) -> dict:
-    """SimVehicle's cameras and IMU as `sensors` (SensorsConfig) enables them, with `faults`
+    """SimVehicle's cameras, IMU, barometer and rangefinder as `sensors` (SensorsConfig)
+    enables them, with `faults`
     (FaultsConfig or None); returns the cameras' CameraModels by port prefix. With
     `sensors.model` measurement the cameras are measurement_sensors' (nothing rendered; they
     need the `world_config`, WorldConfig)."""
@@ -202,4 +229,5 @@ def add_sensors(builder, vehicle, sensors, faults=None, seed: int = 0,
         models = add_cameras(builder, vehicle, sensors, faults, seed)
     if sensors.imu.enabled:
         add_imu(builder, vehicle, sensors.imu, faults.imu_bias_step if faults is not None else None)
+    add_altitude_sensors(builder, vehicle, sensors)
     return models

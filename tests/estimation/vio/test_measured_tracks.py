@@ -117,3 +117,16 @@ def test_a_short_flight_on_measurement_level_sensors_keeps_the_vio_near_the_trut
     error = np.linalg.norm(estimate[:, 0:3] - truth[:, 0:3], axis=1)
     assert error.max() < 0.25, f"VIO position error up to {error.max():.3f} m"
     assert summary["vio_ate_rmse_m"] < 0.1
+
+
+def test_a_capture_that_measures_nothing_ends_the_tracks_without_an_error():
+    """The scene out of view (a vehicle tumbling, the camera at the sky): an empty capture."""
+    rig, p_L = scene()
+    fe = StereoFrontEnd(rig, FrontEndParams())
+    assert len(fe.process_tracks(0.0, features(rig, p_L, 0.0)).ids) > 0
+    empty = fe.process_tracks(1 / 30, StereoFeatures(1 / 30), R_prev_cur=np.eye(3))
+    assert len(empty.ids) == 0
+    # tracks start again at the next keyframe (at the latest keyframe_max_interval_s later)
+    t = 1 / 30 + FrontEndParams().keyframe_max_interval_s
+    again = fe.process_tracks(t, features(rig, p_L, t), R_prev_cur=np.eye(3))
+    assert again.keyframe and len(again.ids) > 0

@@ -9,7 +9,8 @@ With `measurement=True` the images are replaced by `stereo_features` (core.measu
 StereoFeatures: measurement-level tracks, vehicle/measurement_sensors.py), which enter the
 front end after its tracking and matching (`StereoFrontEnd.process_tracks`).
 Outputs: `state_estimate` (13: [r_W, v_W, q_WB, omega_B]) updated at the IMU rate, and
-`vio_status` (port_types.VioStatus).
+`vio_status` (port_types.VioStatus), and its numbers as `vio_health` (VIO_HEALTH_COLUMNS, for
+log.npz).
 
 One periodic update at the IMU rate adds the newest IMU sample, then, when both cameras show
 a new capture of the same time, hands that stereo frame over; the estimator processes it as
@@ -41,7 +42,7 @@ from pydrake.systems.sensors import ImageRgba8U
 
 from vioquad_drake.core.errors import VioquadError
 from vioquad_drake.core.measurements import StereoFeatures
-from vioquad_drake.core.port_types import IMU_SIZE, STATE_SIZE, VioStatus
+from vioquad_drake.core.port_types import IMU_SIZE, STATE_SIZE, VIO_HEALTH_COLUMNS, VioStatus
 from vioquad_drake.estimation.vio.stereo_rig import StereoRig
 from vioquad_drake.estimation.vio.vio_estimator import VioEstimator, VioParams
 
@@ -121,6 +122,14 @@ class GtsamVio(LeafSystem):
             "vio_status", lambda: AbstractValue.Make(VioStatus()),
             lambda c, out: out.set_value(c.get_abstract_state(int(self._status)).get_value()),
             prerequisites_of_calc={self.abstract_state_ticket(self._status)})
+        self.DeclareVectorOutputPort(
+            "vio_health", len(VIO_HEALTH_COLUMNS), self._calc_health,
+            prerequisites_of_calc={self.abstract_state_ticket(self._status)})
+
+    def _calc_health(self, context, output):
+        s = context.get_abstract_state(int(self._status)).get_value()
+        output.SetFromVector([s.initialised, s.healthy, s.consistency_chi2, s.bias_jumps,
+                              s.bias_adapting, s.landmarks, s.tracked_features])
 
     @classmethod
     def from_configs(cls, vio, stereo, imu, initial_position, initial_yaw: float,

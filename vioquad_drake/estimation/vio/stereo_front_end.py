@@ -65,6 +65,11 @@ class StereoFrame:
     n_new: int = 0
     parallax_px: float = 0.0
     ms: float = 0.0
+    # On keyframes after the first: vision's own motion since the previous keyframe (PnP of
+    # the tracks with their stereo depth there), the keyframe camera's pose in the current
+    # camera (4x4; None: no consensus), and the PnP inlier fraction (None: not tried).
+    vision_T_cur_kf: np.ndarray | None = None
+    vision_inlier_fraction: float | None = None
 
     @property
     def n_stereo(self) -> int:
@@ -176,9 +181,10 @@ class StereoFrontEnd:
                     or self.n_tracked < self.p.keyframe_min_tracked_fraction * self._kf_count)
         n_new = 0
         u_right = np.full(len(self._ids), np.nan)
+        vision = (None, None)
         if keyframe:
             if self._prev is not None:
-                self._check_against_keyframe(T_kf_cur)
+                vision = self._check_against_keyframe(T_kf_cur)
             n_new = detect()
             u_right = match()
             self._kf_uv = self._uv.astype(float).copy()
@@ -187,7 +193,8 @@ class StereoFrontEnd:
         self._prev = current
         return StereoFrame(t=t, keyframe=keyframe, ids=self._ids.copy(),
                            uv=self._uv.astype(float), u_right=u_right, n_new=n_new,
-                           parallax_px=parallax, ms=(time.perf_counter() - start) * 1e3)
+                           parallax_px=parallax, ms=(time.perf_counter() - start) * 1e3,
+                           vision_T_cur_kf=vision[0], vision_inlier_fraction=vision[1])
 
     # -- steps -----------------------------------------------------------------------------
 
@@ -225,7 +232,11 @@ class StereoFrontEnd:
     def _follow(self, features, R_cur_prev):
         """Measured tracks in place of KLT: a track continues where its measurement id does."""
         at = lookup(features.track_ids, self._mids)
-        uv = np.where(at[:, None] >= 0, features.uv_left[np.maximum(at, 0)], np.nan)
+        if len(features.uv_left) == 0:        # nothing measured (the scene out of view)
+            at = np.full(len(self._mids), -1)
+            uv = np.full((len(self._mids), 2), np.nan)
+        else:
+            uv = np.where(at[:, None] >= 0, features.uv_left[np.maximum(at, 0)], np.nan)
         ok = (at >= 0) & self._inside(uv, 1.0) & np.all(np.isfinite(uv), axis=1)
         prev_uv = self._uv
         self._uv = uv.astype(np.float32)
@@ -244,11 +255,13 @@ class StereoFrontEnd:
 
     def _check_against_keyframe(self, T_kf_cur):
         """PnP RANSAC of the tracks with stereo depth at the last keyframe: catches the slow
-        drift along epipolar lines that frame-to-frame epipolar RANSAC cannot see."""
+        drift along epipolar lines that frame-to-frame epipolar RANSAC cannot see. Returns
+        (T_cur_kf of the left camera from vision, inlier fraction): the consistency test's
+        measurement (vio/consistency.py); (None, None) with too few tracks to try."""
         rig, d = self.rig, self._disparity
         have = np.isfinite(d) & (d > 0)
         if np.count_nonzero(have) < 8:
-            return
+            return None, None
         z = rig.fx * rig.baseline / d[have]
         kf_uv = self._kf_uv[have]
         points = np.column_stack([(kf_uv[:, 0] - rig.cx) / rig.fx * z,
@@ -264,14 +277,18 @@ class StereoFrontEnd:
             useExtrinsicGuess=True, iterationsCount=50,
             reprojectionError=self.p.pnp_threshold_px, confidence=0.99,
             flags=cv2.SOLVEPNP_ITERATIVE)
+        fraction = 0.0 if inliers is None else len(inliers) / len(points)
         if not ok or inliers is None or len(inliers) < 0.5 * len(points):
-            return                     # no consensus: leave it to the back end's rejection
+            return None, fraction      # no consensus: leave it to the back end's rejection
         keep = np.ones(len(self._ids), bool)
         idx = np.flatnonzero(have)
         outlier = np.ones(len(idx), bool)
         outlier[inliers.ravel()] = False
         keep[idx[outlier]] = False
         self._keep(keep)
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = cv2.Rodrigues(rvec)[0], np.ravel(tvec)
+        return T, fraction
 
     def _parallax(self) -> float:
         """Median rotation-compensated displacement of the tracks since the last keyframe."""

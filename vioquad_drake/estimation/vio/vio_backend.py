@@ -9,12 +9,18 @@ with the new observation) each keyframe that sees it. When the oldest pose it to
 the window, iSAM2 folds the factor into the marginal on the remaining poses and deletes it;
 later observations of that landmark then start a fresh factor (no measurement counted twice).
 
+Bias jumps (vio/consistency.py): `add_keyframe(..., bias_walk=...)` gives the new IMU factor a
+looser bias random walk, and with `loosen_recent` the newest IMU factors already in the
+smoother are replaced by loosened copies (a factor's noise cannot be widened in place), so the
+bias can step at the keyframe where the jump happened.
+
 Degeneracy: an indeterminant system (GTSAM throws), a non-finite or implausible estimate,
 resets the smoother at the IMU-predicted state with wider priors, flagged by `resets`.
 """
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 
 import gtsam
@@ -66,6 +72,18 @@ def _finite_nav(nav) -> bool:
     return bool(np.all(np.isfinite(nav.pose().matrix())) and np.all(np.isfinite(nav.velocity())))
 
 
+def loosened_imu_factor(factor, pim, bias_walk):
+    """A copy of a CombinedImuFactor whose bias random walk is widened by `bias_walk` =
+    (gyro rad/s/sqrt(s), accel m/s^2/sqrt(s)) over the factor's interval. The covariance is
+    GTSAM's [rotation, position, velocity, accel bias, gyro bias]."""
+    gyro_walk, accel_walk = bias_walk
+    cov = np.array(pim.preintMeasCov(), dtype=float)
+    dt = pim.deltaTij()
+    cov[9:12, 9:12] += accel_walk ** 2 * dt * np.eye(3)
+    cov[12:15, 12:15] += gyro_walk ** 2 * dt * np.eye(3)
+    return factor.cloneWithNewNoiseModel(gtsam.noiseModel.Gaussian.Covariance(cov))
+
+
 def imu_params(p: BackendParams) -> gtsam.PreintegrationCombinedParams:
     """Continuous-time covariances: the noise densities squared (GTSAM divides by dt)."""
     params = gtsam.PreintegrationCombinedParams.MakeSharedU(GRAVITY)
@@ -104,6 +122,7 @@ class VioBackend:
         self.bias = gtsam.imuBias.ConstantBias()
         self.landmarks_in_graph = 0
         self.last_error = ""
+        self._imu_factors = collections.deque(maxlen=8)   # (slot, factor, pim), newest last
         # Marginals of the newest keyframe (None until one): pose in the IMU's tangent space
         # [rotation, translation] (GTSAM's Pose3 order), velocity in W.
         self.pose_covariance = None
@@ -127,6 +146,7 @@ class VioBackend:
         isam.relinearizeSkip = 1
         self.smoother = gtsam.IncrementalFixedLagSmoother(p.smoother_lag_s, isam)
         self._landmarks: dict[int, _Landmark] = {}
+        self._imu_factors.clear()
         self.k = 0
         self.t, self.nav, self.bias = float(t), nav, bias
         pose_sigmas = widen * np.array([p.prior_tilt_sigma, p.prior_tilt_sigma, p.prior_yaw_sigma]
@@ -159,21 +179,35 @@ class VioBackend:
 
     # -- keyframes -------------------------------------------------------------------------
 
-    def add_keyframe(self, t: float, pim, frame) -> bool:
+    def add_keyframe(self, t: float, pim, frame, bias_walk=None, loosen_recent: int = 0) -> bool:
         """Add keyframe k+1 at time t: IMU factor from k, stereo observations of `frame`
-        (ids, uv, u_right with NaN for mono). Returns False when the smoother was reset."""
+        (ids, uv, u_right with NaN for mono). `bias_walk` (gyro, accel): loosen the new IMU
+        factor's bias walk, and the `loosen_recent` newest ones before it. Returns False when
+        the smoother was reset."""
         prediction = pim.predict(self.nav, self.bias)
         if not _finite_nav(prediction) or not pim.deltaTij() > 0:
             self._reset(t, prediction, "no usable IMU between keyframes", frame)
             return False
         k0, k1 = self.k, self.k + 1
         graph = gtsam.NonlinearFactorGraph()
-        graph.add(gtsam.CombinedImuFactor(X(k0), V(k0), X(k1), V(k1), B(k0), B(k1), pim))
+        imu_factor = gtsam.CombinedImuFactor(X(k0), V(k0), X(k1), V(k1), B(k0), B(k1), pim)
+        if bias_walk is not None:
+            imu_factor = loosened_imu_factor(imu_factor, pim, bias_walk)
+        graph.add(imu_factor)
         values = gtsam.Values()
         values.insert(X(k1), prediction.pose())
         values.insert(V(k1), prediction.velocity())
         values.insert(B(k1), self.bias)
         to_remove, pending = self._landmark_factors(graph, k1, frame)
+        relaxed = []                  # (factor, pim) replacing older IMU factors, after the smart ones
+        if bias_walk is not None and loosen_recent > 0:
+            factors = self.smoother.getFactors()
+            for slot, factor, old_pim in list(self._imu_factors)[-loosen_recent:]:
+                if slot is not None and factors.exists(slot):
+                    to_remove.append(slot)
+                    relaxed.append((loosened_imu_factor(factor, old_pim, bias_walk), old_pim))
+            for factor, _ in relaxed:
+                graph.add(factor)
         try:
             self.smoother.update(graph, values, {X(k1): t, V(k1): t, B(k1): t}, to_remove)
             new_slots = list(self.smoother.getISAM2Result().getNewFactorsIndices())
@@ -193,6 +227,12 @@ class VioBackend:
         # slot 0 of the new factors is the IMU factor; then the smart factors in order
         for lid, slot in zip(pending, new_slots[1:]):
             self._landmarks[lid].slot = slot
+        if relaxed:                   # their entries now point at the loosened copies
+            kept = [e for e in self._imu_factors if e[0] not in to_remove]
+            self._imu_factors.clear()
+            self._imu_factors.extend(kept + [(s, f, q) for s, (f, q) in
+                                             zip(new_slots[1 + len(pending):], relaxed)])
+        self._imu_factors.append((new_slots[0] if new_slots else None, imu_factor, pim))
         self._forget_marginalised()
         self.k, self.t = k1, float(t)
         self.nav, self.bias = gtsam.NavState(pose, velocity), bias

@@ -27,6 +27,8 @@ import numpy as np
 
 from vioquad_drake.core.port_types import GRAVITY, VioStatus
 from vioquad_drake.core.rotations import rotation_to_quat, skew
+from vioquad_drake.estimation.vio.consistency import (ConsistencyMonitor, ConsistencyParams,
+                                                      motion_innovation)
 from vioquad_drake.estimation.vio.stereo_front_end import FrontEndParams, StereoFrontEnd
 from vioquad_drake.estimation.vio.stereo_rig import StereoRig, to_gray
 from vioquad_drake.estimation.vio.vio_backend import BackendParams, VioBackend
@@ -48,6 +50,7 @@ class VioParams:
     frontend: FrontEndParams = FrontEndParams()
     backend: BackendParams = BackendParams()
     init: InitParams = InitParams()
+    consistency: ConsistencyParams = ConsistencyParams()
     vision: bool = True                  # False: IMU-only propagation after initialisation
 
     @classmethod
@@ -63,7 +66,8 @@ class VioParams:
                            accel_random_walk=imu_config.accel_random_walk)
         return cls(frontend=FrontEndParams.from_config(vio_config),
                    backend=BackendParams(**backend),
-                   init=InitParams(duration_s=vio_config.init_duration_s), vision=vision)
+                   init=InitParams(duration_s=vio_config.init_duration_s),
+                   consistency=ConsistencyParams.from_config(vio_config), vision=vision)
 
 
 def gravity_aligned_rotation(f_B, yaw: float) -> np.ndarray:
@@ -93,6 +97,7 @@ class VioEstimator:
         self.initial_yaw = float(initial_yaw)
         self._initial_pose_at = initial_pose_at
         self.frontend = StereoFrontEnd(rig, params.frontend)
+        self.consistency = ConsistencyMonitor(params.consistency)
         self.backend = VioBackend(params.backend, rig.fx, rig.fy, rig.cx, rig.cy,
                                   rig.baseline, rig.T_IL)
         self._window = collections.deque()            # (t, accel, gyro) for initialisation
@@ -188,7 +193,12 @@ class VioEstimator:
             if frame is not None:
                 self.backend.observe_first(frame)
         elif frame is not None and frame.keyframe:
-            self.backend.add_keyframe(t, self._kf_pim, frame)
+            jump = self._check_consistency(t, T, frame)
+            c = self.p.consistency
+            walk = (c.adapt_gyro_walk, c.adapt_accel_walk) if self.consistency.adapting(t) else None
+            # on a jump, loosen the factors since the window's first keyframe as well
+            self.backend.add_keyframe(t, self._kf_pim, frame, bias_walk=walk,
+                                      loosen_recent=c.window_keyframes if jump else 0)
             self.keyframes += 1
             self._kf_pim = self.backend.new_pim()
             self._R_kf_prev_frame = np.eye(3)
@@ -203,6 +213,16 @@ class VioEstimator:
         self.frame_ms.append(self.last_frame_ms)
         self.history.append((t, self.state_estimate()))
         return frame
+
+    def _check_consistency(self, t, T_kf_cur, frame) -> bool:
+        """Vision's motion since the keyframe against the IMU's prediction T_kf_cur (the
+        ConsistencyMonitor's test); True on a detected bias jump."""
+        innovation = None
+        if frame.vision_T_cur_kf is not None and T_kf_cur is not None:
+            innovation = motion_innovation(T_kf_cur, frame.vision_T_cur_kf, self.rig.T_IL)
+        cov = self.backend.pose_covariance
+        sigma = float(np.sqrt(np.max(np.diag(cov)[3:6]))) if cov is not None else None
+        return self.consistency.keyframe(t, innovation, frame.vision_inlier_fraction, sigma)
 
     def _motion_since_keyframe(self):
         """T_kf_cur (4x4) of the IMU frame, predicted by preintegration from the keyframe."""
@@ -317,8 +337,13 @@ class VioEstimator:
 
     def status(self) -> VioStatus:
         b = self.backend
+        c = self.consistency
         return VioStatus(initialised=self.initialised,
-                         healthy=bool(self.initialised and (not self.p.vision or b.healthy())),
+                         healthy=bool(self.initialised and (not self.p.vision or (
+                             b.healthy() and c.healthy))),
+                         consistency_chi2=float(c.chi2), bias_jumps=int(c.jumps),
+                         bias_adapting=bool(c.adapting(b.t if b.t is not None else 0.0)),
+                         health_reason=c.reason,
                          tracked_features=int(self.tracked), keyframes=int(self.keyframes),
                          last_update_ms=float(self.last_frame_ms), resets=int(b.resets),
                          landmarks=int(b.landmarks_in_graph), t_initialised=self.t_init,

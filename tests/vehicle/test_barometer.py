@@ -1,0 +1,116 @@
+"""The barometer against the statistics of its error model: a level vehicle at height h reads h
+with the configured white-noise std, the offset's variance grows as drift^2 t (a random walk),
+the ground effect reads low only near the surface, and a seed gives the same noise again."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from pydrake.common import RandomDistribution, RandomGenerator
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, RandomSource
+
+from vioquad_drake.config.scenario import BarometerConfig
+from vioquad_drake.vehicle.barometer import (NOISE_SIZE, Barometer, baro_sample,
+                                             ground_effect_error, walk_step_std)
+from vioquad_drake.vehicle.world import pad_state_vector
+
+
+def state_at(position, rpy=(0.0, 0.0, 0.0)):
+    q = RollPitchYaw(rpy).ToQuaternion()
+    return np.concatenate([position, np.zeros(3), [q.w(), q.x(), q.y(), q.z()], np.zeros(3)])
+
+
+def pad_at(position, yaw=0.0):
+    return pad_state_vector(RigidTransform(RollPitchYaw(0.0, 0.0, yaw), list(position)))
+
+
+def baro_series(config, position, seed, duration, pad=None, pad_size=1.0):
+    """The barometer's samples (n, 2) over `duration` s for a vehicle held at `position`."""
+    builder = DiagramBuilder()
+    state = builder.AddSystem(ConstantVectorSource(state_at(position)))
+    pad_state = builder.AddSystem(ConstantVectorSource(
+        pad_at((10.0, 10.0, 0.0)) if pad is None else pad))
+    random = builder.AddSystem(RandomSource(RandomDistribution.kGaussian, NOISE_SIZE,
+                                            1.0 / config.rate_hz))
+    baro = builder.AddSystem(Barometer(config, pad_size))
+    builder.Connect(state.get_output_port(), baro.GetInputPort("true_state"))
+    builder.Connect(pad_state.get_output_port(), baro.GetInputPort("pad_state"))
+    builder.Connect(random.get_output_port(), baro.GetInputPort("noise"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    diagram.SetRandomContext(context, RandomGenerator(seed))
+    port = baro.GetOutputPort("barometer")
+    baro_context = baro.GetMyContextFromRoot(context)
+    before = port.Eval(baro_context).copy()
+    dt = 1.0 / config.rate_hz
+    samples = []
+    for k in range(int(round(duration * config.rate_hz))):
+        simulator.AdvanceTo(k * dt + dt / 2)
+        samples.append(port.Eval(baro_context).copy())
+    return before, np.array(samples)
+
+
+def test_level_at_height_h_reads_h_with_the_white_noise_std():
+    config = BarometerConfig(drift=0.0)
+    before, y = baro_series(config, [1.0, 2.0, 3.0], seed=4, duration=20.0)
+    assert before[1] == 0.0                       # nothing measured yet
+    assert np.all(y[:, 1] == 1.0)
+    n = len(y)
+    assert n == 1000
+    assert abs(y[:, 0].mean() - 3.0) < 4 * config.noise_std / np.sqrt(n)
+    # the sample std of n normals: relative error about 1/sqrt(2n) = 2.2 %
+    assert y[:, 0].std(ddof=1) == pytest.approx(config.noise_std, rel=0.1)
+
+
+def test_the_drift_is_a_random_walk_its_variance_linear_in_time():
+    drift, rate = 0.05, 50.0
+    walk = walk_step_std(drift, rate)
+    rng = np.random.default_rng(0)
+    walkers = 4000
+    offset = np.zeros(walkers)
+    variances = {}
+    for k in range(1, int(100 * rate) + 1):
+        noise = rng.standard_normal((walkers, 2))
+        _, offset = baro_sample(np.zeros(walkers), offset, noise, 0.0, walk)
+        if k in (int(10 * rate), int(40 * rate), int(100 * rate)):
+            variances[k / rate] = offset.var()
+    for t, var in variances.items():
+        # the variance estimate of 4000 normals: relative std sqrt(2 / 4000) = 2.2 %
+        assert var == pytest.approx(drift ** 2 * t, rel=0.1), t
+
+
+def test_the_same_seed_gives_the_same_noise_another_seed_other_noise():
+    config = BarometerConfig()
+    _, a = baro_series(config, [0.0, 0.0, 1.5], seed=11, duration=1.0)
+    _, b = baro_series(config, [0.0, 0.0, 1.5], seed=11, duration=1.0)
+    _, c = baro_series(config, [0.0, 0.0, 1.5], seed=12, duration=1.0)
+    np.testing.assert_array_equal(a, b)
+    assert not np.allclose(a[:, 0], c[:, 0])
+
+
+def test_ground_effect_reads_low_near_the_surface_and_is_off_by_default():
+    assert not BarometerConfig().ground_effect
+    assert ground_effect_error(0.0, BarometerConfig()) == 0.0
+    config = BarometerConfig(ground_effect=True, ground_effect_height=0.5, ground_effect_max=0.3)
+    assert ground_effect_error(0.0, config) == pytest.approx(-0.3)
+    assert ground_effect_error(0.25, config) == pytest.approx(-0.3 * 0.25)
+    assert ground_effect_error(0.5, config) == 0.0
+    assert ground_effect_error(3.0, config) == 0.0
+    heights = np.linspace(0.0, 0.5, 11)
+    errors = [ground_effect_error(h, config) for h in heights]
+    assert np.all(np.diff(errors) > 0)             # weaker the higher the rotors
+
+
+def test_ground_effect_is_measured_from_the_pad_top_over_a_raised_pad():
+    config = dataclasses.replace(BarometerConfig(drift=0.0, noise_std=0.0), ground_effect=True)
+    pad = pad_at((0.0, 0.0, 0.4), yaw=0.7)
+    # 0.6 m over the ground but 0.2 m over the pad's top: the wash reaches the baro
+    _, over_pad = baro_series(config, [0.1, -0.1, 0.6], 0, 0.1, pad=pad)
+    _, beside = baro_series(config, [3.0, 0.0, 0.6], 0, 0.1, pad=pad)
+    expected = 0.6 + ground_effect_error(0.2, config)
+    np.testing.assert_allclose(over_pad[:, 0], expected)
+    np.testing.assert_allclose(beside[:, 0], 0.6)
