@@ -269,6 +269,8 @@ class ProjectingFrontEnd:
             self._kf_pose = T_WC
         return StereoFrame(t=t, keyframe=keyframe, ids=ids.astype(np.int64), uv=uv,
                            u_right=u_right, vision_T_cur_kf=vision,
+                           vision_covariance=None if vision is None else np.diag(
+                               [self.vision_noise[0] ** 2] * 3 + [self.vision_noise[1] ** 2] * 3),
                            vision_inlier_fraction=None if vision is None else 0.9)
 
 

@@ -12,10 +12,12 @@ OFFBOARD, and streams HIGHRES_IMU, ATTITUDE_QUATERNION, LOCAL_POSITION_NED, ODOM
 EXTENDED_SYS_STATE, SYS_STATUS, ACTUATOR_OUTPUT_STATUS, ATTITUDE_TARGET, TIMESYNC, and from
 the scenario's simulated barometer and rangefinder (sensors.barometer, sensors.rangefinder,
 with their noise) ALTITUDE and a downward DISTANCE_SENSOR (10 Hz each, PX4's onboard profile;
-DISTANCE_SENSOR as PX4 forwards a reading: cm, an invalid one with signal_quality 1) and, as PX4
-SITL does, the ground truth as HIL_STATE_QUATERNION (lat/lon about a home at W's origin). The
-peer has no EKF: its LOCAL_POSITION_NED is exact, its ALTITUDE's altitude_local the barometer's
-(PX4's default height reference, EKF2_HGT_REF baro). The rules are tools/px4_commander.py's.
+DISTANCE_SENSOR as PX4 forwards a reading: cm, an invalid one with signal_quality 1),
+ESTIMATOR_STATUS (1 Hz; `estimate_healthy` False: no horizontal aiding) and, as PX4 SITL does,
+the ground truth as HIL_STATE_QUATERNION (lat/lon about a home at W's origin); those from its
+sensors and estimate are tools/fake_px4_telemetry.py's. The peer has no EKF: its
+LOCAL_POSITION_NED is exact, its ALTITUDE's altitude_local the barometer's (PX4's default
+height reference, EKF2_HGT_REF baro). The rules are tools/px4_commander.py's.
 Rates follow MAV_CMD_SET_MESSAGE_INTERVAL.
 
 Lockstep (--lockstep): the peer's simulated clock drives the diagram, as PX4 SITL's lockstep
@@ -42,11 +44,12 @@ import numpy as np
 
 from vioquad_drake.hardware import frames_ned
 from vioquad_drake.control.geometric_controller import GeometricGains
-from vioquad_drake.core.port_types import GRAVITY_W
 from vioquad_drake.hardware.mavlink_link import LOCKSTEP_ANNOUNCE, mavlink, open_connection
 from vioquad_drake.core.rotations import quat_to_rotation
 from vioquad_drake.hardware.thrust_map import ThrustMap
 from vioquad_drake._data.tools.px4_commander import Commander, Px4Params
+from vioquad_drake._data.tools.fake_px4_telemetry import (
+    imu_frd, peer_sensors, send_altitude, send_distance_sensor, send_estimator_status)
 
 R = mavlink
 STREAMS = {   # message id -> default rate (Hz), about PX4's onboard profile
@@ -57,6 +60,7 @@ STREAMS = {   # message id -> default rate (Hz), about PX4's onboard profile
     R.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 10.0, R.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0,
     R.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0, R.MAVLINK_MSG_ID_TIMESYNC: 1.0,
     R.MAVLINK_MSG_ID_ALTITUDE: 10.0, R.MAVLINK_MSG_ID_DISTANCE_SENSOR: 10.0,
+    R.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 1.0,
 }
 NAN21 = [float("nan")] + [0.0] * 20
 
@@ -65,11 +69,12 @@ class FakePx4:
     """The peer. `run()` in the caller's thread, or `start()` / `stop()` in a thread of its own.
     Attributes the tests read: `commander` (mode, armed, log), `commands` (t, command,
     confirmation, result), `truth` (t, 13-state), `odometry_in`, `ev_in` (external vision as EKF2
-    would get it), `setpoints_in`."""
+    would get it), `setpoints_in`. Tests set `estimate_healthy` to make ESTIMATOR_STATUS report
+    an estimate without horizontal aiding."""
 
     def __init__(self, scenario, url="udpout:127.0.0.1:14540", lockstep=False, tick=0.004,
                  sync=0.01, lockstep_timeout=3.0, params=None, drop_commands=0, battery_v=16.2,
-                 battery_drain_v_per_s=0.0, system_id=1, verbose=False):
+                 battery_drain_v_per_s=0.0, system_id=1, verbose=False, estimate_healthy=True):
         from pydrake.systems.analysis import Simulator
         from vioquad_drake.vehicle.sim_vehicle import SimVehicle
         from pydrake.common import RandomGenerator
@@ -106,6 +111,7 @@ class FakePx4:
         self.conn = open_connection(url, system_id, 1)
         self.drop_commands = drop_commands
         self.battery = (battery_v, battery_drain_v_per_s)
+        self.estimate_healthy = estimate_healthy
         self.verbose = verbose
         self.rates = dict(STREAMS)
         self.next_send = {k: 0.0 for k in STREAMS}
@@ -362,7 +368,7 @@ class FakePx4:
             if k == R.MAVLINK_MSG_ID_HEARTBEAT:
                 self._send_heartbeat()
             elif k == R.MAVLINK_MSG_ID_HIGHRES_IMU:
-                accel, gyro = self._imu(state)
+                accel, gyro = imu_frd(self, state)
                 self._send_msg(mav.highres_imu_send, t_us, *accel, *gyro, 0.0, 0.0, 0.0,
                                1013.25, 0.0, 0.0, 20.0, 0x3F, 0)
             elif k == R.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
@@ -403,57 +409,11 @@ class FakePx4:
             elif k == R.MAVLINK_MSG_ID_TIMESYNC:
                 self._send_msg(mav.timesync_send, 0, int(self.clock() * 1e9))
             elif k == R.MAVLINK_MSG_ID_DISTANCE_SENSOR:
-                self._distance_sensor(t_ms)
+                send_distance_sensor(self, t_ms)
             elif k == R.MAVLINK_MSG_ID_ALTITUDE:
-                self._altitude(t_us, state)
-
-    def _imu(self, state):
-        """Specific force and rates in FRD: the sensors' noisy IMU where the scenario enables
-        it (sensors.imu), else exact from the plant's accelerations."""
-        vdot = self.vehicle.plant.get_generalized_acceleration_output_port().Eval(
-            self.plant_context)
-        self.last_accel = frames_ned.enu_to_ned(vdot[3:6])
-        if self.has_imu:
-            imu = self.vehicle.GetOutputPort("imu").Eval(self.context)
-            return frames_ned.flu_to_frd(imu[0:3]), frames_ned.flu_to_frd(imu[3:6])
-        R_WB = quat_to_rotation(state[6:10] / np.linalg.norm(state[6:10]))
-        specific_force_B = R_WB.T @ (vdot[3:6] - GRAVITY_W)
-        return frames_ned.flu_to_frd(specific_force_B), frames_ned.flu_to_frd(state[10:13])
-
-    def _distance_sensor(self, t_ms: int):
-        """DISTANCE_SENSOR as PX4 forwards its distance_sensor topic: cm, downward, variance in
-        cm^2 (at most 255), signal_quality 100 or 1 (invalid, with distance 0)."""
-        if not self.vehicle.HasOutputPort("rangefinder"):
-            return                         # PX4 without a rangefinder sends none
-        distance, valid = self.vehicle.GetOutputPort("rangefinder").Eval(self.context)
-        c = self.rangefinder_config
-        sigma_cm = (c.noise_std + c.noise_per_metre * distance) * 100.0
-        fov = 2.0 * c.beam_half_angle
-        self._send_msg(self.conn.mav.distance_sensor_send, t_ms, int(round(c.min_range * 100)),
-                       int(round(c.max_range * 100)), int(round(distance * 100)) if valid else 0,
-                       R.MAV_DISTANCE_SENSOR_LASER, 0, R.MAV_SENSOR_ROTATION_PITCH_270,
-                       int(min(sigma_cm ** 2, 255)), fov, fov, [0.0, 0.0, 0.0, 0.0],
-                       100 if valid else 1)
-
-    def _altitude(self, t_us: int, state):
-        """ALTITUDE as PX4 fills it: altitude_monotonic the baro's (AMSL), altitude_local up from
-        the local origin (here the baro's), bottom_clearance the rangefinder's vertical range;
-        NaN what is unknown."""
-        if not self.vehicle.HasOutputPort("barometer"):
-            return
-        nan = float("nan")
-        baro, baro_valid = self.vehicle.GetOutputPort("barometer").Eval(self.context)
-        home_alt = frames_ned.GeoHome().alt_m
-        local = baro - self.spawn[2] if baro_valid else nan
-        monotonic = home_alt + baro if baro_valid else nan
-        bottom = nan
-        if self.vehicle.HasOutputPort("rangefinder"):
-            distance, valid = self.vehicle.GetOutputPort("rangefinder").Eval(self.context)
-            if valid:
-                q = state[6:10] / np.linalg.norm(state[6:10])
-                bottom = float(distance * quat_to_rotation(q)[2, 2])    # cos(tilt)
-        self._send_msg(self.conn.mav.altitude_send, t_us, monotonic, monotonic, local, local,
-                       local - bottom, bottom)
+                send_altitude(self, t_us, state)
+            elif k == R.MAVLINK_MSG_ID_ESTIMATOR_STATUS:
+                send_estimator_status(self, t_us)
 
     def _send_heartbeat(self):
         if self.lockstep:          # the lockstep protocol is ours: say so with every heartbeat
@@ -466,17 +426,6 @@ class FakePx4:
         status = R.MAV_STATE_ACTIVE if c.armed else R.MAV_STATE_STANDBY
         self._send_msg(self.conn.mav.heartbeat_send, R.MAV_TYPE_QUADROTOR, R.MAV_AUTOPILOT_PX4,
                        base, c.custom_mode, status)
-
-
-def peer_sensors(sensors):
-    """The peer's sensors: the scenario's IMU, barometer and rangefinder (those enabled), no
-    cameras (the fly diagram renders those from HIL_STATE_QUATERNION); None without any."""
-    if not (sensors.imu.enabled or sensors.barometer.enabled or sensors.rangefinder.enabled):
-        return None
-    sensors = copy.deepcopy(sensors)
-    sensors.down_camera_enabled = False
-    sensors.stereo.enabled = False
-    return sensors
 
 
 def main(argv=None) -> int:

@@ -94,6 +94,29 @@ def test_motors_off_without_landing_falls_back_to_nav_land():
     assert s.phase == "landing" and out.requests == ["land"]
 
 
+def test_a_land_request_in_flight_is_one_nav_land_and_never_offboard_again():
+    land = [1.0, 1.0, 1.0]                  # the supervisor's autopilot_land: arm, offboard held
+    s = flying_state()
+    s, out = step(s, view(1.0, mode="offboard", armed=True, landed=False), land)
+    assert s.phase == "landing" and out.requests == ["land"]
+    assert out.events == ["landing requested"]
+    s, out = step(s, view(1.02, mode="offboard", armed=True, landed=False, pending={"land"}),
+                  land)
+    assert out.requests == []               # waiting for the ACK
+    requests = []
+    for k in range(1, 200):                 # PX4 in LAND (out of OFFBOARD), then on the ground
+        t = 1.1 + 0.05 * k
+        s, out = step(s, view(t, mode="land", armed=True, landed=t > 8.0), land)
+        requests += out.requests
+    s, out = step(s, view(12.0, mode="land", armed=False, landed=True), land)
+    requests += out.requests
+    assert requests == [] and s.phase == "idle"       # PX4 disarmed itself; nothing re-arms
+    # Armed and asked to land before OFFBOARD was reached: NAV_LAND, not OFFBOARD.
+    s, _ = step(PolicyState(), view(0.0, armed=True, mode="hold", landed=False), [0.0, 1.0, 1.0])
+    s, out = step(s, view(0.1, armed=True, mode="hold", landed=False), land)
+    assert s.phase == "landing" and out.requests == ["land"]
+
+
 def test_watchdog_reports_leaving_offboard_and_never_asks_for_it_again():
     s = flying_state()
     s, out = step(s, view(2.0, mode="hold", armed=True, landed=False), ARM_OFFBOARD)

@@ -64,3 +64,69 @@ def test_touchdown_is_slow_from_any_height(z0, vz0, vz_error):
         for _ in range(int(params.hold_time / 0.01) + 1):
             timer, touched = touchdown_step(timer, 0.01, vz_error, on_gear, 0.12, params)
         assert touched
+
+
+def fly_sideways(measure, t_end=8.0, dt=0.01, tilt_error_deg=0.0, mu=0.17, v0=1.0):
+    """A rigid body flown by the law (thrust along body z, body rates as commanded, rotor drag
+    -mu v in the rotor plane), its attitude estimate tilted by `tilt_error_deg` about x from
+    the truth (a Mahony filter's error). `measure(x, f_B)`: the velocity the law damps (None:
+    level only). Returns the true state at the end."""
+    from vioquad_drake.core.rotations import quat_multiply, quat_to_rotation, rot_exp, rotation_to_quat
+    from vioquad_drake.mission.descent_override import damp_step
+    x = np.zeros(13)
+    x[2], x[3], x[6] = 3.0, v0, 1.0
+    R_err = rot_exp([np.radians(tilt_error_deg), 0.0, 0.0])
+    damp = np.zeros(4)
+    f_B = np.array([0.0, 0.0, GRAVITY])
+    for _ in range(int(t_end / dt)):
+        R = quat_to_rotation(x[6:10] / np.linalg.norm(x[6:10]))
+        estimate = x.copy()
+        estimate[6:10] = rotation_to_quat(R_err @ R)[0]
+        v = measure(estimate, f_B)
+        if v is not None:
+            damp = damp_step(damp, v, dt)
+        u = level_descent_control(estimate, 0.2, (0.0, 20.0), np.full(3, 3.0),
+                                  damp=damp if v is not None else None)
+        drag_B = -mu * (R.T @ x[3:6])
+        drag_B[2] = 0.0
+        f_B = np.array([0.0, 0.0, u[0]]) + drag_B
+        x[0:3] += x[3:6] * dt
+        x[3:6] += (R @ f_B - [0.0, 0.0, GRAVITY]) * dt
+        w = u[1:4] * dt
+        angle = np.linalg.norm(w)
+        dq = np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * w / max(angle, 1e-12)])
+        x[6:10] = quat_multiply(x[6:10], dq)
+    return x
+
+
+def test_with_the_pad_relative_velocity_the_descent_stops_a_sideways_drift():
+    """From 1 m/s sideways: level-only keeps drifting (drag alone slows it slowly); damped on
+    the measured velocity, the drift is gone, and it still sinks at the descent speed."""
+    level = fly_sideways(lambda x, f: None, t_end=5.0)
+    assert abs(level[3]) > 0.3
+    damped = fly_sideways(lambda x, f: x[3:5], t_end=5.0)
+    assert np.linalg.norm(damped[3:5]) < 0.1
+    assert abs(damped[5] + 0.2) < 0.05
+
+
+def test_without_the_pad_the_rotor_drag_airspeed_holds_a_tilted_attitude_estimate():
+    """A 6 deg attitude-estimate error: level-only settles at g tan(6 deg) / mu sideways
+    (6 m/s); damping the airspeed the accelerometer's drag shows (and its integral) holds it
+    near zero."""
+    from vioquad_drake.core.rotations import quat_to_rotation
+    from vioquad_drake.mission.descent_override import drag_airspeed_W
+    mu = 0.17
+    level = fly_sideways(lambda x, f: None, t_end=20.0, tilt_error_deg=6.0, mu=mu, v0=0.0)
+    assert np.linalg.norm(level[3:5]) > 2.0
+    drag = lambda x, f: drag_airspeed_W(f, quat_to_rotation(x[6:10]), mu)
+    held = fly_sideways(drag, t_end=20.0, tilt_error_deg=6.0, mu=mu, v0=0.0)
+    assert np.linalg.norm(held[3:5]) < 0.15
+
+
+def test_drag_per_mass_matches_the_rotor_drag_at_hover():
+    from vioquad_drake.mission.descent_override import drag_per_mass
+    from vioquad_drake.vehicle.wind_force import rotor_drag
+    m, k_f, c = 1.5, 5.84e-6, 8.06428e-5
+    omega = np.sqrt(m * GRAVITY / 4 / k_f)
+    F = rotor_drag(np.eye(3), np.tile([1.0, 0.0, 0.0], (4, 1)), np.full(4, omega), c)
+    assert drag_per_mass(m, k_f, c) == pytest.approx(-np.sum(F[:, 0]) / m, rel=1e-9)

@@ -10,6 +10,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 
 from vioquad_drake.config.scenario import Scenario
 from vioquad_drake.core.port_types import GRAVITY, PadEstimate, PlanStatus, VehicleStatus
+from vioquad_drake.mission.landing_supervisor import vehicle_command
 from vioquad_drake.mission.supervisor_logic import (SOURCE_INERTIAL, SOURCE_NOT_READY,
                                                     SOURCE_PAD_RELATIVE, SOURCE_PRIMARY,
                                                     SupervisorConfig, SupervisorInputs,
@@ -241,6 +242,64 @@ def test_dead_estimate_levels_and_descends():
     f.x, f.tau = state([1, 1, 0.1]), 0.7 * GRAVITY
     f.step(6)
     assert f.mem.mode == "aborted" and not f.mem.armed
+
+
+def px4_search(estimate_ok=True):
+    """Searching on PX4 over MAVLink (autopilot_land), PX4's own estimate as given."""
+    f = airborne_search()
+    f.cfg.autopilot_land = True
+    f.vehicle = VehicleStatus(armed=True, mode="offboard", landed=False, estimate_ok=estimate_ok)
+    return f
+
+
+def test_dead_estimate_on_px4_with_a_healthy_estimate_hands_the_landing_to_px4():
+    f = px4_search()
+    assert not f.mem.land
+    f.source = SOURCE_INERTIAL
+    f.step()
+    assert f.mem.mode == "autopilot_land" and f.mem.land and f.mem.armed
+    assert "autopilot lands" in f.mem.log[-1][2]
+    # PX4's estimate failing too changes nothing here: PX4's own failsafe descends in LAND.
+    f.vehicle = dataclasses.replace(f.vehicle, mode="land", estimate_ok=False)
+    f.source = SOURCE_PRIMARY                        # nor does the VIO coming back
+    f.step(50)
+    assert f.mem.mode == "autopilot_land" and f.mem.land and f.mem.armed
+    # Touchdown by PX4's land detector (armed, landed) ends the mission off the pad.
+    assert vehicle_command(f.mem) == [1.0, 1.0, 1.0]     # LandingSupervisor's output
+    f.vehicle = dataclasses.replace(f.vehicle, landed=True)
+    f.step(6)
+    assert f.mem.mode == "aborted" and not f.mem.armed and f.mem.land
+    assert vehicle_command(f.mem) == [0.0, 1.0, 1.0]
+
+
+def test_px4_landing_and_disarming_itself_ends_the_mission():
+    f = px4_search()
+    f.source = SOURCE_INERTIAL
+    f.step()
+    assert f.mem.mode == "autopilot_land"
+    f.vehicle = dataclasses.replace(f.vehicle, mode="land", armed=False, landed=True)
+    f.step()
+    assert f.mem.mode == "aborted" and not f.mem.armed
+
+
+def test_dead_estimate_on_px4_with_an_unhealthy_estimate_descends_blind():
+    f = px4_search(estimate_ok=False)
+    f.source = SOURCE_INERTIAL
+    f.step(10)
+    assert f.mem.mode == "fallback_descend" and not f.mem.land
+    # PX4's estimate reported healthy later in the descent: PX4 lands instead.
+    f.vehicle = dataclasses.replace(f.vehicle, estimate_ok=True)
+    f.step()
+    assert f.mem.mode == "autopilot_land" and f.mem.land
+
+
+def test_dead_estimate_in_simulation_descends_blind_whatever_the_status_says():
+    f = airborne_search()                            # SimVehicle: autopilot_land False
+    assert not f.cfg.autopilot_land
+    f.vehicle = VehicleStatus(armed=True, mode="offboard", landed=False, estimate_ok=True)
+    f.source = SOURCE_INERTIAL
+    f.step(10)
+    assert f.mem.mode == "fallback_descend" and not f.mem.land
 
 
 def test_a_failed_takeoff_plan_aborts():

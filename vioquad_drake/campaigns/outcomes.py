@@ -35,7 +35,7 @@ CRASH_TILT_DEG = 60.0
 FLIPPED_TILT_DEG = 90.0
 # Modes in which a ground contact is the mission's own descent.
 DESCENT_MODES = ("landing", "abort_land", "fallback_descend", "fallback_pad_relative", "landed",
-                 "aborted")
+                 "aborted", "autopilot_land")
 OUTCOMES = ("landed safely", "crash", "hard landing", "no touchdown", "error", "timeout")
 
 

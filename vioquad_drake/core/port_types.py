@@ -130,6 +130,9 @@ class VehicleStatus:
     landed: bool = True
     link_ok: bool = True
     battery_v: float = float("nan")
+    # The autopilot's own estimate is good enough for it to land on (PX4: ESTIMATOR_STATUS,
+    # hardware/mavlink_link.py estimate_healthy); always False without an autopilot.
+    estimate_ok: bool = False
 
 
 @dataclasses.dataclass
@@ -198,7 +201,7 @@ class PlanStatus:
 # these names; a new mode is appended, never inserted, so that old logs keep their meaning.
 MODES = ("idle", "takeoff", "hover", "waypoints", "search", "plan_landing", "landing",
          "regain_view", "recenter", "abort_land", "fallback_pad_relative", "fallback_descend",
-         "landed", "aborted", "slow_down")
+         "landed", "aborted", "slow_down", "autopilot_land")
 
 
 def mode_code(name: str) -> int:

@@ -6,8 +6,9 @@ optional: when connected it goes to PX4 as external-vision ODOMETRY at `odometry
 covariances and quality).
 Out: `imu` (HIGHRES_IMU, FLU), `fcu_state` (PX4's own estimate: ATTITUDE_QUATERNION +
 LOCAL_POSITION_NED or ODOMETRY, in W), `vehicle_status` (HEARTBEAT, EXTENDED_SYS_STATE,
-SYS_STATUS), `barometer` (2: [altitude m in W, valid] from ALTITUDE's altitude_local, PX4's
-baro-referenced height, plus the local origin's z) and `rangefinder` (2: [range m, valid] from
+SYS_STATUS; estimate_ok from a fresh ESTIMATOR_STATUS), `barometer` (2: [altitude m in W,
+valid] from ALTITUDE's altitude_local, PX4's baro-referenced height, plus the local origin's
+z) and `rangefinder` (2: [range m, valid] from
 a downward DISTANCE_SENSOR), each valid while its newest message is in range and at most
 ALTITUDE_SENSOR_MAX_AGE_S old (never received: valid 0, value 0), and for logs and metrics
 `true_state` (SITL: HIL_STATE_QUATERNION ground truth; hardware: the same as `fcu_state`, there
@@ -47,6 +48,9 @@ _IMU, _FCU, _TRUTH, _GEAR, _ROTORS, _IMU_TIME = (slice(0, 6), slice(6, 19), slic
                                                  slice(32, 33), slice(33, 37), slice(37, 38))
 _LATCH_SIZE = 38
 ALTITUDE_SENSOR_MAX_AGE_S = 0.5           # older ALTITUDE / DISTANCE_SENSOR: not valid
+# PX4's onboard profile streams ESTIMATOR_STATUS at 1 Hz: one missed message (plus latency) is
+# stale, one period late is not.
+ESTIMATOR_STATUS_MAX_AGE_S = 1.5
 LANDED_ON_GROUND = 1                      # MAV_LANDED_STATE_ON_GROUND
 
 COMMANDS = {   # policy request -> (MAV_CMD, params)
@@ -114,14 +118,21 @@ def latch_telemetry(tel, t_flight: float, lockstep: bool, cfg: LatchConfig, prev
     return out
 
 
-def _fresh_value(samples, t_flight: float, lockstep: bool):
-    """The newest sample's value if valid and fresh, else None. Fresh: at most
-    ALTITUDE_SENSOR_MAX_AGE_S since it was stamped or, later, arrived (a peer behind real time
-    stamps its data late, but while its messages come they are PX4's newest)."""
+def _fresh_value(samples, t_flight: float, lockstep: bool,
+                 max_age: float = ALTITUDE_SENSOR_MAX_AGE_S):
+    """The newest sample's value if valid and fresh, else None. Fresh: at most `max_age` since
+    it was stamped or, later, arrived (a peer behind real time stamps its data late, but while
+    its messages come they are PX4's newest)."""
     sample = _newest(samples, t_flight, lockstep)
     if sample is None or not sample[2]:
         return None
-    return sample[1] if t_flight - max(sample[0], sample[3]) <= ALTITUDE_SENSOR_MAX_AGE_S else None
+    return sample[1] if t_flight - max(sample[0], sample[3]) <= max_age else None
+
+
+def latch_estimate_ok(tel, t_flight: float, lockstep: bool) -> bool:
+    """PX4's estimate is healthy for a LAND: the newest ESTIMATOR_STATUS says so and is fresh
+    (`tel`: LinkTelemetry; pure)."""
+    return _fresh_value(tel.estimator, t_flight, lockstep, ESTIMATOR_STATUS_MAX_AGE_S) is not None
 
 
 def latch_altitude_sensors(tel, t_flight: float, lockstep: bool, origin_z: float) -> np.ndarray:
@@ -166,10 +177,10 @@ def landing_target_ned(p_WA, fcu_origin_W) -> np.ndarray:
     return frames_ned.enu_to_ned(np.asarray(p_WA, dtype=float) - np.asarray(fcu_origin_W))
 
 
-def status_from(tel, link_ok: bool) -> VehicleStatus:
+def status_from(tel, link_ok: bool, estimate_ok: bool = False) -> VehicleStatus:
     return VehicleStatus(armed=tel.armed, mode=tel.mode,
                          landed=tel.landed_state == LANDED_ON_GROUND, link_ok=link_ok,
-                         battery_v=tel.battery_v)
+                         battery_v=tel.battery_v, estimate_ok=estimate_ok)
 
 
 class MavlinkVehicle(LeafSystem):
@@ -247,7 +258,8 @@ class MavlinkVehicle(LeafSystem):
                                       previous)
             altitude_sensors = latch_altitude_sensors(tel, self.flight_time(context),
                                                       link.lockstep, self._latch.fcu_origin_W[2])
-            status = status_from(tel, link.link_ok)
+            status = status_from(tel, link.link_ok, link.link_ok and latch_estimate_ok(
+                tel, self.flight_time(context), link.lockstep))
         state.get_mutable_discrete_state(self._latched).set_value(latched)
         state.get_mutable_discrete_state(self._altitude_sensors).set_value(altitude_sensors)
         state.get_mutable_abstract_state(self._status).set_value(status)

@@ -4,10 +4,12 @@ the autopilot's state in, one setpoint and COMMAND_LONG requests out.
 Phases: idle -> entering (OFFBOARD after `offboard_min_stream_s` of streaming, then ARM) ->
 flying -> motors_off (zero thrust until PX4's land detector says landed, then DISARM: PX4
 refuses an in-air disarm, and zero thrust is idle, not off) -> idle. `land` (or low battery)
-sends NAV_LAND; PX4 lands and disarms itself. If PX4 leaves OFFBOARD on its own (RC takeover,
-failsafe) the watchdog reports it and the phase is `lost`: nothing asks for OFFBOARD again
-unless the offboard request rises again. Arming needs a rising edge of the arm request, so a
-vehicle that PX4 disarmed (after a failsafe landing) is never re-armed by a held request.
+sends NAV_LAND, which takes PX4 out of OFFBOARD; PX4 lands and disarms itself, and OFFBOARD is
+not asked for again while land is held (the landing phase asks for nothing else). If PX4
+leaves OFFBOARD on its own (RC takeover, failsafe) the watchdog reports it and the phase is
+`lost`: nothing asks for OFFBOARD again unless the offboard request rises again. Arming
+needs a rising edge of the arm request, so a vehicle that PX4 disarmed (after a failsafe
+landing) is never re-armed by a held request.
 Setpoints stop when the link is down or the controller's output is older than
 `setpoint_timeout_s`, so that PX4's own offboard-loss failsafe acts.
 """
@@ -120,6 +122,8 @@ def policy_step(state: PolicyState, view: AutopilotView, command, control, contr
         if s.phase == "entering":
             if not arm_req:
                 go("motors_off")
+            elif land_req or s.low_battery:
+                go("landing")              # armed and asked to land: not into OFFBOARD first
             elif off_req and view.mode != "offboard":
                 if view.streaming_for >= config.offboard_min_stream_s:
                     request("offboard")

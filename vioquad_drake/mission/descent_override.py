@@ -9,27 +9,78 @@ reckoning only without them), never the failed VIO's. The law,
     tau = (g + K_VZ (-v_d - v_z)) / cos(tilt),   omega = -K_ATTITUDE e_R (level, same yaw),
 sinks at v_d (0.2 m/s by default) whatever the height: it does not need z, so a drifting height
 cannot make it land hard; the touchdown speed is v_d plus the v_z estimate's error.
+
+Sideways. "Level" on a Mahony attitude is not level: on a multirotor the accelerometer sees
+thrust plus drag, so a tilt error shows only through the drag it causes (measured: 6 deg of
+error, 2.1-2.8 m/s sideways at touchdown). The thrust therefore leans against a measured
+horizontal velocity, a_xy = -K_VXY v - K_IXY int(v): with the pad in view the pad-relative
+source's v_xy; without it the airspeed the rotor drag shows in the accelerometer (rotor drag
+is -c omega v in the rotor plane, so f_B,xy = -mu v_air,B with mu = 4 c omega_hover / m,
+`drag_per_mass`), low-passed. The integral takes out the tilt error's steady pull. What is left
+without the pad: an accelerometer bias b_xy reads as airspeed, so the vehicle settles drifting at
+|b_xy| / mu (0.15 m/s^2 -> 0.9 m/s at the default vehicle's mu = 0.17 1/s), and wind is
+held against (airspeed zero, so it drifts with the wind).
 """
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from vioquad_drake.core.flatness import attitude_from_thrust
-from vioquad_drake.core.port_types import CONTROL_SIZE, GRAVITY, STATE_SIZE, mode_code
+from vioquad_drake.core.port_types import CONTROL_SIZE, GRAVITY, IMU_SIZE, STATE_SIZE, mode_code
 from vioquad_drake.core.rotations import quat_to_rotation, quat_to_yaw
+from vioquad_drake.mission.supervisor_logic import SOURCE_PAD_RELATIVE
 
 # 1/s, vertical speed loop. On the gear (v_z = 0) the command is g - K_VZ v_d, which must be
 # below the touchdown test's 0.95 g (mission/touchdown.py) for the contact to show in the
 # command as well as in the landed flag: K_VZ v_d > 0.05 g, i.e. K_VZ > 2.45 at 0.2 m/s.
 K_VZ = 3.0
 K_ATTITUDE = 6.0  # 1/s, levelling
+# With the pad in view the pad-relative source measures v_xy: damp it (a level descent on a
+# Mahony attitude drifts: measured, 6 deg of tilt error grew to 2.8 m/s sideways in 8 s).
+K_VXY = 1.0       # 1/s
+K_IXY = 0.25      # 1/s^2
+A_XY_MAX = 2.0    # m/s^2
+AIRSPEED_TAU_S = 0.5      # low-pass of the drag-measured airspeed (accelerometer noise / mu)
+DAMP_STATE = 4            # [velocity low-passed (2), its integral (2)] in W
 
 
-def level_descent_control(state, descent_speed: float, tau_bounds, omega_max) -> np.ndarray:
-    """[tau, omega_B]: hold level at the current yaw and descend at `descent_speed`."""
+def drag_per_mass(mass: float, thrust_coefficient: float, rotor_drag_coefficient: float,
+                  rotors: int = 4) -> float:
+    """mu (1/s): the rotor drag per unit mass and airspeed at hover, 4 c omega_h / m with
+    omega_h = sqrt(m g / (4 k_f)) (vehicle/wind_force.py's rotor drag)."""
+    omega = np.sqrt(mass * GRAVITY / (rotors * thrust_coefficient))
+    return rotors * rotor_drag_coefficient * omega / mass
+
+
+def drag_airspeed_W(specific_force_B, R_WB, mu: float) -> np.ndarray:
+    """The horizontal airspeed in W (2) the accelerometer's in-plane specific force shows."""
+    v_B = np.array([-specific_force_B[0] / mu, -specific_force_B[1] / mu, 0.0])
+    return (R_WB @ v_B)[0:2]
+
+
+def damp_step(damp, v_xy, dt: float) -> np.ndarray:
+    """The damping state advanced: low-pass of the velocity, then its integral (bounded so
+    that it cannot ask more than A_XY_MAX alone)."""
+    damp = np.array(damp, dtype=float)
+    a = dt / (AIRSPEED_TAU_S + dt)
+    damp[0:2] += a * (np.asarray(v_xy, float) - damp[0:2])
+    damp[2:4] = np.clip(damp[2:4] + damp[0:2] * dt, -A_XY_MAX / K_IXY, A_XY_MAX / K_IXY)
+    return damp
+
+
+def level_descent_control(state, descent_speed: float, tau_bounds, omega_max,
+                          damp=None) -> np.ndarray:
+    """[tau, omega_B]: hold level at the current yaw and descend at `descent_speed`. With
+    `damp` ([v_xy, int v_xy] of a measured horizontal velocity, `damp_step`) the thrust leans
+    against it, a_xy = -K_VXY v - K_IXY int(v) (at most A_XY_MAX), instead of level."""
     q = state[6:10] / np.linalg.norm(state[6:10])
     R = quat_to_rotation(q)
-    R_level = attitude_from_thrust(np.array([[0.0, 0.0, 1.0]]), np.array([quat_to_yaw(q)]))[0][0]
+    a_xy = np.zeros(2)
+    if damp is not None:
+        a_xy = -K_VXY * np.asarray(damp[0:2], float) - K_IXY * np.asarray(damp[2:4], float)
+        a_xy *= min(1.0, A_XY_MAX / max(float(np.linalg.norm(a_xy)), 1e-9))
+    direction = np.array([[a_xy[0], a_xy[1], GRAVITY]]) / np.linalg.norm([*a_xy, GRAVITY])
+    R_level = attitude_from_thrust(direction, np.array([quat_to_yaw(q)]))[0][0]
     E = R_level.T @ R - R.T @ R_level
     e_R = 0.5 * np.array([E[2, 1], E[0, 2], E[1, 0]])
     omega = np.clip(-K_ATTITUDE * e_R, -omega_max, omega_max)
@@ -39,10 +90,16 @@ def level_descent_control(state, descent_speed: float, tau_bounds, omega_max) ->
 
 
 class DescentOverride(LeafSystem):
-    """Inputs `control` (4), `mode` (1), `state_estimate` (13); output `control` (4)."""
+    """Inputs `control` (4), `mode` (1), `state_estimate` (13), `source` (1, optional: the
+    state-source switch's; pad-relative: damp its v_xy) and `imu` (6, optional: without the
+    pad, damp the drag-measured airspeed; needs `mu`, `drag_per_mass`); output `control` (4).
+    The damping state is updated at `rate_hz` while in fallback_descend."""
 
-    def __init__(self, descent_speed: float, tau_bounds, omega_max):
+    def __init__(self, descent_speed: float, tau_bounds, omega_max, mu: float | None = None,
+                 rate_hz: float = 200.0):
         super().__init__()
+        self._mu = mu
+        self._dt = 1.0 / rate_hz
         self._speed = descent_speed
         self._tau_bounds = tuple(tau_bounds)
         self._omega_max = np.asarray(omega_max, dtype=float)
@@ -50,14 +107,45 @@ class DescentOverride(LeafSystem):
         self._control_in = self.DeclareVectorInputPort("control", CONTROL_SIZE)
         self._mode_in = self.DeclareVectorInputPort("mode", 1)
         self._state_in = self.DeclareVectorInputPort("state_estimate", STATE_SIZE)
-        self.DeclareVectorOutputPort("control", CONTROL_SIZE, self._calc)
+        self._source_in = self.DeclareVectorInputPort("source", 1)
+        self._imu_in = self.DeclareVectorInputPort("imu", IMU_SIZE)
+        self._damp = self.DeclareDiscreteState(DAMP_STATE)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self._dt, offset_sec=0.0,
+                                                update=self._update)
+        self.DeclareVectorOutputPort("control", CONTROL_SIZE, self._calc,
+                                     prerequisites_of_calc={self.all_input_ports_ticket(),
+                                                            self.xd_ticket()})
+
+    def _measured_velocity(self, context, state):
+        """The horizontal velocity to damp (None: nothing measures it)."""
+        if (self._source_in.HasValue(context)
+                and int(self._source_in.Eval(context)[0]) == SOURCE_PAD_RELATIVE):
+            return np.asarray(state[3:5], float)
+        if self._mu is not None and self._imu_in.HasValue(context):
+            f_B = self._imu_in.Eval(context)[0:3]
+            if np.all(np.isfinite(f_B)):
+                R = quat_to_rotation(state[6:10] / np.linalg.norm(state[6:10]))
+                return drag_airspeed_W(f_B, R, self._mu)
+        return None
+
+    def _update(self, context, discrete_state):
+        damp = np.zeros(DAMP_STATE)       # reset outside the fallback
+        if int(self._mode_in.Eval(context)[0]) == self._fallback:
+            state = self._state_in.Eval(context)
+            v = self._measured_velocity(context, state) if np.all(np.isfinite(state)) else None
+            damp = context.get_discrete_state(self._damp).get_value()
+            if v is not None:
+                damp = damp_step(damp, v, self._dt)
+        discrete_state.get_mutable_vector(self._damp).SetFromVector(damp)
 
     def _calc(self, context, output):
         if int(self._mode_in.Eval(context)[0]) == self._fallback:
             state = self._state_in.Eval(context)
             if np.all(np.isfinite(state)):
+                measured = self._measured_velocity(context, state) is not None
+                damp = context.get_discrete_state(self._damp).get_value() if measured else None
                 output.SetFromVector(level_descent_control(
-                    state, self._speed, self._tau_bounds, self._omega_max))
+                    state, self._speed, self._tau_bounds, self._omega_max, damp=damp))
                 return
             output.SetFromVector([0.95 * GRAVITY, 0.0, 0.0, 0.0])  # nothing left: sink gently
             return

@@ -2,9 +2,10 @@
 
 Inputs `state_estimate` (13), `pad_estimate`, `plan_status`, `vehicle_status`, `control` (4, the
 command actually sent, for touchdown), `source` (1, StateSourceSwitch's state source).
-Outputs `request` (PlanRequest, to FovMinSnapPlanner), `vehicle_command` (3), `mode` (1, an
-index into port_types.MODES). Every mode change and its reason stays in the Context's
-`SupervisorMemory.log` (`events(context)`), written out as mission_events.json.
+Outputs `request` (PlanRequest, to FovMinSnapPlanner), `vehicle_command` (3: [arm, offboard,
+land], land raised in autopilot_land), `mode` (1, an index into port_types.MODES). Every mode
+change and its reason stays in the Context's `SupervisorMemory.log` (`events(context)`),
+written out as mission_events.json.
 """
 
 import numpy as np
@@ -16,6 +17,11 @@ from vioquad_drake.core.port_types import (CONTROL_SIZE, STATE_SIZE, VEHICLE_COM
                                            mode_code)
 from vioquad_drake.mission.supervisor_logic import (SupervisorConfig, SupervisorInputs,
                                                     SupervisorMemory, supervisor_step)
+
+
+def vehicle_command(mem: SupervisorMemory) -> list:
+    """[arm, offboard, land]: offboard always asked for; land once the autopilot is to land."""
+    return [1.0 if mem.armed else 0.0, 1.0, 1.0 if mem.land else 0.0]
 
 
 class LandingSupervisor(LeafSystem):
@@ -39,7 +45,7 @@ class LandingSupervisor(LeafSystem):
             lambda c, out: out.set_value(self._mem(c).request), prerequisites_of_calc=ticket)
         self.DeclareVectorOutputPort(
             "vehicle_command", VEHICLE_COMMAND_SIZE,
-            lambda c, out: out.SetFromVector([1.0 if self._mem(c).armed else 0.0, 1.0, 0.0]),
+            lambda c, out: out.SetFromVector(vehicle_command(self._mem(c))),
             prerequisites_of_calc=ticket)
         self.DeclareVectorOutputPort(
             "mode", 1, lambda c, out: out.SetFromVector([mode_code(self._mem(c).mode)]),

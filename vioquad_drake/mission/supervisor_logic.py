@@ -14,8 +14,10 @@ disarm -> landed. Failure paths, after PX4's precision landing:
   plan again, up to `max_retries` times; then abort_land (land in place) -> aborted;
 - the search finished without a pad: fly it again (reversed) `search.repeats` times, then abort;
 - the state source on the pad-relative pose (VIO unhealthy, pad in view): continue the landing
-  as fallback_pad_relative; on dead reckoning only: fallback_descend (level, slow descent in
-  place) -> aborted.
+  as fallback_pad_relative; on dead reckoning only: with an autopilot whose own estimate is
+  healthy (`autopilot_land`, `vehicle.estimate_ok`) autopilot_land (vehicle_command's land:
+  PX4 lands in place on its estimate, not on the failed VIO), else fallback_descend (level,
+  slow descent in place); both -> aborted.
 """
 
 from __future__ import annotations
@@ -63,10 +65,11 @@ class SupervisorConfig:
     touchdown: TouchdownParams
     start_delay: float = 1.0   # at rest on the ground before take-off (VIO initialisation)
     time_limit: float = 1e9
+    autopilot_land: bool = False   # an autopilot (PX4 over MAVLink) can land on its own estimate
 
     @classmethod
     def from_configs(cls, mission, planner, search, rest_height: float,
-                     camera_p_BC) -> "SupervisorConfig":
+                     camera_p_BC, autopilot_land: bool = False) -> "SupervisorConfig":
         """From the MissionConfig, PlannerConfig and SearchConfig sections."""
         m, p = mission, planner
         return cls(takeoff_height=m.takeoff_height, takeoff_speed=m.takeoff_speed,
@@ -76,7 +79,8 @@ class SupervisorConfig:
                    regen_fraction=p.regen_fraction, regen_min_tdur=p.regen_min_tdur,
                    s_base=p.s_base, mu=p.mu, camera_p_BC=np.asarray(camera_p_BC, dtype=float),
                    touchdown=TouchdownParams(rest_height=rest_height),
-                   start_delay=m.takeoff_delay, time_limit=m.time_limit)
+                   start_delay=m.takeoff_delay, time_limit=m.time_limit,
+                   autopilot_land=autopilot_land)
 
 
 @dataclasses.dataclass
@@ -85,6 +89,7 @@ class SupervisorMemory:
     mode_since: float = 0.0
     request: PlanRequest = dataclasses.field(default_factory=PlanRequest)
     armed: bool = False
+    land: bool = False               # vehicle_command's land: the autopilot lands on its own
     retries: int = 0                 # climbs to regain a lost pad, this landing
     recoveries: int = 0              # refused plans in a row (slow_down, recenter)
     search_passes: int = 0
@@ -221,6 +226,16 @@ def _check_touchdown(mem, inp, cfg, dt, terminal: str) -> bool:
     return touched
 
 
+def _autopilot_land(mem, inp, cfg) -> bool:
+    """Hand the landing to the autopilot (land in place on its own estimate), if it can."""
+    if not (cfg.autopilot_land and inp.vehicle.estimate_ok):
+        return False
+    mem.land = True
+    _set_mode(mem, inp.t, "autopilot_land",
+              "no state estimate: the autopilot lands on its own estimate")
+    return True
+
+
 def supervisor_step(mem: SupervisorMemory, inp: SupervisorInputs, cfg: SupervisorConfig,
                     dt: float) -> SupervisorMemory:
     """One step of the mission; returns the new memory (the argument is not modified)."""
@@ -240,11 +255,23 @@ def supervisor_step(mem: SupervisorMemory, inp: SupervisorInputs, cfg: Superviso
             _set_mode(mem, t, "takeoff", "estimator ready")
         return mem
     # The state source overrides the flow: a dead estimate is never flown on.
-    if inp.source == SOURCE_INERTIAL and mode not in ("fallback_descend",):
-        _set_mode(mem, t, "fallback_descend", "no state estimate: level, descend slowly")
+    if inp.source == SOURCE_INERTIAL and mode not in ("fallback_descend", "autopilot_land"):
+        if not _autopilot_land(mem, inp, cfg):
+            _set_mode(mem, t, "fallback_descend", "no state estimate: level, descend slowly")
         return mem
     if mode == "fallback_descend":
-        _check_touchdown(mem, inp, cfg, dt, "aborted")
+        # The autopilot's estimate became healthy (or was first reported) during the descent.
+        if not _autopilot_land(mem, inp, cfg):
+            _check_touchdown(mem, inp, cfg, dt, "aborted")
+        return mem
+    if mode == "autopilot_land":
+        # Held whatever PX4's estimate does now: should it fail too, PX4's own failsafe descent
+        # acts in LAND, and nothing here could do better on dead reckoning.
+        if not inp.vehicle.armed and inp.vehicle.landed:
+            mem.armed = False      # PX4 landed and disarmed itself (COM_DISARM_LAND)
+            _set_mode(mem, t, "aborted", "autopilot landed and disarmed")
+        else:
+            _check_touchdown(mem, inp, cfg, dt, "aborted")
         return mem
     if inp.source == SOURCE_PAD_RELATIVE and mode not in ("fallback_pad_relative", "abort_land"):
         _set_mode(mem, t, "fallback_pad_relative", "VIO unhealthy: flying on the pad-relative pose")

@@ -237,7 +237,9 @@ class McapLog(LeafSystem):
                 initialised=bool(vio.initialised), healthy=bool(vio.healthy),
                 tracked_features=int(vio.tracked_features), keyframes=int(vio.keyframes),
                 resets=int(vio.resets), landmarks=int(vio.landmarks),
-                last_update_ms=float(vio.last_update_ms)), ns)
+                last_update_ms=float(vio.last_update_ms),
+                consistency_chi2=float(vio.consistency_chi2), bias_jumps=int(vio.bias_jumps),
+                bias_adapting=bool(vio.bias_adapting), health_reason=str(vio.health_reason)), ns)
 
     def _events(self, context, ns):
         mode = int(self._ports["mode"].Eval(context)[0])

@@ -149,9 +149,9 @@ JSON_SCHEMAS = {
     "vioquad.Mode": _number_fields((), integers=("code",), strings=("mode",)),
     "vioquad.PadEstimate": _number_fields(("x", "y", "z", "yaw", "vx", "vy", "vz", "t_last",
                                            "error_m"), booleans=("visible",)),
-    "vioquad.VioStatus": _number_fields(("last_update_ms",), integers=(
-        "tracked_features", "keyframes", "resets", "landmarks"),
-        booleans=("initialised", "healthy")),
+    "vioquad.VioStatus": _number_fields(("last_update_ms", "consistency_chi2"), integers=(
+        "tracked_features", "keyframes", "resets", "landmarks", "bias_jumps"),
+        booleans=("initialised", "healthy", "bias_adapting"), strings=("health_reason",)),
     "vioquad.Contact": _number_fields(("contact",)),
 }
 

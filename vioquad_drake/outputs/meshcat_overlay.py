@@ -35,6 +35,7 @@ MODE_COLOURS = {
     "recenter": Rgba(1.0, 0.4, 0.0, 1), "slow_down": Rgba(1.0, 0.4, 0.0, 1),
     "abort_land": Rgba(0.4, 0.0, 0.0, 1),
     "fallback_pad_relative": Rgba(0.8, 0.0, 0.8, 1), "fallback_descend": Rgba(0.4, 0.0, 0.4, 1),
+    "autopilot_land": Rgba(0.4, 0.0, 0.4, 1),
     "landed": Rgba(0.2, 0.2, 0.2, 1), "aborted": Rgba(0.2, 0.2, 0.2, 1),
 }
 

@@ -270,8 +270,12 @@ def build_diagram(scenario, meshcat=None, link=None, euroc_dir=None,
                                          mission.state_estimate, mission.reference,
                                          mission.pad_estimate, diagnostics)
     if mission.supervisor is not None:
-        control = add_descent_override(builder, s.mission, s.controller.pampc, vehicle.params,
-                                       control, mission.mode, mission.state_estimate)
+        switch = mission.systems.get("state_source")
+        control = add_descent_override(
+            builder, s.mission, s.controller.pampc, vehicle.params, control, mission.mode,
+            mission.state_estimate, switch.GetOutputPort("source") if switch else None,
+            imu=vehicle.port("imu") if s.vehicle.kind == "sim" else None,
+            vehicle_config=s.vehicle, imu_rate_hz=s.sensors.imu.rate_hz)
     builder.Connect(control, mission.control_input)
     builder.Connect(control, vehicle.system.GetInputPort("control"))
     builder.Connect(mission.vehicle_command, vehicle.system.GetInputPort("vehicle_command"))

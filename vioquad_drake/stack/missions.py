@@ -121,7 +121,8 @@ def add_search_and_land(builder, mission, planner, search, pad, pad_estimator_co
     builder.Connect(pad_estimate, planner_system.GetInputPort("pad_estimate"))
 
     supervisor = builder.AddNamedSystem("supervisor", LandingSupervisor(
-        SupervisorConfig.from_configs(mission, planner, search, rest_height, camera.p_BC)))
+        SupervisorConfig.from_configs(mission, planner, search, rest_height, camera.p_BC,
+                                      autopilot_land=vehicle_config.kind == "mavlink")))
     builder.Connect(state, supervisor.GetInputPort("state_estimate"))
     builder.Connect(pad_estimate, supervisor.GetInputPort("pad_estimate"))
     builder.Connect(planner_system.GetOutputPort("plan_status"),
@@ -140,14 +141,26 @@ def add_search_and_land(builder, mission, planner, search, pad, pad_estimator_co
         pad_estimate=pad_estimate, supervisor=supervisor, systems=systems)
 
 
-def add_descent_override(builder, mission, pampc, params, control, mode, state_estimate):
+def add_descent_override(builder, mission, pampc, params, control, mode, state_estimate,
+                         source=None, imu=None, vehicle_config=None, imu_rate_hz=200.0):
     """The blind descent of the fallback between the controller and the vehicle (within the
-    PAMPC's thrust and rate bounds); returns the command actually sent."""
-    from vioquad_drake.mission.descent_override import DescentOverride
+    PAMPC's thrust and rate bounds; `source`: the state-source switch's, so that it damps the
+    pad-relative velocity; `imu` and `vehicle_config`: the rotor drag's airspeed, damped
+    without the pad); returns the command actually sent."""
+    from vioquad_drake.mission.descent_override import DescentOverride, drag_per_mass
+    mu = None
+    if imu is not None and vehicle_config is not None:
+        mu = drag_per_mass(params.mass, vehicle_config.rotors.thrust_coefficient,
+                           vehicle_config.aero.rotor_drag_coefficient)
     override = builder.AddNamedSystem("descent_override", DescentOverride(
         mission.fallback_descent_speed, (pampc.tau_min, params.tau_max),
-        [pampc.omega_xy_max, pampc.omega_xy_max, pampc.omega_z_max]))
+        [pampc.omega_xy_max, pampc.omega_xy_max, pampc.omega_z_max], mu=mu,
+        rate_hz=imu_rate_hz))
     builder.Connect(control, override.GetInputPort("control"))
     builder.Connect(mode, override.GetInputPort("mode"))
     builder.Connect(state_estimate, override.GetInputPort("state_estimate"))
+    if source is not None:
+        builder.Connect(source, override.GetInputPort("source"))
+    if mu is not None:
+        builder.Connect(imu, override.GetInputPort("imu"))
     return override.GetOutputPort("control")

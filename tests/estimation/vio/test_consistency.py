@@ -43,24 +43,53 @@ def test_innovation_is_the_rotation_vision_sees_beyond_the_prediction():
     np.testing.assert_allclose(np.concatenate([dtheta, dp]), 0.0, atol=1e-12)
 
 
-def keyframes(monitor, n, bias=np.zeros(3), dt=0.3, t0=0.0, seed=0):
-    """Feed n keyframes of innovations: noise at the params' sigmas plus a gyro bias error."""
+SIGMA_R, SIGMA_P = 2e-3, 0.01        # the innovations' noise in these tests
+
+
+def keyframes(monitor, n, bias=np.zeros(3), dt=0.3, t0=0.0, seed=0, stop_at_jump=False):
+    """Feed n keyframes of innovations: noise of the covariance they come with plus a gyro
+    bias error (which nothing absorbs here: that is the estimator's part)."""
     rng = np.random.default_rng(seed)
-    p = monitor.p
+    C = np.diag([SIGMA_R ** 2] * 3 + [SIGMA_P ** 2] * 3)
     jumps = []
     for i in range(n):
         t = t0 + (i + 1) * dt
-        d = rng.normal(0, p.rotation_sigma_rad, 3) + np.asarray(bias) * dt
-        if monitor.keyframe(t, (d, rng.normal(0, p.translation_sigma_m, 3)), 0.8):
+        d = np.concatenate([rng.normal(0, SIGMA_R, 3) + np.asarray(bias) * dt,
+                            rng.normal(0, SIGMA_P, 3)])
+        if monitor.keyframe(t, d, C):
             jumps.append(t)
+            if stop_at_jump:
+                break
     return jumps
+
+
+def test_pnp_covariance_matches_the_scatter_of_pnp_on_noisy_pixels():
+    """Monte Carlo: PnP on pixels with 0.5 px noise scatters as pnp_covariance says."""
+    import cv2
+    from vioquad_drake.estimation.vio.consistency import pnp_covariance
+    rng = np.random.default_rng(5)
+    K = np.array([[460.0, 0, 376], [0, 460.0, 240], [0, 0, 1]])
+    points = np.column_stack([rng.uniform(-3, 3, 80), rng.uniform(-2, 2, 80),
+                              rng.uniform(3, 10, 80)])
+    rvec0, tvec0 = np.array([0.02, -0.01, 0.03]), np.array([0.1, 0.0, 0.05])
+    exact, _ = cv2.projectPoints(points, rvec0, tvec0, K, None)
+    poses, covs = [], []
+    for _ in range(200):
+        uv = exact.reshape(-1, 2) + rng.normal(0, 0.5, (80, 2))
+        ok, rvec, tvec = cv2.solvePnP(points, uv, K, None, rvec0.copy(), tvec0.copy(),
+                                      useExtrinsicGuess=True, flags=cv2.SOLVEPNP_ITERATIVE)
+        poses.append(np.concatenate([rvec.ravel(), tvec.ravel()]))
+        covs.append(pnp_covariance(points, uv, rvec, tvec, K))
+    scatter = np.cov(np.array(poses).T)
+    predicted = np.mean(covs, axis=0)
+    np.testing.assert_allclose(np.sqrt(np.diag(scatter)), np.sqrt(np.diag(predicted)), rtol=0.25)
 
 
 def test_noise_alone_rarely_looks_like_a_jump_and_never_like_divergence():
     monitor = ConsistencyMonitor()
     jumps = keyframes(monitor, 5000)
-    # chi-square(6) at 0.999 per window: about 5 windows in 5000 on pure noise
-    assert len(jumps) <= 20
+    # chi-square(6) at 0.999 per window, the largest of 5 windows: about 5-25 in 5000
+    assert len(jumps) <= 30
     assert monitor.healthy
 
 
@@ -68,20 +97,22 @@ def test_noise_alone_rarely_looks_like_a_jump_and_never_like_divergence():
 def test_a_gyro_bias_step_is_detected_soon(gyro_step, within_s):
     monitor = ConsistencyMonitor()
     assert keyframes(monitor, 30, seed=1) == []
-    jumps = keyframes(monitor, 10, bias=[gyro_step, 0, 0], t0=9.0, seed=2)
+    jumps = keyframes(monitor, 10, bias=[gyro_step, 0, 0], t0=9.0, seed=2, stop_at_jump=True)
     assert jumps and jumps[0] - 9.0 <= within_s
     assert monitor.adapting(jumps[0] + 0.1) and monitor.healthy
+    # a disagreement the loosened bias does not absorb: divergence, once it shows again
+    keyframes(monitor, 8, bias=[gyro_step, 0, 0], t0=jumps[0], seed=3)
+    assert not monitor.healthy and "disagree" in monitor.reason
 
 
-def test_a_persistent_disagreement_is_divergence():
+def test_a_persistent_disagreement_is_divergence_and_missing_vision_is_not():
     monitor = ConsistencyMonitor(ConsistencyParams(adapt=False))
     keyframes(monitor, 10, bias=[0.05, 0, 0], seed=3)
     assert not monitor.healthy and "disagree" in monitor.reason
-    # and no consensus at all for `lost_keyframes` keyframes is divergence too
     monitor = ConsistencyMonitor()
-    for i in range(4):
-        monitor.keyframe(0.3 * (i + 1), None, 0.1)
-    assert not monitor.healthy and "consensus" in monitor.reason
+    for i in range(20):                     # PnP without consensus: no evidence either way
+        monitor.keyframe(0.3 * (i + 1), None, None)
+    assert monitor.healthy
 
 
 def flight_with_step(t_step, step=STEP, duration=12.0):

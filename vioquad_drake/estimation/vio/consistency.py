@@ -2,32 +2,36 @@
 
 The test. At each keyframe the front end measures the camera's motion since the previous
 keyframe from vision alone (PnP RANSAC on the tracks with their stereo depth at that
-keyframe), and the estimator predicts the same motion from the IMU preintegrated with the
-current bias estimate. Their difference is the *motion innovation* (rotation dtheta, rad, and
-translation dp, m, in the IMU frame). With the bias right it is vision noise only; a gyro bias
-off by db adds db * dt to dtheta each keyframe, an accelerometer bias off by da adds about
-da * dt^2 / 2 (plus the velocity error it builds) to dp. Over the newest m keyframes, with the
-per-keyframe noise sigmas measured on the simulator (measurement-level tracks: about 1.7, 1.0
-and 0.6 mrad on the camera axes; 5-15 mm):
+keyframe) with its covariance C_v (from the inliers' reprojection residuals and the PnP
+Jacobian, `pnp_covariance`), and the estimator predicts the same motion from the IMU
+preintegrated with the current bias estimate. Their difference is the *motion innovation* d
+(rotation dtheta, rad, and translation dp, m, in the IMU frame). With the bias right it is
+noise; a gyro bias off by db adds db * dt to dtheta each keyframe, an accelerometer bias off
+by da adds about da * dt^2 / 2 (plus the velocity error it builds) to dp. Over the newest m
+keyframes,
 
-    chi2_m = |sum dtheta|^2 / (m sigma_R^2) + |sum dp|^2 / (m sigma_p^2)     (6 dof)
+    chi2_m = (sum d)^T (sum (C_v + C_0))^-1 (sum d)          (6 dof)
 
-and chi2 = max over m = 2 .. `window_keyframes` (the onset is unknown: a large step shows
-in two keyframes, 0.015 rad/s in about five).
+with C_0 = diag(sigma_R^2, sigma_p^2) the prediction's own error (the IMU's noise over a
+keyframe, the linearisation and the covariance's own approximations: 1.5 mrad, 1.5 cm). A bias step adds up coherently (the sums grow
+like m), noise like sqrt(m), and chi2 = max over m = 2 .. `window_keyframes` (the onset is
+unknown: a large step shows in two keyframes, 0.015 rad/s in about five). Weighting by the
+PnP's own covariance is what keeps blurred, noisy or dropped frames from looking like a
+fault: they widen C_v, not the test.
 
-A bias step adds up coherently (the sums grow like n), noise like sqrt(n). chi2 above the
-chi-square quantile `chi2_threshold` is a *jump*: the response is to loosen the bias random
-walk of the IMU factors (the newest ones already in the smoother and the next ones, for
-`adapt_s`), so that the smoother moves the bias to the new value within a few keyframes
-instead of bending the trajectory (a bias random walk of 2e-5 rad/s^2/sqrt(Hz) lets the gyro
-bias move 1e-5 rad/s per keyframe: a 0.03 rad/s step would take hours). A false jump costs
-little (a looser bias for 2 s), so this test is sensitive.
+chi2 above the chi-square(6) quantile `chi2_threshold` is a *jump*: the response is to loosen
+the bias random walk of the IMU factors (the newest ones already in the smoother and the next
+ones, for `adapt_s`), so that the smoother moves the bias to the new value within a few
+keyframes instead of bending the trajectory (a bias random walk of 2e-5 rad/s^2/sqrt(Hz) lets
+the gyro bias move 1e-5 rad/s per keyframe: a 0.03 rad/s step would take hours). A false jump
+costs little (a looser bias for 2 s), so this test is sensitive.
 
 Divergence (the health signal) is specific: the estimate is declared diverged when the
-innovation stays inconsistent longer than `diverged_after_s` (with adaptation: the bias had
-its chance and did not absorb it), when vision finds no consensus with the prediction
-(PnP fails or keeps under `min_inlier_fraction` of the tracks) for `lost_keyframes` keyframes
-in a row, or when the smoother's own position sigma grows beyond `max_position_sigma_m`.
+innovation stays inconsistent for `diverged_after_s` (with adaptation the window restarts
+at the jump, so this counts from the first inconsistent window made with the loosened bias:
+measured, chi2 falls from about 50 to 1-3 at the next keyframe when the bias moves), or when
+the smoother's own position sigma grows beyond `max_position_sigma_m`. A keyframe where PnP
+finds no consensus is no evidence either way (blur and noise do that, not only divergence).
 Once diverged it stays so (the supervisor flies on the fallback; re-trusting an estimate
 that went wrong is a decision for a reset, not for the next good keyframe).
 """
@@ -37,6 +41,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 
+import cv2
 import numpy as np
 
 from vioquad_drake.core.rotations import rot_log
@@ -47,20 +52,30 @@ class ConsistencyParams:
     enabled: bool = True                 # run the test (False: never flags, never adapts)
     adapt: bool = True                   # loosen the bias walk on a jump (False: detect only)
     window_keyframes: int = 6
-    rotation_sigma_rad: float = 2.0e-3   # vision-vs-IMU rotation innovation per keyframe
-    translation_sigma_m: float = 0.015   # and translation
+    rotation_sigma_rad: float = 1.5e-3   # the prediction's error per keyframe (C_0)
+    translation_sigma_m: float = 0.015
     chi2_threshold: float = 22.46        # chi-square(6) at 0.999
     adapt_s: float = 2.0                 # loosened bias walk this long after a jump
     adapt_gyro_walk: float = 0.01        # rad/s/sqrt(s): a 0.03 rad/s step in a few keyframes
     adapt_accel_walk: float = 0.1        # m/s^2/sqrt(s): a 0.15 m/s^2 step likewise
-    diverged_after_s: float = 1.0        # inconsistent this long past any adaptation: diverged
-    min_inlier_fraction: float = 0.3
-    lost_keyframes: int = 4
+    diverged_after_s: float = 0.6        # inconsistent this long (after any jump): diverged
     max_position_sigma_m: float = 0.3
 
     @classmethod
     def from_config(cls, vio_config) -> "ConsistencyParams":
         return cls(enabled=vio_config.consistency_check, adapt=vio_config.bias_adaptation)
+
+
+def pnp_covariance(points, uv, rvec, tvec, K) -> np.ndarray:
+    """Covariance (6x6, [rvec, tvec]) of a PnP pose from its inliers: sigma^2 (J^T J)^-1,
+    J the reprojection Jacobian and sigma^2 the residuals' variance (2n - 6 dof)."""
+    points = np.asarray(points, float).reshape(-1, 3)
+    projected, jacobian = cv2.projectPoints(points, rvec, tvec, K, None)
+    r = (projected.reshape(-1, 2) - np.asarray(uv, float).reshape(-1, 2)).ravel()
+    J = jacobian[:, 0:6]
+    dof = max(len(r) - 6, 1)
+    sigma2 = max(float(r @ r) / dof, 1e-4)       # never below 0.01 px: exact data is not exact
+    return sigma2 * np.linalg.pinv(J.T @ J)
 
 
 def motion_innovation(T_kf_cur_predicted, T_cur_kf_vision_L, T_IL):
@@ -78,35 +93,44 @@ def motion_innovation(T_kf_cur_predicted, T_cur_kf_vision_L, T_IL):
     return R_IL @ rot_log(E[:3, :3]), R_IL @ E[:3, 3]
 
 
-def window_chi2(dthetas, dps, p: ConsistencyParams) -> float:
-    """The 6-dof statistic of the module docstring, the largest over the newest m = 2 ..
-    n innovations given (a step of unknown onset: the window that starts at it sums the
-    most; a large step shows in two keyframes, a small one in more)."""
+def innovation_covariance(vision_covariance, T_IL, p: ConsistencyParams) -> np.ndarray:
+    """C_v + C_0 in the IMU frame (6x6, [rotation, translation]). PnP's [rvec, tvec] blocks
+    are rotated into the IMU frame; the kf-to-current inversion and the lever arm couple them
+    by |t| sigma_R (millimetres over a keyframe), which C_0 covers."""
+    R = np.asarray(T_IL, float)[:3, :3]
+    A = np.zeros((6, 6))
+    A[0:3, 0:3] = A[3:6, 3:6] = R
+    C = np.zeros((6, 6)) if vision_covariance is None else A @ vision_covariance @ A.T
+    return C + np.diag([p.rotation_sigma_rad ** 2] * 3 + [p.translation_sigma_m ** 2] * 3)
+
+
+def window_chi2(innovations, covariances) -> float:
+    """The statistic of the module docstring over the given innovations (6,) and their
+    covariances (6x6), the largest over the newest m = 2 .. n."""
     best = 0.0
-    for m in range(min(2, len(dthetas)), len(dthetas) + 1):
+    n = len(innovations)
+    for m in range(min(2, n), n + 1):
         if m == 0:
             continue
-        r = np.sum(dthetas[-m:], axis=0)
-        t = np.sum(dps[-m:], axis=0)
-        best = max(best, float(r @ r / (m * p.rotation_sigma_rad ** 2)
-                               + t @ t / (m * p.translation_sigma_m ** 2)))
+        s = np.sum(innovations[-m:], axis=0)
+        S = np.sum(covariances[-m:], axis=0)
+        best = max(best, float(s @ np.linalg.solve(S, s)))
     return best
 
 
 class ConsistencyMonitor:
-    """Call `keyframe(t, innovation, inlier_fraction, position_sigma)` once per keyframe
-    (innovation (dtheta, dp) or None when vision gave no motion); read `adapting(t)`,
-    `healthy`, `reason`, `jumps`, `chi2`."""
+    """Call `keyframe(t, innovation, covariance, position_sigma)` once per keyframe
+    (innovation (6,) [dtheta, dp] and its covariance, or None when vision gave no motion);
+    read `adapting(t)`, `healthy`, `reason`, `jumps`, `chi2`."""
 
     def __init__(self, params: ConsistencyParams = ConsistencyParams()):
         self.p = params
-        self._window = collections.deque(maxlen=max(1, params.window_keyframes))
+        self._window = collections.deque(maxlen=max(2, params.window_keyframes))
         self.chi2 = 0.0
         self.jumps = 0
         self.jump_times: list[float] = []
         self.adapt_until = -np.inf
         self.inconsistent_since = None
-        self.lost_in_a_row = 0
         self.healthy = True
         self.reason = ""
         self.t_diverged = None
@@ -114,22 +138,15 @@ class ConsistencyMonitor:
     def adapting(self, t: float) -> bool:
         return self.p.enabled and self.p.adapt and t < self.adapt_until
 
-    def keyframe(self, t: float, innovation, inlier_fraction: float | None,
-                 position_sigma: float | None = None) -> bool:
+    def keyframe(self, t: float, innovation, covariance, position_sigma=None) -> bool:
         """Update with one keyframe; returns True when a bias jump is detected now."""
         p = self.p
         if not p.enabled:
             return False
         jump = False
-        if innovation is None and inlier_fraction is None:
-            return False              # vision did not try (too few tracks): no evidence
-        if innovation is None or (inlier_fraction is not None
-                                  and inlier_fraction < p.min_inlier_fraction):
-            self.lost_in_a_row += 1
-        else:
-            self.lost_in_a_row = 0
-            self._window.append(innovation)
-            self.chi2 = window_chi2([d for d, _ in self._window], [q for _, q in self._window], p)
+        if innovation is not None:
+            self._window.append((np.asarray(innovation, float), np.asarray(covariance, float)))
+            self.chi2 = window_chi2([d for d, _ in self._window], [c for _, c in self._window])
             if self.chi2 > p.chi2_threshold:
                 if self.inconsistent_since is None:
                     self.inconsistent_since = t
@@ -142,6 +159,7 @@ class ConsistencyMonitor:
                         self.adapt_until = t + p.adapt_s
                         # the innovations so far were made with the old bias: start afresh
                         self._window.clear()
+                        self.inconsistent_since = None
             else:
                 self.inconsistent_since = None
         if self.healthy:
@@ -150,15 +168,10 @@ class ConsistencyMonitor:
 
     def _check_divergence(self, t, position_sigma):
         p = self.p
-        grace = p.adapt_s if p.adapt else 0.0
         since = self.inconsistent_since
-        if since is not None and t - since > p.diverged_after_s + (
-                grace if self.jump_times and since <= self.jump_times[-1] + grace else 0.0):
+        if since is not None and t - since >= p.diverged_after_s:
             self._diverged(t, f"vision and IMU disagree since t={since:.2f} s (chi2 "
                               f"{self.chi2:.0f})")
-        elif self.lost_in_a_row >= p.lost_keyframes:
-            self._diverged(t, f"no vision consensus with the prediction for "
-                              f"{self.lost_in_a_row} keyframes")
         elif position_sigma is not None and position_sigma > p.max_position_sigma_m:
             self._diverged(t, f"position sigma {position_sigma:.2f} m")
 

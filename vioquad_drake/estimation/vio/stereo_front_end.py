@@ -15,6 +15,7 @@ import time
 import cv2
 import numpy as np
 
+from vioquad_drake.estimation.vio.consistency import pnp_covariance
 from vioquad_drake.estimation.vio.measured_tracks import lookup, spread_out
 from vioquad_drake.estimation.vio.stereo_rig import StereoRig
 
@@ -67,8 +68,10 @@ class StereoFrame:
     ms: float = 0.0
     # On keyframes after the first: vision's own motion since the previous keyframe (PnP of
     # the tracks with their stereo depth there), the keyframe camera's pose in the current
-    # camera (4x4; None: no consensus), and the PnP inlier fraction (None: not tried).
+    # camera (4x4; None: no consensus), its covariance (6x6, [rvec, tvec]) and the PnP inlier
+    # fraction (None: not tried).
     vision_T_cur_kf: np.ndarray | None = None
+    vision_covariance: np.ndarray | None = None
     vision_inlier_fraction: float | None = None
 
     @property
@@ -181,7 +184,7 @@ class StereoFrontEnd:
                     or self.n_tracked < self.p.keyframe_min_tracked_fraction * self._kf_count)
         n_new = 0
         u_right = np.full(len(self._ids), np.nan)
-        vision = (None, None)
+        vision = (None, None, None)
         if keyframe:
             if self._prev is not None:
                 vision = self._check_against_keyframe(T_kf_cur)
@@ -194,7 +197,8 @@ class StereoFrontEnd:
         return StereoFrame(t=t, keyframe=keyframe, ids=self._ids.copy(),
                            uv=self._uv.astype(float), u_right=u_right, n_new=n_new,
                            parallax_px=parallax, ms=(time.perf_counter() - start) * 1e3,
-                           vision_T_cur_kf=vision[0], vision_inlier_fraction=vision[1])
+                           vision_T_cur_kf=vision[0], vision_covariance=vision[1],
+                           vision_inlier_fraction=vision[2])
 
     # -- steps -----------------------------------------------------------------------------
 
@@ -257,11 +261,12 @@ class StereoFrontEnd:
         """PnP RANSAC of the tracks with stereo depth at the last keyframe: catches the slow
         drift along epipolar lines that frame-to-frame epipolar RANSAC cannot see. Returns
         (T_cur_kf of the left camera from vision, inlier fraction): the consistency test's
-        measurement (vio/consistency.py); (None, None) with too few tracks to try."""
+        measurement (vio/consistency.py), its covariance ([rvec, tvec], from the inliers'
+        residuals) and the inlier fraction; all None with too few tracks to try."""
         rig, d = self.rig, self._disparity
         have = np.isfinite(d) & (d > 0)
         if np.count_nonzero(have) < 8:
-            return None, None
+            return None, None, None
         z = rig.fx * rig.baseline / d[have]
         kf_uv = self._kf_uv[have]
         points = np.column_stack([(kf_uv[:, 0] - rig.cx) / rig.fx * z,
@@ -279,7 +284,9 @@ class StereoFrontEnd:
             flags=cv2.SOLVEPNP_ITERATIVE)
         fraction = 0.0 if inliers is None else len(inliers) / len(points)
         if not ok or inliers is None or len(inliers) < 0.5 * len(points):
-            return None, fraction      # no consensus: leave it to the back end's rejection
+            return None, None, fraction   # no consensus: leave it to the back end's rejection
+        inl = inliers.ravel()
+        cov = pnp_covariance(points[inl], self._uv[have][inl].astype(float), rvec, tvec, rig.K)
         keep = np.ones(len(self._ids), bool)
         idx = np.flatnonzero(have)
         outlier = np.ones(len(idx), bool)
@@ -288,7 +295,7 @@ class StereoFrontEnd:
         self._keep(keep)
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = cv2.Rodrigues(rvec)[0], np.ravel(tvec)
-        return T, fraction
+        return T, cov, fraction
 
     def _parallax(self) -> float:
         """Median rotation-compensated displacement of the tracks since the last keyframe."""

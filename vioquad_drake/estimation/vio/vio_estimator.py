@@ -28,7 +28,7 @@ import numpy as np
 from vioquad_drake.core.port_types import GRAVITY, VioStatus
 from vioquad_drake.core.rotations import rotation_to_quat, skew
 from vioquad_drake.estimation.vio.consistency import (ConsistencyMonitor, ConsistencyParams,
-                                                      motion_innovation)
+                                                      innovation_covariance, motion_innovation)
 from vioquad_drake.estimation.vio.stereo_front_end import FrontEndParams, StereoFrontEnd
 from vioquad_drake.estimation.vio.stereo_rig import StereoRig, to_gray
 from vioquad_drake.estimation.vio.vio_backend import BackendParams, VioBackend
@@ -217,12 +217,15 @@ class VioEstimator:
     def _check_consistency(self, t, T_kf_cur, frame) -> bool:
         """Vision's motion since the keyframe against the IMU's prediction T_kf_cur (the
         ConsistencyMonitor's test); True on a detected bias jump."""
-        innovation = None
+        innovation = covariance = None
         if frame.vision_T_cur_kf is not None and T_kf_cur is not None:
-            innovation = motion_innovation(T_kf_cur, frame.vision_T_cur_kf, self.rig.T_IL)
+            innovation = np.concatenate(motion_innovation(T_kf_cur, frame.vision_T_cur_kf,
+                                                          self.rig.T_IL))
+            covariance = innovation_covariance(frame.vision_covariance, self.rig.T_IL,
+                                               self.p.consistency)
         cov = self.backend.pose_covariance
         sigma = float(np.sqrt(np.max(np.diag(cov)[3:6]))) if cov is not None else None
-        return self.consistency.keyframe(t, innovation, frame.vision_inlier_fraction, sigma)
+        return self.consistency.keyframe(t, innovation, covariance, sigma)
 
     def _motion_since_keyframe(self):
         """T_kf_cur (4x4) of the IMU frame, predicted by preintegration from the keyframe."""
