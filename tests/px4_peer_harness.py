@@ -71,3 +71,28 @@ def arm(link, value=1.0, force=False):
 
 __all__ = ["FakePx4", "Px4Params", "hover_scenario", "link_and_peer", "stream_setpoints",
            "wait_for", "wait_command", "set_mode", "arm", "Path"]
+
+
+def vehicle_on_link(scenario, link, latch, command=(0.0, 0.0, 0.0), state_estimate=None):
+    """A MavlinkVehicle on `link` fed constant inputs (hover thrust, `command`, optionally a
+    `state_estimate`), in a real-time Simulator started now (`vehicle.epoch` = the link's
+    clock). Returns (simulator, vehicle)."""
+    import numpy as np
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from vioquad_drake.core.port_types import GRAVITY
+    from vioquad_drake.hardware.mavlink_vehicle import MavlinkVehicle
+    builder = DiagramBuilder()
+    vehicle = builder.AddSystem(MavlinkVehicle(scenario.vehicle.mavlink, link, latch))
+    inputs = [("control", [GRAVITY, 0.0, 0.0, 0.0]), ("vehicle_command", list(command))]
+    if state_estimate is not None:
+        inputs.append(("state_estimate", np.asarray(state_estimate, float)))
+    for port, value in inputs:
+        source = builder.AddSystem(ConstantVectorSource(value))
+        builder.Connect(source.get_output_port(), vehicle.GetInputPort(port))
+    simulator = Simulator(builder.Build())
+    simulator.set_target_realtime_rate(1.0)
+    vehicle.epoch = link.now()
+    return simulator, vehicle

@@ -7,16 +7,12 @@ import collections
 
 import numpy as np
 import pytest
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource
 
-from vioquad_drake.core.port_types import GRAVITY
 from vioquad_drake.hardware.mavlink_link import LinkTelemetry, distance_reading, mavlink
 from vioquad_drake.hardware.mavlink_vehicle import (ALTITUDE_SENSOR_MAX_AGE_S, LatchConfig,
-                                                    MavlinkVehicle, latch_altitude_sensors)
+                                                    latch_altitude_sensors)
 
-from tests.px4_peer_harness import hover_scenario, link_and_peer
+from tests.px4_peer_harness import hover_scenario, link_and_peer, vehicle_on_link
 
 R = mavlink
 
@@ -61,17 +57,8 @@ def test_the_vehicle_ports_show_the_peers_distance_sensor_and_altitude():
     scenario = hover_scenario("sensors.rangefinder.min_range=0.05")
     with link_and_peer(scenario) as (link, peer):
         rest = peer.params.rest_height
-        builder = DiagramBuilder()
         latch = LatchConfig(peer.spawn.copy(), 7.0, rest, lambda x, y: 0.0)
-        vehicle = builder.AddSystem(MavlinkVehicle(scenario.vehicle.mavlink, link, latch))
-        control = builder.AddSystem(ConstantVectorSource([GRAVITY, 0.0, 0.0, 0.0]))
-        command = builder.AddSystem(ConstantVectorSource([0.0, 0.0, 0.0]))     # never arm
-        builder.Connect(control.get_output_port(), vehicle.GetInputPort("control"))
-        builder.Connect(command.get_output_port(), vehicle.GetInputPort("vehicle_command"))
-        diagram = builder.Build()
-        simulator = Simulator(diagram)
-        simulator.set_target_realtime_rate(1.0)
-        vehicle.epoch = link.now()
+        simulator, vehicle = vehicle_on_link(scenario, link, latch)        # never armed
         simulator.Initialize()
         context = vehicle.GetMyContextFromRoot(simulator.get_context())
         seen = collections.defaultdict(list)

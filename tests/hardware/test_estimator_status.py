@@ -4,17 +4,14 @@ on it (`estimate_healthy`), the link parses the message into its telemetry, Mavl
 PX4-semantics peer it follows the peer's estimate."""
 
 import pytest
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource
 
-from vioquad_drake.core.port_types import GRAVITY, VehicleStatus
+from vioquad_drake.core.port_types import VehicleStatus
 from vioquad_drake.hardware.mavlink_link import (ESTIMATE_LAND_FLAGS, LinkTelemetry, MavlinkLink,
                                                  estimate_healthy, mavlink)
 from vioquad_drake.hardware.mavlink_vehicle import (ESTIMATOR_STATUS_MAX_AGE_S, LatchConfig,
-                                                    MavlinkVehicle, latch_estimate_ok)
+                                                    latch_estimate_ok)
 
-from tests.px4_peer_harness import LOOPBACK_ANY_PORT, hover_scenario, link_and_peer, wait_for
+from tests.px4_peer_harness import LOOPBACK_ANY_PORT, hover_scenario, link_and_peer, wait_for, vehicle_on_link
 
 R = mavlink
 GOOD = (R.ESTIMATOR_ATTITUDE | R.ESTIMATOR_VELOCITY_HORIZ | R.ESTIMATOR_VELOCITY_VERT
@@ -67,16 +64,8 @@ def test_estimate_ok_only_while_the_newest_status_is_healthy_and_fresh():
 def test_vehicle_status_follows_the_peers_estimator_status():
     scenario = hover_scenario()
     with link_and_peer(scenario) as (link, peer):
-        builder = DiagramBuilder()
         latch = LatchConfig(peer.spawn.copy(), 7.0, peer.params.rest_height, lambda x, y: 0.0)
-        vehicle = builder.AddSystem(MavlinkVehicle(scenario.vehicle.mavlink, link, latch))
-        control = builder.AddSystem(ConstantVectorSource([GRAVITY, 0.0, 0.0, 0.0]))
-        command = builder.AddSystem(ConstantVectorSource([0.0, 0.0, 0.0]))     # never arm
-        builder.Connect(control.get_output_port(), vehicle.GetInputPort("control"))
-        builder.Connect(command.get_output_port(), vehicle.GetInputPort("vehicle_command"))
-        simulator = Simulator(builder.Build())
-        simulator.set_target_realtime_rate(1.0)
-        vehicle.epoch = link.now()
+        simulator, vehicle = vehicle_on_link(scenario, link, latch)        # never armed
         simulator.Initialize()
         context = vehicle.GetMyContextFromRoot(simulator.get_context())
 

@@ -6,17 +6,14 @@ import time
 
 import numpy as np
 import pytest
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource
 
 from vioquad_drake.core.port_types import GRAVITY
 from vioquad_drake.hardware.mavlink_link import local_port, mavlink
-from vioquad_drake.hardware.mavlink_vehicle import LatchConfig, MavlinkVehicle
+from vioquad_drake.hardware.mavlink_vehicle import LatchConfig
 from vioquad_drake.hardware.px4_modes import MAIN_OFFBOARD
 from vioquad_drake.hardware.thrust_map import ThrustMap
 
-from tests.px4_peer_harness import (Px4Params, arm, hover_scenario, link_and_peer, set_mode,
+from tests.px4_peer_harness import (vehicle_on_link, Px4Params, arm, hover_scenario, link_and_peer, set_mode,
                                     stream_setpoints, wait_command, wait_for)
 
 R = mavlink
@@ -105,17 +102,8 @@ def test_in_air_disarm_is_refused_and_lost_setpoints_mean_hold_then_land():
 def test_peer_gone_is_link_loss_within_the_timeout_and_setpoints_stop():
     scenario = hover_scenario()
     with link_and_peer(scenario) as (link, peer):
-        builder = DiagramBuilder()
         latch = LatchConfig(np.zeros(3), 7.0, 0.1, lambda x, y: 0.0)
-        vehicle = builder.AddSystem(MavlinkVehicle(scenario.vehicle.mavlink, link, latch))
-        control = builder.AddSystem(ConstantVectorSource([GRAVITY, 0.0, 0.0, 0.0]))
-        command = builder.AddSystem(ConstantVectorSource([0.0, 1.0, 0.0]))   # never arm
-        builder.Connect(control.get_output_port(), vehicle.GetInputPort("control"))
-        builder.Connect(command.get_output_port(), vehicle.GetInputPort("vehicle_command"))
-        diagram = builder.Build()
-        simulator = Simulator(diagram)
-        simulator.set_target_realtime_rate(1.0)
-        vehicle.epoch = link.now()
+        simulator, vehicle = vehicle_on_link(scenario, link, latch, (0.0, 1.0, 0.0))  # never arm
         simulator.Initialize()
         simulator.AdvanceTo(1.0)
         sent = np.array(link.setpoint_times)
@@ -176,16 +164,8 @@ def test_state_estimate_goes_to_px4_as_vio_odometry_at_30_hz():
         x = np.zeros(13)
         x[0:3], x[3:6] = [1.0, 2.0, 3.0], [0.0, 1.0, 0.0]
         x[6:10], x[12] = [np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)], 0.2
-        builder = DiagramBuilder()
         latch = LatchConfig(np.zeros(3), 7.0, 0.1, lambda x, y: 0.0)
-        vehicle = builder.AddSystem(MavlinkVehicle(scenario.vehicle.mavlink, link, latch))
-        for port, value in (("control", [GRAVITY, 0, 0, 0]), ("vehicle_command", [0, 0, 0]),
-                            ("state_estimate", x)):
-            source = builder.AddSystem(ConstantVectorSource(value))
-            builder.Connect(source.get_output_port(), vehicle.GetInputPort(port))
-        simulator = Simulator(builder.Build())
-        simulator.set_target_realtime_rate(1.0)
-        vehicle.epoch = link.now()
+        simulator, vehicle = vehicle_on_link(scenario, link, latch, state_estimate=x)
         simulator.Initialize()
         simulator.AdvanceTo(1.0)
         time.sleep(0.1)
@@ -207,15 +187,8 @@ def test_state_estimate_goes_to_px4_as_vio_odometry_at_30_hz():
 def test_low_battery_from_sys_status_blocks_arming():
     scenario = hover_scenario("vehicle.mavlink.low_battery_v=14.5")
     with link_and_peer(scenario, peer_kwargs={"battery_v": 14.0}) as (link, peer):
-        builder = DiagramBuilder()
         latch = LatchConfig(np.zeros(3), 7.0, 0.1, lambda x, y: 0.0)
-        vehicle = builder.AddSystem(MavlinkVehicle(scenario.vehicle.mavlink, link, latch))
-        for port, value in (("control", [GRAVITY, 0, 0, 0]), ("vehicle_command", [1, 1, 0])):
-            source = builder.AddSystem(ConstantVectorSource(value))
-            builder.Connect(source.get_output_port(), vehicle.GetInputPort(port))
-        simulator = Simulator(builder.Build())
-        simulator.set_target_realtime_rate(1.0)
-        vehicle.epoch = link.now()
+        simulator, vehicle = vehicle_on_link(scenario, link, latch, (1.0, 1.0, 0.0))
         assert wait_for(lambda: np.isfinite(link.telemetry.battery_v), 2.0)
         simulator.Initialize()
         simulator.AdvanceTo(1.5)

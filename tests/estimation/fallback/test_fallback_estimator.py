@@ -12,7 +12,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from vioquad_drake.core.port_types import GRAVITY
 from vioquad_drake.core.rotations import quat_to_rotation, quat_to_yaw
-from vioquad_drake.estimation.fallback.fallback_estimator import FallbackEstimator, RestParams
+from vioquad_drake.estimation.fallback.fallback_estimator import FallbackEstimator
 
 RATE = 200.0
 Z0, YAW = 0.12, 0.7
@@ -115,11 +115,3 @@ def test_no_initialisation_while_moving_and_never_nan():
     assert not est.memory(ctx).initialised
     for name in ("attitude", "vertical", "fallback_status"):
         assert np.all(np.isfinite(est.GetOutputPort(name).Eval(ctx)))
-
-
-def test_rest_thresholds_are_the_vios():
-    vio = pytest.importorskip("vioquad_drake.estimation.vio.vio_estimator")
-    ours, theirs = RestParams(), vio.InitParams()
-    for name in ("duration_s", "max_accel_std", "max_gyro_std", "max_gyro_mean",
-                 "max_gravity_error"):
-        assert getattr(ours, name) == getattr(theirs, name)

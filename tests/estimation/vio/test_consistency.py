@@ -4,7 +4,6 @@ estimator on exact synthetic geometry with an IMU bias step at the issue's limit
 rad/s, accelerometer 0.15 m/s^2): absorbed with the adaptation, diverging and flagged before
 0.3 m of error without it."""
 
-import dataclasses
 
 import numpy as np
 import pytest
@@ -100,9 +99,12 @@ def test_a_gyro_bias_step_is_detected_soon(gyro_step, within_s):
     jumps = keyframes(monitor, 10, bias=[gyro_step, 0, 0], t0=9.0, seed=2, stop_at_jump=True)
     assert jumps and jumps[0] - 9.0 <= within_s
     assert monitor.adapting(jumps[0] + 0.1) and monitor.healthy
-    # a disagreement the loosened bias does not absorb: divergence, once it shows again
-    keyframes(monitor, 8, bias=[gyro_step, 0, 0], t0=jumps[0], seed=3)
-    assert not monitor.healthy and "disagree" in monitor.reason
+    # a gross disagreement the loosened bias does not absorb is divergence once it has held
+    # for a second; a mild one (half the step, chi2 under twice the threshold) is not
+    keyframes(monitor, 10, bias=[gyro_step, 0, 0], t0=jumps[0], seed=3)
+    assert monitor.healthy == (gyro_step < 0.02)
+    if not monitor.healthy:
+        assert "disagree" in monitor.reason
 
 
 def test_a_persistent_disagreement_is_divergence_and_missing_vision_is_not():

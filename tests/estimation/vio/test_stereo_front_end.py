@@ -195,7 +195,14 @@ def test_keyframe_pnp_check_removes_tracks_drifting_along_epipolar_lines(scene):
     fe._uv[::5, 1] += 4.0                  # vertical: along the epipolar lines of a climb
     T_kf_cur = np.eye(4)
     T_kf_cur[2, 3] = 0.15                  # the IMU's prediction of the climb (body z)
-    fe._check_against_keyframe(T_kf_cur)
+    T_cur_kf, cov, fraction = fe._check_against_keyframe(T_kf_cur)
     kept = set(fe._ids.tolist())
     assert not kept & set(drifting.tolist())
     assert len(kept) > 0.9 * (len(f0.ids) - len(drifting)) * 0.9
+    # what vision measured is the climb (the consistency test's measurement), within the
+    # covariance it reports
+    truth = np.linalg.inv(np.linalg.inv(rig.T_IL) @ T_kf_cur @ rig.T_IL)
+    error = T_cur_kf[:3, 3] - truth[:3, 3]
+    sigma = np.sqrt(np.diag(cov)[3:6])
+    assert np.all(np.abs(error) < np.maximum(5 * sigma, 2e-3)) and np.all(sigma < 0.01)
+    assert 0.7 < fraction < 0.9               # a fifth of the tracks were made to drift

@@ -12,9 +12,8 @@ Ports:
   `fallback_status` (7: [initialised, vertical valid, baro fused within 1 s, range fused within
   1 s, gyro bias (3)]).
 
-Initialisation: the IMU still over a block of `rest.duration_s` (the VIO's rest test and
-thresholds, `InitParams` of estimation/vio/vio_estimator.py, copied: importing it would pull
-GTSAM into the fallback); then roll, pitch and the gyro bias from the block's means (`mahony`),
+Initialisation: the IMU still over a block of `rest.duration_s` (the VIO's rest test,
+core/rest_test.py); then roll, pitch and the gyro bias from the block's means (`mahony`),
 yaw and height the given initial ones, the baro bias and the rangefinder's offset from the
 block's samples (`vertical_filter`). Then one Mahony step and one vertical Kalman step per IMU
 sample (the update runs at the IMU rate).
@@ -30,6 +29,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from vioquad_drake.core.port_types import GRAVITY, IMU_SIZE
+from vioquad_drake.core.rest_test import RestTest, still
 from vioquad_drake.core.rotations import quat_to_rotation
 from vioquad_drake.estimation.fallback.mahony import MahonyGains, mahony_initial, mahony_step
 from vioquad_drake.estimation.fallback.vertical_filter import (VerticalMemory, VerticalParams,
@@ -41,14 +41,8 @@ ATTITUDE_SIZE, VERTICAL_SIZE, STATUS_SIZE = 7, 3, 7
 FRESH_S = 1.0
 
 
-@dataclasses.dataclass(frozen=True)
-class RestParams:
-    """The VIO's rest test (estimation.vio.vio_estimator.InitParams), same numbers."""
-    duration_s: float = 0.5
-    max_accel_std: float = 0.1           # m/s^2 per axis
-    max_gyro_std: float = 0.01           # rad/s per axis
-    max_gyro_mean: float = 0.05          # |mean rate|, rad/s
-    max_gravity_error: float = 0.15      # | |mean a| - g |, m/s^2
+# The rest test to initialise on: the VIO's (core/rest_test.py).
+RestParams = RestTest
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,10 +78,7 @@ class RestBlock:
 def block_at_rest(block: RestBlock, dt: float, rest: RestParams) -> bool:
     if block.n < 2 or block.n * dt < rest.duration_s - 1e-9:
         return False
-    a_mean, a_std, g_mean, g_std = block.stats()
-    return bool(np.max(a_std) <= rest.max_accel_std and np.max(g_std) <= rest.max_gyro_std
-                and np.linalg.norm(g_mean) <= rest.max_gyro_mean
-                and abs(np.linalg.norm(a_mean) - GRAVITY) <= rest.max_gravity_error)
+    return still(*block.stats(), rest)
 
 
 @dataclasses.dataclass

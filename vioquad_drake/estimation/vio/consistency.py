@@ -13,11 +13,18 @@ keyframes,
     chi2_m = (sum d)^T (sum (C_v + C_0))^-1 (sum d)          (6 dof)
 
 with C_0 = diag(sigma_R^2, sigma_p^2) the prediction's own error (the IMU's noise over a
-keyframe, the linearisation and the covariance's own approximations: 1.5 mrad, 1.5 cm). A bias step adds up coherently (the sums grow
-like m), noise like sqrt(m), and chi2 = max over m = 2 .. `window_keyframes` (the onset is
-unknown: a large step shows in two keyframes, 0.015 rad/s in about five). Weighting by the
+keyframe, the linearisation and the covariance's own approximations: 1.5 mrad, 1.5 cm). A bias
+step adds up coherently (the sums grow like m), noise like sqrt(m), and chi2 = max over
+m = 2 .. `window_keyframes` (the onset is unknown: a large step shows in two keyframes,
+0.015 rad/s in about five). Weighting by the
 PnP's own covariance is what keeps blurred, noisy or dropped frames from looking like a
 fault: they widen C_v, not the test.
+
+Vision has errors this model does not know (tracks that drift, depth from a noisy disparity,
+the rotation-translation ambiguity of a narrow view): measured at rest on the ground with
+1.6 px of blur and 1.5 grey levels of noise, chi2 sat at 17-37 for seconds with the estimate
+2-5 mm from the truth, while the diverging runs (no adaptation) stayed above 48 from 0.6 s
+after the step. So a jump needs the 0.999 quantile and divergence twice it, held for 1 s.
 
 chi2 above the chi-square(6) quantile `chi2_threshold` is a *jump*: the response is to loosen
 the bias random walk of the IMU factors (the newest ones already in the smoother and the next
@@ -26,10 +33,10 @@ keyframes instead of bending the trajectory (a bias random walk of 2e-5 rad/s^2/
 the gyro bias move 1e-5 rad/s per keyframe: a 0.03 rad/s step would take hours). A false jump
 costs little (a looser bias for 2 s), so this test is sensitive.
 
-Divergence (the health signal) is specific: the estimate is declared diverged when the
-innovation stays inconsistent for `diverged_after_s` (with adaptation the window restarts
-at the jump, so this counts from the first inconsistent window made with the loosened bias:
-measured, chi2 falls from about 50 to 1-3 at the next keyframe when the bias moves), or when
+Divergence (the health signal) is specific: the estimate is declared diverged when chi2
+stays above `divergence_chi2` for `diverged_after_s` (with adaptation the window restarts at
+the jump, so this counts from the first window made with the loosened bias: measured, chi2
+falls from about 50 to 1-3 at the next keyframe when the bias moves), or when
 the smoother's own position sigma grows beyond `max_position_sigma_m`. A keyframe where PnP
 finds no consensus is no evidence either way (blur and noise do that, not only divergence).
 Once diverged it stays so (the supervisor flies on the fallback; re-trusting an estimate
@@ -58,7 +65,8 @@ class ConsistencyParams:
     adapt_s: float = 2.0                 # loosened bias walk this long after a jump
     adapt_gyro_walk: float = 0.01        # rad/s/sqrt(s): a 0.03 rad/s step in a few keyframes
     adapt_accel_walk: float = 0.1        # m/s^2/sqrt(s): a 0.15 m/s^2 step likewise
-    diverged_after_s: float = 0.6        # inconsistent this long (after any jump): diverged
+    diverged_after_s: float = 1.0        # grossly inconsistent this long (after any jump)
+    divergence_chi2: float = 44.9        # "grossly": twice the jump threshold (see above)
     max_position_sigma_m: float = 0.3
 
     @classmethod
@@ -148,8 +156,10 @@ class ConsistencyMonitor:
             self._window.append((np.asarray(innovation, float), np.asarray(covariance, float)))
             self.chi2 = window_chi2([d for d, _ in self._window], [c for _, c in self._window])
             if self.chi2 > p.chi2_threshold:
-                if self.inconsistent_since is None:
+                if self.inconsistent_since is None and self.chi2 > p.divergence_chi2:
                     self.inconsistent_since = t
+                elif self.chi2 <= p.divergence_chi2:
+                    self.inconsistent_since = None
                 if not self.adapting(t) and (not self.jump_times
                                              or t - self.jump_times[-1] > p.adapt_s):
                     jump = True

@@ -199,7 +199,7 @@ class VioBackend:
         values.insert(V(k1), prediction.velocity())
         values.insert(B(k1), self.bias)
         to_remove, pending = self._landmark_factors(graph, k1, frame)
-        relaxed = []                  # (factor, pim) replacing older IMU factors, after the smart ones
+        relaxed = []     # (factor, pim): loosened copies of older IMU factors, added last
         if bias_walk is not None and loosen_recent > 0:
             factors = self.smoother.getFactors()
             for slot, factor, old_pim in list(self._imu_factors)[-loosen_recent:]:

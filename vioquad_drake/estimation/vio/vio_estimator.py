@@ -26,6 +26,7 @@ import gtsam
 import numpy as np
 
 from vioquad_drake.core.port_types import GRAVITY, VioStatus
+from vioquad_drake.core.rest_test import RestTest, still
 from vioquad_drake.core.rotations import rotation_to_quat, skew
 from vioquad_drake.estimation.vio.consistency import (ConsistencyMonitor, ConsistencyParams,
                                                       innovation_covariance, motion_innovation)
@@ -34,15 +35,8 @@ from vioquad_drake.estimation.vio.stereo_rig import StereoRig, to_gray
 from vioquad_drake.estimation.vio.vio_backend import BackendParams, VioBackend
 
 
-@dataclasses.dataclass(frozen=True)
-class InitParams:
-    # A quadrotor's accelerometer reads ~[0, 0, tau] in smooth flight too: the rest test
-    # needs tight bounds (about 4 sigma of EuRoC-like noise at 200 Hz) and the gyro's mean.
-    duration_s: float = 0.5
-    max_accel_std: float = 0.1           # m/s^2 per axis
-    max_gyro_std: float = 0.01           # rad/s per axis
-    max_gyro_mean: float = 0.05          # |mean rate|, rad/s (what a gyro bias can be)
-    max_gravity_error: float = 0.15      # | |mean a| - g |, m/s^2
+# The rest test to initialise on (core/rest_test.py, shared with the fallback estimator).
+InitParams = RestTest
 
 
 @dataclasses.dataclass(frozen=True)
@@ -274,10 +268,7 @@ class VioEstimator:
             return False
         acc = np.array([s[1] for s in w])
         gyr = np.array([s[2] for s in w])
-        return (np.max(acc.std(axis=0)) <= ip.max_accel_std
-                and np.max(gyr.std(axis=0)) <= ip.max_gyro_std
-                and np.linalg.norm(gyr.mean(axis=0)) <= ip.max_gyro_mean
-                and abs(np.linalg.norm(acc.mean(axis=0)) - GRAVITY) <= ip.max_gravity_error)
+        return still(acc.mean(axis=0), acc.std(axis=0), gyr.mean(axis=0), gyr.std(axis=0), ip)
 
     def _try_initialise(self, t: float) -> bool:
         if not self.at_rest():
