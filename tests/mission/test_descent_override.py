@@ -99,9 +99,9 @@ def fly_sideways(measure, t_end=8.0, dt=0.01, tilt_error_deg=0.0, mu=0.17, v0=1.
     return x
 
 
-def test_with_the_pad_relative_velocity_the_descent_stops_a_sideways_drift():
+def test_damping_a_measured_velocity_stops_a_sideways_drift():
     """From 1 m/s sideways: level-only keeps drifting (drag alone slows it slowly); damped on
-    the measured velocity, the drift is gone, and it still sinks at the descent speed."""
+    a measured velocity, the drift is gone, and it still sinks at the descent speed."""
     level = fly_sideways(lambda x, f: None, t_end=5.0)
     assert abs(level[3]) > 0.3
     damped = fly_sideways(lambda x, f: x[3:5], t_end=5.0)

@@ -11,15 +11,15 @@ sinks at v_d (0.2 m/s by default) whatever the height: it does not need z, so a 
 cannot make it land hard; the touchdown speed is v_d plus the v_z estimate's error.
 
 Sideways. "Level" on a Mahony attitude is not level: on a multirotor the accelerometer sees
-thrust plus drag, so a tilt error shows only through the drag it causes (measured: 6 deg of
-error, 2.1-2.8 m/s sideways at touchdown). The thrust therefore leans against a measured
-horizontal velocity, a_xy = -K_VXY v - K_IXY int(v): with the pad in view the pad-relative
-source's v_xy; without it the airspeed the rotor drag shows in the accelerometer (rotor drag
-is -c omega v in the rotor plane, so f_B,xy = -mu v_air,B with mu = 4 c omega_hover / m,
-`drag_per_mass`), low-passed. The integral takes out the tilt error's steady pull. What is left
-without the pad: an accelerometer bias b_xy reads as airspeed, so the vehicle settles drifting at
-|b_xy| / mu (0.15 m/s^2 -> 0.9 m/s at the default vehicle's mu = 0.17 1/s), and wind is
-held against (airspeed zero, so it drifts with the wind).
+thrust plus drag, so a tilt error shows only through the drag it causes (measured: a blind
+descent after a VIO failure drifted at 2.1 m/s). While the state comes from the fallback's own
+filters (source pad-relative or inertial) the thrust therefore leans against the airspeed the
+rotor drag shows in the accelerometer, a_xy = -K_VXY v - K_IXY int(v) (rotor drag is
+-c omega v in the rotor plane, so f_B,xy = -mu v_air,B with mu = 4 c omega_hover / m,
+`drag_per_mass`; low-passed; the integral takes out the tilt error's steady pull). What is
+left: an accelerometer bias b_xy reads as airspeed, so the vehicle settles drifting at
+|b_xy| / mu (0.15 m/s^2 -> 0.9 m/s at the default vehicle's mu = 0.17 1/s), and it holds
+airspeed, not ground speed (it drifts with the wind).
 """
 
 import numpy as np
@@ -28,15 +28,14 @@ from pydrake.systems.framework import LeafSystem
 from vioquad_drake.core.flatness import attitude_from_thrust
 from vioquad_drake.core.port_types import CONTROL_SIZE, GRAVITY, IMU_SIZE, STATE_SIZE, mode_code
 from vioquad_drake.core.rotations import quat_to_rotation, quat_to_yaw
-from vioquad_drake.mission.supervisor_logic import SOURCE_PAD_RELATIVE
+from vioquad_drake.mission.supervisor_logic import SOURCE_INERTIAL, SOURCE_PAD_RELATIVE
 
 # 1/s, vertical speed loop. On the gear (v_z = 0) the command is g - K_VZ v_d, which must be
 # below the touchdown test's 0.95 g (mission/touchdown.py) for the contact to show in the
 # command as well as in the landed flag: K_VZ v_d > 0.05 g, i.e. K_VZ > 2.45 at 0.2 m/s.
 K_VZ = 3.0
 K_ATTITUDE = 6.0  # 1/s, levelling
-# With the pad in view the pad-relative source measures v_xy: damp it (a level descent on a
-# Mahony attitude drifts: measured, 6 deg of tilt error grew to 2.8 m/s sideways in 8 s).
+# The drag airspeed's damping (module docstring).
 K_VXY = 1.0       # 1/s
 K_IXY = 0.25      # 1/s^2
 A_XY_MAX = 2.0    # m/s^2
@@ -117,10 +116,15 @@ class DescentOverride(LeafSystem):
                                                             self.xd_ticket()})
 
     def _measured_velocity(self, context, state):
-        """The horizontal velocity to damp (None: nothing measures it)."""
-        if (self._source_in.HasValue(context)
-                and int(self._source_in.Eval(context)[0]) == SOURCE_PAD_RELATIVE):
-            return np.asarray(state[3:5], float)
+        """The horizontal velocity to damp (None: nothing measures it): the rotor drag's
+        airspeed on the fallback's own attitude. Not on the primary's (a VIO that comes back
+        after a fault may still be wrong: measured, 1.2 m and a tilted "level"), and not the
+        pad-relative velocity (its alpha-beta filter kicks by metres per second at the first
+        frame after a switch: measured, it turned a 2.1 m/s drift into a 5.7 m/s crash)."""
+        source = (int(self._source_in.Eval(context)[0]) if self._source_in.HasValue(context)
+                  else None)
+        if source not in (SOURCE_PAD_RELATIVE, SOURCE_INERTIAL):
+            return None
         if self._mu is not None and self._imu_in.HasValue(context):
             f_B = self._imu_in.Eval(context)[0:3]
             if np.all(np.isfinite(f_B)):
