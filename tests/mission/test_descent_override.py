@@ -130,3 +130,27 @@ def test_drag_per_mass_matches_the_rotor_drag_at_hover():
     omega = np.sqrt(m * GRAVITY / 4 / k_f)
     F = rotor_drag(np.eye(3), np.tile([1.0, 0.0, 0.0], (4, 1)), np.full(4, omega), c)
     assert drag_per_mass(m, k_f, c) == pytest.approx(-np.sum(F[:, 0]) / m, rel=1e-9)
+
+
+@pytest.mark.parametrize("source, leans", [(2, True), (1, True), (0, False)])
+def test_the_drag_damping_acts_only_on_the_fallbacks_own_state(source, leans):
+    """The system in fallback_descend, level, its accelerometer showing the drag of 1 m/s of
+    airspeed along +x: on the fallback's state (inertial, pad-relative) it leans back (-x);
+    on the primary's (a VIO that came back) it does not trust the attitude and stays level."""
+    from pydrake.systems.analysis import Simulator
+    from vioquad_drake.mission.descent_override import drag_per_mass
+    mu = drag_per_mass(1.5, 5.84e-6, 8.06428e-5)
+    system = DescentOverride(0.2, (0.0, 20.0), np.full(3, 3.0), mu=mu)
+    context = system.CreateDefaultContext()
+    state = np.zeros(13)
+    state[2], state[6] = 2.0, 1.0
+    system.GetInputPort("control").FixValue(context, [GRAVITY, 0.0, 0.0, 0.0])
+    system.GetInputPort("mode").FixValue(context, [mode_code("fallback_descend")])
+    system.GetInputPort("state_estimate").FixValue(context, state)
+    system.GetInputPort("source").FixValue(context, [source])
+    system.GetInputPort("imu").FixValue(context, [-mu * 1.0, 0.0, GRAVITY, 0.0, 0.0, 0.0])
+    simulator = Simulator(system, context)
+    simulator.AdvanceTo(1.0)
+    u = system.GetOutputPort("control").Eval(context)
+    # leaning back toward -x from level is a negative pitch rate about body y
+    assert (u[2] < -0.05) == leans and abs(u[1]) < 1e-6
