@@ -22,9 +22,10 @@ fault: they widen C_v, not the test.
 
 Vision has errors this model does not know (tracks that drift, depth from a noisy disparity,
 the rotation-translation ambiguity of a narrow view): measured at rest on the ground with
-1.6 px of blur and 1.5 grey levels of noise, chi2 sat at 17-37 for seconds with the estimate
-2-5 mm from the truth, while the diverging runs (no adaptation) stayed above 48 from 0.6 s
-after the step. So a jump needs the 0.999 quantile and divergence twice it, held for 1 s.
+1.6 px of blur and 1.5 grey levels of noise (and through the climb after), chi2 sat at 17-37
+for seconds with the estimate within 5 cm of the truth, while the diverging runs (no adaptation)
+stayed above 48 from 0.6 s after the step. So a jump needs the 0.999 quantile and divergence
+twice it, held for 1 s.
 
 chi2 above the chi-square(6) quantile `chi2_threshold` is a *jump*: the response is to loosen
 the bias random walk of the IMU factors (the newest ones already in the smoother and the next
