@@ -154,3 +154,25 @@ def test_the_drag_damping_acts_only_on_the_fallbacks_own_state(source, leans):
     u = system.GetOutputPort("control").Eval(context)
     # leaning back toward -x from level is a negative pitch rate about body y
     assert (u[2] < -0.05) == leans and abs(u[1]) < 1e-6
+
+
+def test_the_descent_flies_on_the_fallbacks_attitude_not_on_a_vio_that_came_back():
+    """fallback_descend with the source back on the primary, whose attitude is 10 deg off
+    (a VIO healthy again but wrong), and the FallbackEstimator level: the command is the one
+    for a level vehicle (no rate to 'correct' the VIO's tilt), and the height loop uses the
+    fallback's v_z."""
+    from vioquad_drake.core.rotations import rotation_to_quat
+    system = DescentOverride(0.2, (0.0, 20.0), np.full(3, 3.0))
+    context = system.CreateDefaultContext()
+    wrong = np.zeros(13)
+    wrong[2], wrong[5] = 2.0, 0.5                       # and climbing, it says
+    wrong[6:10] = rotation_to_quat(RotationMatrix(RollPitchYaw(0.17, 0.0, 0.0)).matrix())[0]
+    system.GetInputPort("control").FixValue(context, [GRAVITY, 0.0, 0.0, 0.0])
+    system.GetInputPort("mode").FixValue(context, [mode_code("fallback_descend")])
+    system.GetInputPort("state_estimate").FixValue(context, wrong)
+    system.GetInputPort("source").FixValue(context, [0])
+    system.GetInputPort("fallback_attitude").FixValue(context, [1, 0, 0, 0, 0, 0, 0])
+    system.GetInputPort("fallback_vertical").FixValue(context, [2.0, -0.2, 1.0])
+    u = system.GetOutputPort("control").Eval(context)
+    np.testing.assert_allclose(u[1:4], 0.0, atol=1e-9)
+    assert u[0] == pytest.approx(GRAVITY, abs=1e-6)     # sinking at 0.2 m/s already

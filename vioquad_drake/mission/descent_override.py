@@ -89,9 +89,10 @@ def level_descent_control(state, descent_speed: float, tau_bounds, omega_max,
 
 
 class DescentOverride(LeafSystem):
-    """Inputs `control` (4), `mode` (1), `state_estimate` (13), `source` (1, optional: the
-    state-source switch's; pad-relative: damp its v_xy) and `imu` (6, optional: without the
-    pad, damp the drag-measured airspeed; needs `mu`, `drag_per_mass`); output `control` (4).
+    """Inputs `control` (4), `mode` (1), `state_estimate` (13), and optionally `source` (1,
+    the state-source switch's), `imu` (6: the drag-measured airspeed; needs `mu`,
+    `drag_per_mass`), `fallback_attitude` (7) and `fallback_vertical` (3) (the
+    FallbackEstimator's: flown on in the descent); output `control` (4).
     The damping state is updated at `rate_hz` while in fallback_descend."""
 
     def __init__(self, descent_speed: float, tau_bounds, omega_max, mu: float | None = None,
@@ -108,12 +109,33 @@ class DescentOverride(LeafSystem):
         self._state_in = self.DeclareVectorInputPort("state_estimate", STATE_SIZE)
         self._source_in = self.DeclareVectorInputPort("source", 1)
         self._imu_in = self.DeclareVectorInputPort("imu", IMU_SIZE)
+        self._attitude_in = self.DeclareVectorInputPort("fallback_attitude", 7)
+        self._vertical_in = self.DeclareVectorInputPort("fallback_vertical", 3)
         self._damp = self.DeclareDiscreteState(DAMP_STATE)
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self._dt, offset_sec=0.0,
                                                 update=self._update)
         self.DeclareVectorOutputPort("control", CONTROL_SIZE, self._calc,
                                      prerequisites_of_calc={self.all_input_ports_ticket(),
                                                             self.xd_ticket()})
+
+    def _own_attitude(self, context) -> bool:
+        return (self._attitude_in.HasValue(context)
+                and np.linalg.norm(self._attitude_in.Eval(context)[0:4]) > 0.5)
+
+    def _descent_state(self, context):
+        """The state the descent flies on: the FallbackEstimator's attitude and vertical
+        speed where connected (and ready), never a VIO that reports healthy again after the
+        mission gave up on it (measured: one came back 1.2 m and a tilt off, and the descent
+        levelled on it and flipped); the state estimate's otherwise."""
+        state = np.array(self._state_in.Eval(context), dtype=float)
+        if self._own_attitude(context):
+            attitude = self._attitude_in.Eval(context)
+            state[6:10], state[10:13] = attitude[0:4], attitude[4:7]
+        if self._vertical_in.HasValue(context):
+            z, vz, valid = self._vertical_in.Eval(context)
+            if valid > 0.5 and np.isfinite(z) and np.isfinite(vz):
+                state[2], state[5] = z, vz
+        return state
 
     def _measured_velocity(self, context, state):
         """The horizontal velocity to damp (None: nothing measures it): the rotor drag's
@@ -123,7 +145,8 @@ class DescentOverride(LeafSystem):
         frame after a switch: measured, it turned a 2.1 m/s drift into a 5.7 m/s crash)."""
         source = (int(self._source_in.Eval(context)[0]) if self._source_in.HasValue(context)
                   else None)
-        if source not in (SOURCE_PAD_RELATIVE, SOURCE_INERTIAL):
+        if not self._own_attitude(context) and source not in (SOURCE_PAD_RELATIVE,
+                                                              SOURCE_INERTIAL):
             return None
         if self._mu is not None and self._imu_in.HasValue(context):
             f_B = self._imu_in.Eval(context)[0:3]
@@ -135,7 +158,7 @@ class DescentOverride(LeafSystem):
     def _update(self, context, discrete_state):
         damp = np.zeros(DAMP_STATE)       # reset outside the fallback
         if int(self._mode_in.Eval(context)[0]) == self._fallback:
-            state = self._state_in.Eval(context)
+            state = self._descent_state(context)
             v = self._measured_velocity(context, state) if np.all(np.isfinite(state)) else None
             damp = context.get_discrete_state(self._damp).get_value()
             if v is not None:
@@ -144,7 +167,7 @@ class DescentOverride(LeafSystem):
 
     def _calc(self, context, output):
         if int(self._mode_in.Eval(context)[0]) == self._fallback:
-            state = self._state_in.Eval(context)
+            state = self._descent_state(context)
             if np.all(np.isfinite(state)):
                 measured = self._measured_velocity(context, state) is not None
                 damp = context.get_discrete_state(self._damp).get_value() if measured else None

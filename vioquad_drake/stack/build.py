@@ -275,7 +275,8 @@ def build_diagram(scenario, meshcat=None, link=None, euroc_dir=None,
             builder, s.mission, s.controller.pampc, vehicle.params, control, mission.mode,
             mission.state_estimate, switch.GetOutputPort("source") if switch else None,
             imu=vehicle.port("imu") if s.vehicle.kind == "sim" else None,
-            vehicle_config=s.vehicle, imu_rate_hz=s.sensors.imu.rate_hz)
+            vehicle_config=s.vehicle, imu_rate_hz=s.sensors.imu.rate_hz,
+            fallback=mission.systems.get("fallback_estimator"))
     builder.Connect(control, mission.control_input)
     builder.Connect(control, vehicle.system.GetInputPort("control"))
     builder.Connect(mission.vehicle_command, vehicle.system.GetInputPort("vehicle_command"))

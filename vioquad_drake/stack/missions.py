@@ -142,11 +142,13 @@ def add_search_and_land(builder, mission, planner, search, pad, pad_estimator_co
 
 
 def add_descent_override(builder, mission, pampc, params, control, mode, state_estimate,
-                         source=None, imu=None, vehicle_config=None, imu_rate_hz=200.0):
+                         source=None, imu=None, vehicle_config=None, imu_rate_hz=200.0,
+                         fallback=None):
     """The blind descent of the fallback between the controller and the vehicle (within the
     PAMPC's thrust and rate bounds; `source`: the state-source switch's, so that it damps the
     pad-relative velocity; `imu` and `vehicle_config`: the rotor drag's airspeed, damped
-    without the pad); returns the command actually sent."""
+    without the pad; `fallback`: the FallbackEstimator the descent flies on); returns the
+    command actually sent."""
     from vioquad_drake.mission.descent_override import DescentOverride, drag_per_mass
     mu = None
     if imu is not None and vehicle_config is not None:
@@ -163,4 +165,9 @@ def add_descent_override(builder, mission, pampc, params, control, mode, state_e
         builder.Connect(source, override.GetInputPort("source"))
     if mu is not None:
         builder.Connect(imu, override.GetInputPort("imu"))
+    if fallback is not None:
+        builder.Connect(fallback.GetOutputPort("attitude"),
+                        override.GetInputPort("fallback_attitude"))
+        builder.Connect(fallback.GetOutputPort("vertical"),
+                        override.GetInputPort("fallback_vertical"))
     return override.GetOutputPort("control")
