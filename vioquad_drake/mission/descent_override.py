@@ -10,11 +10,15 @@ reckoning only without them), never the failed VIO's. The law,
 sinks at v_d (0.2 m/s by default) whatever the height: it does not need z, so a drifting height
 cannot make it land hard; the touchdown speed is v_d plus the v_z estimate's error.
 
+In fallback_descend the attitude and v_z are the FallbackEstimator's where it is connected
+(`fallback_attitude`, `fallback_vertical`), whatever the state source: a VIO that reports
+healthy again after the mission gave up on it is not flown on.
+
 Sideways. "Level" on a Mahony attitude is not level: on a multirotor the accelerometer sees
 thrust plus drag, so a tilt error shows only through the drag it causes (measured: a blind
-descent after a VIO failure drifted at 2.1 m/s). While the state comes from the fallback's own
-filters (source pad-relative or inertial) the thrust therefore leans against the airspeed the
-rotor drag shows in the accelerometer, a_xy = -K_VXY v - K_IXY int(v) (rotor drag is
+descent after a VIO failure drifted at 2.1 m/s). On the fallback's own attitude the thrust
+therefore leans against the airspeed the rotor drag shows in the accelerometer,
+a_xy = -K_VXY v - K_IXY int(v) (rotor drag is
 -c omega v in the rotor plane, so f_B,xy = -mu v_air,B with mu = 4 c omega_hover / m,
 `drag_per_mass`; low-passed; the integral takes out the tilt error's steady pull). What is
 left: an accelerometer bias b_xy reads as airspeed, so the vehicle settles drifting at
