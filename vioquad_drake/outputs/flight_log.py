@@ -75,6 +75,8 @@ class FlightLog:
             "rotor_thrusts": ["f1", "f2", "f3", "f4"],
             "pad_estimate": PAD_ESTIMATE_COLUMNS, "vio_estimate": STATE_NAMES,
             "vio_health": VIO_HEALTH_COLUMNS, "state_source": ["source"],
+            "fallback_attitude": ["qw", "qx", "qy", "qz", "wx", "wy", "wz"],
+            "fallback_vertical": ["z", "vz", "valid"],
         }
         return cls(sinks=sinks, channel_names={k: names.get(k, []) for k in sinks})
 

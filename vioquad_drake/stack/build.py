@@ -143,6 +143,10 @@ def add_flight_log(builder, visualization, frame_fps: float, vehicle: VehiclePor
         ports["vio_health"] = estimate.vio.GetOutputPort("vio_health")
     if "state_source" in mission.systems:
         ports["state_source"] = mission.systems["state_source"].GetOutputPort("source")
+    if "fallback_estimator" in mission.systems:
+        fallback = mission.systems["fallback_estimator"]
+        ports["fallback_attitude"] = fallback.GetOutputPort("attitude")
+        ports["fallback_vertical"] = fallback.GetOutputPort("vertical")
     if mission.pad_estimate is not None:
         pad_sampler = builder.AddNamedSystem("pad_estimate_sampler", PadEstimateSampler())
         builder.Connect(mission.pad_estimate, pad_sampler.get_input_port())
