@@ -6,52 +6,19 @@ import dataclasses
 
 import numpy as np
 import pytest
-from pydrake.common import RandomDistribution, RandomGenerator
-from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, RandomSource
 
 from vioquad_drake.config.scenario import BarometerConfig
 from vioquad_drake.vehicle.barometer import (NOISE_SIZE, Barometer, baro_sample,
                                              ground_effect_error, walk_step_std)
-from vioquad_drake.vehicle.world import pad_state_vector
 
-
-def state_at(position, rpy=(0.0, 0.0, 0.0)):
-    q = RollPitchYaw(rpy).ToQuaternion()
-    return np.concatenate([position, np.zeros(3), [q.w(), q.x(), q.y(), q.z()], np.zeros(3)])
-
-
-def pad_at(position, yaw=0.0):
-    return pad_state_vector(RigidTransform(RollPitchYaw(0.0, 0.0, yaw), list(position)))
+from tests.vehicle.altitude_sensor_rig import pad_at, sensor_series
 
 
 def baro_series(config, position, seed, duration, pad=None, pad_size=1.0):
     """The barometer's samples (n, 2) over `duration` s for a vehicle held at `position`."""
-    builder = DiagramBuilder()
-    state = builder.AddSystem(ConstantVectorSource(state_at(position)))
-    pad_state = builder.AddSystem(ConstantVectorSource(
-        pad_at((10.0, 10.0, 0.0)) if pad is None else pad))
-    random = builder.AddSystem(RandomSource(RandomDistribution.kGaussian, NOISE_SIZE,
-                                            1.0 / config.rate_hz))
-    baro = builder.AddSystem(Barometer(config, pad_size))
-    builder.Connect(state.get_output_port(), baro.GetInputPort("true_state"))
-    builder.Connect(pad_state.get_output_port(), baro.GetInputPort("pad_state"))
-    builder.Connect(random.get_output_port(), baro.GetInputPort("noise"))
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
-    diagram.SetRandomContext(context, RandomGenerator(seed))
-    port = baro.GetOutputPort("barometer")
-    baro_context = baro.GetMyContextFromRoot(context)
-    before = port.Eval(baro_context).copy()
-    dt = 1.0 / config.rate_hz
-    samples = []
-    for k in range(int(round(duration * config.rate_hz))):
-        simulator.AdvanceTo(k * dt + dt / 2)
-        samples.append(port.Eval(baro_context).copy())
-    return before, np.array(samples)
+    return sensor_series(Barometer(config, pad_size), "barometer", NOISE_SIZE, config.rate_hz,
+                         position, pad_at((10.0, 10.0, 0.0)) if pad is None else pad, seed,
+                         duration)
 
 
 def test_level_at_height_h_reads_h_with_the_white_noise_std():

@@ -9,17 +9,13 @@ import math
 
 import numpy as np
 import pytest
-from pydrake.common import RandomDistribution, RandomGenerator
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, RandomSource
 
 from vioquad_drake.config.loader import ScenarioError
 from vioquad_drake.config.scenario import RangefinderConfig
 from vioquad_drake.vehicle.rangefinder import (NOISE_SIZE, Rangefinder, beam_hit, measure,
                                                pad_frame)
 
-from tests.vehicle.test_barometer import pad_at, state_at
+from tests.vehicle.altitude_sensor_rig import pad_at, sensor_series, state_at
 
 QUIET = [0.0, 0.0, 0.0]          # no noise; uniform draws of 0.5: no dropout at a 0.01 rate
 FAR_PAD = pad_at((20.0, 20.0, 0.0))
@@ -103,25 +99,8 @@ def test_random_dropouts_at_the_configured_fraction():
 
 
 def rangefinder_series(config, position, seed, duration, pad=FAR_PAD):
-    builder = DiagramBuilder()
-    state = builder.AddSystem(ConstantVectorSource(state_at(position)))
-    pad_state = builder.AddSystem(ConstantVectorSource(pad))
-    random = builder.AddSystem(RandomSource(RandomDistribution.kGaussian, NOISE_SIZE,
-                                            1.0 / config.rate_hz))
-    sensor = builder.AddSystem(Rangefinder(config, 1.0))
-    builder.Connect(state.get_output_port(), sensor.GetInputPort("true_state"))
-    builder.Connect(pad_state.get_output_port(), sensor.GetInputPort("pad_state"))
-    builder.Connect(random.get_output_port(), sensor.GetInputPort("noise"))
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
-    diagram.SetRandomContext(context, RandomGenerator(seed))
-    port, sensor_context = sensor.GetOutputPort("rangefinder"), sensor.GetMyContextFromRoot(context)
-    dt, samples = 1.0 / config.rate_hz, []
-    for k in range(int(round(duration * config.rate_hz))):
-        simulator.AdvanceTo(k * dt + dt / 2)
-        samples.append(port.Eval(sensor_context).copy())
-    return np.array(samples)
+    return sensor_series(Rangefinder(config, 1.0), "rangefinder", NOISE_SIZE, config.rate_hz,
+                         position, pad, seed, duration)[1]
 
 
 def test_the_noise_std_is_a_plus_b_range_and_reproducible_with_a_seed():

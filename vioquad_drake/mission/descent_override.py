@@ -32,7 +32,9 @@ from pydrake.systems.framework import LeafSystem
 from vioquad_drake.core.flatness import attitude_from_thrust
 from vioquad_drake.core.port_types import CONTROL_SIZE, GRAVITY, IMU_SIZE, STATE_SIZE, mode_code
 from vioquad_drake.core.rotations import quat_to_rotation, quat_to_yaw
+from vioquad_drake.estimation.fallback.fallback_estimator import usable_attitude, usable_vertical
 from vioquad_drake.mission.supervisor_logic import SOURCE_INERTIAL, SOURCE_PAD_RELATIVE
+from vioquad_drake.vehicle.wind_force import rotor_speeds
 
 # 1/s, vertical speed loop. On the gear (v_z = 0) the command is g - K_VZ v_d, which must be
 # below the touchdown test's 0.95 g (mission/touchdown.py) for the contact to show in the
@@ -49,10 +51,10 @@ DAMP_STATE = 4            # [velocity low-passed (2), its integral (2)] in W
 
 def drag_per_mass(mass: float, thrust_coefficient: float, rotor_drag_coefficient: float,
                   rotors: int = 4) -> float:
-    """mu (1/s): the rotor drag per unit mass and airspeed at hover, 4 c omega_h / m with
-    omega_h = sqrt(m g / (4 k_f)) (vehicle/wind_force.py's rotor drag)."""
-    omega = np.sqrt(mass * GRAVITY / (rotors * thrust_coefficient))
-    return rotors * rotor_drag_coefficient * omega / mass
+    """mu (1/s): the rotor drag per unit mass and airspeed at hover, rotors c omega_h / m
+    (vehicle/wind_force.py's rotor drag at the hover rotor speed)."""
+    omega = rotor_speeds(mass * GRAVITY / rotors, thrust_coefficient)
+    return float(rotors * rotor_drag_coefficient * omega / mass)
 
 
 def drag_airspeed_W(specific_force_B, R_WB, mu: float) -> np.ndarray:
@@ -122,9 +124,9 @@ class DescentOverride(LeafSystem):
                                      prerequisites_of_calc={self.all_input_ports_ticket(),
                                                             self.xd_ticket()})
 
-    def _own_attitude(self, context) -> bool:
-        return (self._attitude_in.HasValue(context)
-                and np.linalg.norm(self._attitude_in.Eval(context)[0:4]) > 0.5)
+    def _own_attitude(self, context):
+        return (usable_attitude(self._attitude_in.Eval(context))
+                if self._attitude_in.HasValue(context) else None)
 
     def _descent_state(self, context):
         """The state the descent flies on: the FallbackEstimator's attitude and vertical
@@ -132,38 +134,42 @@ class DescentOverride(LeafSystem):
         mission gave up on it (measured: one came back 1.2 m and a tilt off, and the descent
         levelled on it and flipped); the state estimate's otherwise."""
         state = np.array(self._state_in.Eval(context), dtype=float)
-        if self._own_attitude(context):
-            attitude = self._attitude_in.Eval(context)
+        attitude = self._own_attitude(context)
+        if attitude is not None:
             state[6:10], state[10:13] = attitude[0:4], attitude[4:7]
-        if self._vertical_in.HasValue(context):
-            z, vz, valid = self._vertical_in.Eval(context)
-            if valid > 0.5 and np.isfinite(z) and np.isfinite(vz):
-                state[2], state[5] = z, vz
+        vertical = (usable_vertical(self._vertical_in.Eval(context))
+                    if self._vertical_in.HasValue(context) else None)
+        if vertical is not None:
+            state[2], state[5] = vertical
         return state
 
-    def _measured_velocity(self, context, state):
-        """The horizontal velocity to damp (None: nothing measures it): the rotor drag's
-        airspeed on the fallback's own attitude. Not on the primary's (a VIO that comes back
-        after a fault may still be wrong: measured, 1.2 m and a tilted "level"), and not the
-        pad-relative velocity (its alpha-beta filter kicks by metres per second at the first
-        frame after a switch: measured, it turned a 2.1 m/s drift into a 5.7 m/s crash)."""
+    def _damped(self, context) -> bool:
+        """Whether the descent damps the rotor drag's airspeed: on the fallback's own
+        attitude, not on the primary's (a VIO that comes back after a fault may still be
+        wrong: measured, 1.2 m and a tilted "level"). The pad-relative velocity is not used:
+        its alpha-beta filter kicks by metres per second at the first frame after a switch
+        (measured, it turned a 2.1 m/s drift into a 5.7 m/s crash)."""
+        if self._mu is None or not self._imu_in.HasValue(context):
+            return False
         source = (int(self._source_in.Eval(context)[0]) if self._source_in.HasValue(context)
                   else None)
-        if not self._own_attitude(context) and source not in (SOURCE_PAD_RELATIVE,
-                                                              SOURCE_INERTIAL):
+        return (self._own_attitude(context) is not None
+                or source in (SOURCE_PAD_RELATIVE, SOURCE_INERTIAL))
+
+    def _measured_velocity(self, context, state):
+        """The drag airspeed to damp (None: none, or not finite)."""
+        f_B = self._imu_in.Eval(context)[0:3]
+        if not np.all(np.isfinite(f_B)):
             return None
-        if self._mu is not None and self._imu_in.HasValue(context):
-            f_B = self._imu_in.Eval(context)[0:3]
-            if np.all(np.isfinite(f_B)):
-                R = quat_to_rotation(state[6:10] / np.linalg.norm(state[6:10]))
-                return drag_airspeed_W(f_B, R, self._mu)
-        return None
+        R = quat_to_rotation(state[6:10] / np.linalg.norm(state[6:10]))
+        return drag_airspeed_W(f_B, R, self._mu)
 
     def _update(self, context, discrete_state):
         damp = np.zeros(DAMP_STATE)       # reset outside the fallback
         if int(self._mode_in.Eval(context)[0]) == self._fallback:
             state = self._descent_state(context)
-            v = self._measured_velocity(context, state) if np.all(np.isfinite(state)) else None
+            v = (self._measured_velocity(context, state)
+                 if self._damped(context) and np.all(np.isfinite(state)) else None)
             damp = context.get_discrete_state(self._damp).get_value()
             if v is not None:
                 damp = damp_step(damp, v, self._dt)
@@ -173,7 +179,8 @@ class DescentOverride(LeafSystem):
         if int(self._mode_in.Eval(context)[0]) == self._fallback:
             state = self._descent_state(context)
             if np.all(np.isfinite(state)):
-                measured = self._measured_velocity(context, state) is not None
+                measured = (self._damped(context)
+                            and np.all(np.isfinite(self._imu_in.Eval(context)[0:3])))
                 damp = context.get_discrete_state(self._damp).get_value() if measured else None
                 output.SetFromVector(level_descent_control(
                     state, self._speed, self._tau_bounds, self._omega_max, damp=damp))

@@ -33,6 +33,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from vioquad_drake.core.port_types import GRAVITY_W, IMU_SIZE, STATE_SIZE, PadEstimate, PadRelative
 from vioquad_drake.core.rotations import quat_multiply, quat_to_rotation, quat_to_yaw, yaw_to_quat
+from vioquad_drake.estimation.fallback.fallback_estimator import usable_attitude, usable_vertical
 from vioquad_drake.estimation.fallback.mahony import integrate_gyro
 from vioquad_drake.mission.supervisor_logic import (SOURCE_INERTIAL, SOURCE_NOT_READY,
                                                     SOURCE_PAD_RELATIVE, SOURCE_PRIMARY)
@@ -135,13 +136,8 @@ class StateSourceSwitch(LeafSystem):
         has them (initialised, finite, valid)."""
         if self._attitude_in is None:
             return None, None
-        attitude = self._attitude_in.Eval(context)
-        vertical = self._vertical_in.Eval(context)
-        attitude = (attitude if np.all(np.isfinite(attitude))
-                    and np.linalg.norm(attitude[0:4]) > 0.5 else None)
-        vertical = (vertical[0:2] if np.all(np.isfinite(vertical)) and vertical[2] > 0.5
-                    else None)
-        return attitude, vertical
+        return (usable_attitude(self._attitude_in.Eval(context)),
+                usable_vertical(self._vertical_in.Eval(context)))
 
     def _dead_reckon(self, s, imu, attitude=None, vertical=None):
         specific_force = imu[0:3]

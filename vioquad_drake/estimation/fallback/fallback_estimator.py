@@ -149,6 +149,19 @@ def _initialise(mem, t, yaw, height, params):
     mem.block = RestBlock()
 
 
+def usable_attitude(attitude):
+    """`attitude` (the output's 7) when the filter is initialised and it is finite, else None."""
+    attitude = np.asarray(attitude, dtype=float)
+    return attitude if np.all(np.isfinite(attitude)) and np.linalg.norm(attitude[0:4]) > 0.5 \
+        else None
+
+
+def usable_vertical(vertical):
+    """[z, v_z] of `vertical` (the output's 3) when it is valid and finite, else None."""
+    vertical = np.asarray(vertical, dtype=float)
+    return vertical[0:2] if np.all(np.isfinite(vertical)) and vertical[2] > 0.5 else None
+
+
 def attitude_output(mem: FallbackMemory) -> np.ndarray:
     if not mem.initialised:
         return np.zeros(ATTITUDE_SIZE)

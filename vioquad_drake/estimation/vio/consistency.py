@@ -116,11 +116,11 @@ def innovation_covariance(vision_covariance, T_IL, p: ConsistencyParams) -> np.n
 def window_chi2(innovations, covariances) -> float:
     """The statistic of the module docstring over the given innovations (6,) and their
     covariances (6x6), the largest over the newest m = 2 .. n."""
-    best = 0.0
     n = len(innovations)
+    if n == 0:
+        return 0.0
+    best = 0.0
     for m in range(min(2, n), n + 1):
-        if m == 0:
-            continue
         s = np.sum(innovations[-m:], axis=0)
         S = np.sum(covariances[-m:], axis=0)
         best = max(best, float(s @ np.linalg.solve(S, s)))
@@ -137,12 +137,11 @@ class ConsistencyMonitor:
         self._window = collections.deque(maxlen=max(2, params.window_keyframes))
         self.chi2 = 0.0
         self.jumps = 0
-        self.jump_times: list[float] = []
+        self._last_jump = -np.inf
         self.adapt_until = -np.inf
         self.inconsistent_since = None
         self.healthy = True
         self.reason = ""
-        self.t_diverged = None
 
     def adapting(self, t: float) -> bool:
         return self.p.enabled and self.p.adapt and t < self.adapt_until
@@ -161,11 +160,10 @@ class ConsistencyMonitor:
                     self.inconsistent_since = t
                 elif self.chi2 <= p.divergence_chi2:
                     self.inconsistent_since = None
-                if not self.adapting(t) and (not self.jump_times
-                                             or t - self.jump_times[-1] > p.adapt_s):
+                if not self.adapting(t) and t - self._last_jump > p.adapt_s:
                     jump = True
                     self.jumps += 1
-                    self.jump_times.append(t)
+                    self._last_jump = t
                     if p.adapt:
                         self.adapt_until = t + p.adapt_s
                         # the innovations so far were made with the old bias: start afresh
@@ -181,12 +179,11 @@ class ConsistencyMonitor:
         p = self.p
         since = self.inconsistent_since
         if since is not None and t - since >= p.diverged_after_s:
-            self._diverged(t, f"vision and IMU disagree since t={since:.2f} s (chi2 "
+            self._diverged(f"vision and IMU disagree since t={since:.2f} s (chi2 "
                               f"{self.chi2:.0f})")
         elif position_sigma is not None and position_sigma > p.max_position_sigma_m:
-            self._diverged(t, f"position sigma {position_sigma:.2f} m")
+            self._diverged(f"position sigma {position_sigma:.2f} m")
 
-    def _diverged(self, t, reason):
+    def _diverged(self, reason):
         self.healthy = False
         self.reason = reason
-        self.t_diverged = float(t)
