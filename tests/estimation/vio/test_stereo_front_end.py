@@ -206,3 +206,26 @@ def test_keyframe_pnp_check_removes_tracks_drifting_along_epipolar_lines(scene):
     sigma = np.sqrt(np.diag(cov)[3:6])
     assert np.all(np.abs(error) < np.maximum(5 * sigma, 2e-3)) and np.all(sigma < 0.01)
     assert 0.7 < fraction < 0.9               # a fifth of the tracks were made to drift
+
+
+def test_keyframe_pnp_check_still_measures_the_motion_through_pixel_noise(scene):
+    """Track noise of 1 px (blur and sensor noise) leaves only ~40 % of the tracks within the
+    1 px threshold of any pose: the check widens its threshold once instead of giving up, and
+    what it measures is still the true climb, within the (wider) covariance it reports."""
+    rig, render, _ = scene
+    fe = StereoFrontEnd(rig, FrontEndParams(keyframe_max_interval_s=10.0))
+    left, right, _, _, _ = render(np.array([0.0, 0.0, 1.5]), rot_z(0.0))
+    fe.process(0.0, left, right)
+    left, right, _, _, _ = render(np.array([0.0, 0.0, 1.65]), rot_z(0.0))
+    fe.process(0.1, left, right, np.eye(3))
+    n = len(fe._ids)
+    fe._uv = fe._uv + np.random.default_rng(4).normal(0.0, 1.0, fe._uv.shape).astype(np.float32)
+    T_kf_cur = np.eye(4)
+    T_kf_cur[2, 3] = 0.15
+    T_cur_kf, cov, fraction = fe._check_against_keyframe(T_kf_cur)
+    assert T_cur_kf is not None and fraction > 0.9
+    truth = np.linalg.inv(np.linalg.inv(rig.T_IL) @ T_kf_cur @ rig.T_IL)
+    error = T_cur_kf[:3, 3] - truth[:3, 3]
+    sigma = np.sqrt(np.diag(cov)[3:6])
+    assert np.all(np.abs(error) < 4 * sigma) and np.all(sigma < 0.02)
+    assert len(fe._ids) > 0.9 * n              # the noise is not taken for outliers

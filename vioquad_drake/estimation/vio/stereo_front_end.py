@@ -19,6 +19,8 @@ from vioquad_drake.estimation.vio.consistency import pnp_covariance
 from vioquad_drake.estimation.vio.measured_tracks import lookup, spread_out
 from vioquad_drake.estimation.vio.stereo_rig import StereoRig
 
+PNP_RETRY_FACTOR = 3.0
+
 __all__ = ["FrontEndParams", "StereoFrame", "StereoFrontEnd", "two_point_ransac"]
 
 
@@ -276,14 +278,21 @@ class StereoFrontEnd:
             T_L = np.linalg.inv(rig.T_IL) @ np.asarray(T_kf_cur, float) @ rig.T_IL   # L_kf -> L_cur
             T_cur_kf = np.linalg.inv(T_L)
             R_cur_kf, t_cur_kf = T_cur_kf[:3, :3], T_cur_kf[:3, 3]
-        rvec, _ = cv2.Rodrigues(R_cur_kf)
-        ok, rvec, tvec, inliers = cv2.solvePnPRansac(
-            points, self._uv[have].astype(float), rig.K, None, rvec, t_cur_kf.reshape(3, 1).copy(),
-            useExtrinsicGuess=True, iterationsCount=50,
-            reprojectionError=self.p.pnp_threshold_px, confidence=0.99,
-            flags=cv2.SOLVEPNP_ITERATIVE)
-        fraction = 0.0 if inliers is None else len(inliers) / len(points)
-        if not ok or inliers is None or len(inliers) < 0.5 * len(points):
+        rvec0, _ = cv2.Rodrigues(R_cur_kf)
+        # A noisy or blurred camera (track noise 0.5-1 px) leaves fewer than half the tracks
+        # within 1 px of any pose: then once more at PNP_RETRY_FACTOR times the threshold
+        # (measured: consensus lost for 5 s under 1.8 px blur and 2.9 grey levels of noise,
+        # while a bias step went unseen). The covariance comes from the inliers' residuals, so
+        # a wider threshold widens the test's C_v rather than loosening the test.
+        for threshold in (self.p.pnp_threshold_px, PNP_RETRY_FACTOR * self.p.pnp_threshold_px):
+            ok, rvec, tvec, inliers = cv2.solvePnPRansac(
+                points, self._uv[have].astype(float), rig.K, None, rvec0.copy(),
+                t_cur_kf.reshape(3, 1).copy(), useExtrinsicGuess=True, iterationsCount=50,
+                reprojectionError=threshold, confidence=0.99, flags=cv2.SOLVEPNP_ITERATIVE)
+            fraction = 0.0 if inliers is None else len(inliers) / len(points)
+            if ok and inliers is not None and len(inliers) >= 0.5 * len(points):
+                break
+        else:
             return None, None, fraction   # no consensus: leave it to the back end's rejection
         inl = inliers.ravel()
         cov = pnp_covariance(points[inl], self._uv[have][inl].astype(float), rvec, tvec, rig.K)
