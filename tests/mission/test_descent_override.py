@@ -176,3 +176,72 @@ def test_the_descent_flies_on_the_fallbacks_attitude_not_on_a_vio_that_came_back
     u = system.GetOutputPort("control").Eval(context)
     np.testing.assert_allclose(u[1:4], 0.0, atol=1e-9)
     assert u[0] == pytest.approx(GRAVITY, abs=1e-6)     # sinking at 0.2 m/s already
+
+
+def fly_in_wind(wind_W, learn: bool, t_hover=6.0, t_descent=12.0, dt=0.01, mu=0.17,
+                body_drag=0.05, accel_bias=(0.0, 0.0)):
+    """A rigid body in a steady wind (rotor drag -mu v_air and a quadratic body drag in the
+    rotor plane, both in the accelerometer), first holding its position on a perfect estimate
+    (thrust leaning against the drag; `learn`: the system tracks wind and trim from it), then
+    in the blind descent on the drag airspeed. Returns the ground velocity at the end."""
+    from vioquad_drake.core.rotations import quat_multiply, quat_to_rotation
+    from vioquad_drake.core.flatness import attitude_from_thrust
+    from vioquad_drake.core.rotations import rotation_to_quat
+    from vioquad_drake.mission.descent_override import (damp_start, damp_step,
+                                                        wind_and_trim_step, DAMP_STATE)
+    wind = np.asarray(wind_W, float)
+    x = np.zeros(13)
+    x[2], x[6] = 3.0, 1.0
+    damp = np.zeros(DAMP_STATE)
+    f_B = np.array([0.0, 0.0, GRAVITY])
+    bias = np.array([*accel_bias, 0.0])
+    for k in range(int((t_hover + t_descent) / dt)):
+        R = quat_to_rotation(x[6:10] / np.linalg.norm(x[6:10]))
+        air_B = R.T @ (x[3:6] - wind)
+        drag_B = -mu * air_B - body_drag * np.linalg.norm(air_B[0:2]) * air_B
+        drag_B[2] = 0.0
+        measured = f_B + bias
+        if k * dt < t_hover:                      # the primary's position hold
+            a = -2.0 * x[3:6] - 1.0 * (x[0:3] - [0.0, 0.0, 3.0]) - R @ drag_B
+            thrust = a + [0.0, 0.0, GRAVITY]
+            R_cmd = attitude_from_thrust((thrust / np.linalg.norm(thrust))[None, :],
+                                         np.zeros(1))[0][0]
+            x[6:10] = rotation_to_quat(R_cmd)[0]  # attitude tracked perfectly
+            u = np.array([np.linalg.norm(thrust), 0.0, 0.0, 0.0])
+            if learn:
+                damp = wind_and_trim_step(damp, x[3:5], measured, R, mu, dt)
+        else:
+            v = drag_airspeed_W(measured, R, mu) + damp[4:6]
+            damp = damp_start(damp, v) if damp[8] < 0.5 else damp_step(damp, v, dt)
+            u = level_descent_control(x, 0.2, (0.0, 20.0), np.full(3, 3.0), damp=damp[0:4])
+        R = quat_to_rotation(x[6:10] / np.linalg.norm(x[6:10]))
+        air_B = R.T @ (x[3:6] - wind)
+        drag_B = -mu * air_B - body_drag * np.linalg.norm(air_B[0:2]) * air_B
+        drag_B[2] = 0.0
+        f_B = np.array([0.0, 0.0, u[0]]) + drag_B
+        x[0:3] += x[3:6] * dt
+        x[3:6] += (R @ f_B - [0.0, 0.0, GRAVITY]) * dt
+        w = u[1:4] * dt
+        angle = np.linalg.norm(w)
+        if angle > 0:
+            dq = np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * w / angle])
+            x[6:10] = quat_multiply(x[6:10], dq)
+    return x[3:6]
+
+
+from vioquad_drake.mission.descent_override import drag_airspeed_W  # noqa: E402
+
+
+@pytest.mark.parametrize("wind, bias", [([3.0, -3.5, 0.0], (0.0, 0.0)),
+                                        ([-4.0, 1.0, 0.0], (0.1, -0.05))])
+def test_in_wind_the_descent_holds_ground_speed_not_airspeed(wind, bias):
+    """In 4-5 m/s of wind (rotor and body drag), with a constant accelerometer bias: the
+    descent that learnt the wind and the trim from the primary before the switch keeps its
+    ground speed near zero; without them it damps the airspeed and drifts off with the wind."""
+    learnt = fly_in_wind(wind, learn=True, accel_bias=bias, t_hover=12.0)
+    assert np.linalg.norm(learnt[0:2]) < 0.1
+    # sinking, a little slower than 0.2 m/s: tilted into the wind, the in-plane drag has an
+    # upward part that the proportional height loop leaves as a speed error
+    assert -0.25 < learnt[2] < -0.05
+    blind = fly_in_wind(wind, learn=False, accel_bias=bias)
+    assert np.linalg.norm(blind[0:2]) > 0.5 * np.linalg.norm(wind)

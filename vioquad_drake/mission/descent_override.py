@@ -22,8 +22,25 @@ a_xy = -K_VXY v - K_IXY int(v) (rotor drag is
 -c omega v in the rotor plane, so f_B,xy = -mu v_air,B with mu = 4 c omega_hover / m,
 `drag_per_mass`; low-passed; the integral takes out the tilt error's steady pull). What is
 left: an accelerometer bias b_xy reads as airspeed, so the vehicle settles drifting at
-|b_xy| / mu (0.15 m/s^2 -> 0.9 m/s at the default vehicle's mu = 0.17 1/s), and it holds
-airspeed, not ground speed (it drifts with the wind).
+|b_xy| / mu (0.15 m/s^2 -> 0.9 m/s at the default vehicle's mu = 0.17 1/s).
+
+Wind. Damping the airspeed alone drifts with the wind, and getting there is a manoeuvre
+(measured: in 4.7 m/s of wind it leaned downwind at 2 m/s^2 for 2 s, and in that accelerated
+flight the Mahony tilt, pulled toward the thrust axis, fell 14 deg behind the truth; it crashed
+at 6 m/s). So while the primary estimate is flown on, the system keeps two low-passed
+quantities from it: the *wind* w = v_xy - (drag airspeed), which also takes in a constant
+accelerometer bias (it reads as airspeed in both terms, so ground speed = drag airspeed + w is
+unbiased until the bias changes), and the *trim*, the horizontal thrust per mass that holds
+the current airspeed, -(R f_B)_xy (the accelerometer's in-plane force is all the drag, rotor
+and body). At the switch the integral starts at the trim (bumpless: the vehicle keeps the
+tilt it needed) and the damping acts on the ground speed. Both low-passes are short (0.5 s):
+what they must hold is the offset at the switch, and an accelerometer bias step shows in the
+drag reading at once but in the primary's velocity only as it integrates, so a long memory
+keeps the old offset (with 2 s, e^(-1.7/2) = 43 % of a 0.125 m/s^2 step was unlearnt when
+the divergence alarm rang 1.7 s after it; measured, the descent touched down at 0.85 m/s
+sideways). What is left:
+the wind's and the bias's change since the switch (|db_xy| / mu) and the primary's velocity
+error at the switch.
 """
 
 import numpy as np
@@ -33,7 +50,8 @@ from vioquad_drake.core.flatness import attitude_from_thrust
 from vioquad_drake.core.port_types import CONTROL_SIZE, GRAVITY, IMU_SIZE, STATE_SIZE, mode_code
 from vioquad_drake.core.rotations import quat_to_rotation, quat_to_yaw
 from vioquad_drake.estimation.fallback.fallback_estimator import usable_attitude, usable_vertical
-from vioquad_drake.mission.supervisor_logic import SOURCE_INERTIAL, SOURCE_PAD_RELATIVE
+from vioquad_drake.mission.supervisor_logic import (SOURCE_INERTIAL, SOURCE_PAD_RELATIVE,
+                                                    SOURCE_PRIMARY)
 from vioquad_drake.vehicle.wind_force import rotor_speeds
 
 # 1/s, vertical speed loop. On the gear (v_z = 0) the command is g - K_VZ v_d, which must be
@@ -44,9 +62,12 @@ K_ATTITUDE = 6.0  # 1/s, levelling
 # The drag airspeed's damping (module docstring).
 K_VXY = 1.0       # 1/s
 K_IXY = 0.25      # 1/s^2
-A_XY_MAX = 2.0    # m/s^2
+A_XY_MAX = 3.0    # m/s^2 (17 deg): the trim against 5 m/s of wind (measured ~10 deg) and more
 AIRSPEED_TAU_S = 0.5      # low-pass of the drag-measured airspeed (accelerometer noise / mu)
-DAMP_STATE = 4            # [velocity low-passed (2), its integral (2)] in W
+WIND_TAU_S = 0.5          # low-pass of wind and trim while the primary is flown on (docstring)
+# [velocity low-passed (2), its integral (2), wind (2), trim (2), in the fallback (1)], in the
+# W of the attitude the descent flies on
+DAMP_STATE = 9
 
 
 def drag_per_mass(mass: float, thrust_coefficient: float, rotor_drag_coefficient: float,
@@ -61,6 +82,29 @@ def drag_airspeed_W(specific_force_B, R_WB, mu: float) -> np.ndarray:
     """The horizontal airspeed in W (2) the accelerometer's in-plane specific force shows."""
     v_B = np.array([-specific_force_B[0] / mu, -specific_force_B[1] / mu, 0.0])
     return (R_WB @ v_B)[0:2]
+
+
+def wind_and_trim_step(damp, v_xy, specific_force_B, R_WB, mu: float, dt: float) -> np.ndarray:
+    """The state's wind (v_xy minus the drag airspeed) and trim (the horizontal thrust per
+    mass that holds the present airspeed) low-passed one sample, from a velocity v_xy and an
+    attitude R_WB in the same W."""
+    damp = np.array(damp, dtype=float)
+    drag_W = (R_WB @ np.array([specific_force_B[0], specific_force_B[1], 0.0]))[0:2]
+    a = dt / (WIND_TAU_S + dt)
+    damp[4:6] += a * (np.asarray(v_xy, float) - drag_airspeed_W(specific_force_B, R_WB, mu)
+                      - damp[4:6])
+    damp[6:8] += a * (-drag_W - damp[6:8])
+    return damp
+
+
+def damp_start(damp, v_ground_xy) -> np.ndarray:
+    """Entering the descent: the low-pass at the present ground speed, the integral at the
+    trim (the first command keeps the tilt that held the airspeed)."""
+    damp = np.array(damp, dtype=float)
+    damp[0:2] = v_ground_xy
+    damp[2:4] = np.clip(-damp[6:8] / K_IXY, -A_XY_MAX / K_IXY, A_XY_MAX / K_IXY)
+    damp[8] = 1.0
+    return damp
 
 
 def damp_step(damp, v_xy, dt: float) -> np.ndarray:
@@ -156,23 +200,46 @@ class DescentOverride(LeafSystem):
         return (self._own_attitude(context) is not None
                 or source in (SOURCE_PAD_RELATIVE, SOURCE_INERTIAL))
 
-    def _measured_velocity(self, context, state):
-        """The drag airspeed to damp (None: none, or not finite)."""
+    def _measured_velocity(self, context, state, wind):
+        """The ground speed to damp, drag airspeed + wind (None: none, or not finite)."""
         f_B = self._imu_in.Eval(context)[0:3]
         if not np.all(np.isfinite(f_B)):
             return None
         R = quat_to_rotation(state[6:10] / np.linalg.norm(state[6:10]))
-        return drag_airspeed_W(f_B, R, self._mu)
+        return drag_airspeed_W(f_B, R, self._mu) + wind
+
+    def _track(self, context, damp):
+        """Outside the fallback: the wind and trim from the primary, while it is flown on."""
+        if self._mu is None or not self._imu_in.HasValue(context):
+            return damp
+        if self._source_in.HasValue(context) and \
+                int(self._source_in.Eval(context)[0]) != SOURCE_PRIMARY:
+            return damp
+        primary = np.asarray(self._state_in.Eval(context), dtype=float)
+        state = self._descent_state(context)
+        f_B = self._imu_in.Eval(context)[0:3]
+        if not (np.all(np.isfinite(primary)) and np.all(np.isfinite(state))
+                and np.all(np.isfinite(f_B))):
+            return damp
+        q_primary = primary[6:10] / np.linalg.norm(primary[6:10])
+        q = state[6:10] / np.linalg.norm(state[6:10])
+        # the primary's velocity in the W of the descent's attitude (the fallback's yaw drifts)
+        yaw = quat_to_yaw(q) - quat_to_yaw(q_primary)
+        c, s = np.cos(yaw), np.sin(yaw)
+        v = np.array([[c, -s], [s, c]]) @ primary[3:5]
+        return wind_and_trim_step(damp, v, f_B, quat_to_rotation(q), self._mu, self._dt)
 
     def _update(self, context, discrete_state):
-        damp = np.zeros(DAMP_STATE)       # reset outside the fallback
-        if int(self._mode_in.Eval(context)[0]) == self._fallback:
+        damp = np.array(context.get_discrete_state(self._damp).get_value())
+        if int(self._mode_in.Eval(context)[0]) != self._fallback:
+            damp[0:4], damp[8] = 0.0, 0.0            # the damping restarts at each descent
+            damp = self._track(context, damp)
+        else:
             state = self._descent_state(context)
-            v = (self._measured_velocity(context, state)
+            v = (self._measured_velocity(context, state, damp[4:6])
                  if self._damped(context) and np.all(np.isfinite(state)) else None)
-            damp = context.get_discrete_state(self._damp).get_value()
             if v is not None:
-                damp = damp_step(damp, v, self._dt)
+                damp = damp_start(damp, v) if damp[8] < 0.5 else damp_step(damp, v, self._dt)
         discrete_state.get_mutable_vector(self._damp).SetFromVector(damp)
 
     def _calc(self, context, output):
@@ -181,7 +248,8 @@ class DescentOverride(LeafSystem):
             if np.all(np.isfinite(state)):
                 measured = (self._damped(context)
                             and np.all(np.isfinite(self._imu_in.Eval(context)[0:3])))
-                damp = context.get_discrete_state(self._damp).get_value() if measured else None
+                damp = (context.get_discrete_state(self._damp).get_value()[0:4]
+                        if measured else None)
                 output.SetFromVector(level_descent_control(
                     state, self._speed, self._tau_bounds, self._omega_max, damp=damp))
                 return
