@@ -5,7 +5,8 @@ import pytest
 from pydrake.math import RollPitchYaw, RotationMatrix
 
 from vioquad_drake.core.port_types import GRAVITY, mode_code
-from vioquad_drake.mission.descent_override import DescentOverride, level_descent_control
+from vioquad_drake.mission.descent_override import (DescentOverride, drag_airspeed_W,
+                                                    level_descent_control)
 
 
 def test_level_descent_control():
@@ -71,7 +72,7 @@ def fly_sideways(measure, t_end=8.0, dt=0.01, tilt_error_deg=0.0, mu=0.17, v0=1.
     -mu v in the rotor plane), its attitude estimate tilted by `tilt_error_deg` about x from
     the truth (a Mahony filter's error). `measure(x, f_B)`: the velocity the law damps (None:
     level only). Returns the true state at the end."""
-    from vioquad_drake.core.rotations import quat_multiply, quat_to_rotation, rot_exp, rotation_to_quat
+    from vioquad_drake.core.rotations import quat_to_rotation, rot_exp, rotation_to_quat
     from vioquad_drake.mission.descent_override import damp_step
     x = np.zeros(13)
     x[2], x[3], x[6] = 3.0, v0, 1.0
@@ -87,16 +88,34 @@ def fly_sideways(measure, t_end=8.0, dt=0.01, tilt_error_deg=0.0, mu=0.17, v0=1.
             damp = damp_step(damp, v, dt)
         u = level_descent_control(estimate, 0.2, (0.0, 20.0), np.full(3, 3.0),
                                   damp=damp if v is not None else None)
-        drag_B = -mu * (R.T @ x[3:6])
-        drag_B[2] = 0.0
-        f_B = np.array([0.0, 0.0, u[0]]) + drag_B
-        x[0:3] += x[3:6] * dt
-        x[3:6] += (R @ f_B - [0.0, 0.0, GRAVITY]) * dt
-        w = u[1:4] * dt
-        angle = np.linalg.norm(w)
-        dq = np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * w / max(angle, 1e-12)])
-        x[6:10] = quat_multiply(x[6:10], dq)
+        f_B = rigid_body_step(x, u, rotor_plane_drag(x, np.zeros(3), mu), dt)
     return x
+
+
+def rotor_plane_drag(x, wind, mu, body_drag=0.0):
+    """The drag per mass in body axes (rotor plane only): rotor -mu v_air, body quadratic."""
+    from vioquad_drake.core.rotations import quat_to_rotation
+    R = quat_to_rotation(x[6:10] / np.linalg.norm(x[6:10]))
+    air_B = R.T @ (x[3:6] - wind)
+    drag_B = -mu * air_B - body_drag * np.linalg.norm(air_B[0:2]) * air_B
+    drag_B[2] = 0.0
+    return drag_B
+
+
+def rigid_body_step(x, u, drag_B, dt):
+    """x (13) advanced in place by [thrust per mass, body rates] u with drag_B; returns the
+    specific force the accelerometer reads (body axes)."""
+    from vioquad_drake.core.rotations import quat_multiply, quat_to_rotation
+    R = quat_to_rotation(x[6:10] / np.linalg.norm(x[6:10]))
+    f_B = np.array([0.0, 0.0, u[0]]) + drag_B
+    x[0:3] += x[3:6] * dt
+    x[3:6] += (R @ f_B - [0.0, 0.0, GRAVITY]) * dt
+    w = np.asarray(u[1:4]) * dt
+    angle = np.linalg.norm(w)
+    if angle > 0:
+        dq = np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * w / angle])
+        x[6:10] = quat_multiply(x[6:10], dq)
+    return f_B
 
 
 def test_damping_a_measured_velocity_stops_a_sideways_drift():
@@ -178,17 +197,16 @@ def test_the_descent_flies_on_the_fallbacks_attitude_not_on_a_vio_that_came_back
     assert u[0] == pytest.approx(GRAVITY, abs=1e-6)     # sinking at 0.2 m/s already
 
 
-def fly_in_wind(wind_W, learn: bool, t_hover=6.0, t_descent=12.0, dt=0.01, mu=0.17,
+def fly_in_wind(wind_W, learn: bool, t_hover=6.0, t_descent=12.0, dt=0.02, mu=0.17,
                 body_drag=0.05, accel_bias=(0.0, 0.0)):
     """A rigid body in a steady wind (rotor drag -mu v_air and a quadratic body drag in the
     rotor plane, both in the accelerometer), first holding its position on a perfect estimate
     (thrust leaning against the drag; `learn`: the system tracks wind and trim from it), then
     in the blind descent on the drag airspeed. Returns the ground velocity at the end."""
-    from vioquad_drake.core.rotations import quat_multiply, quat_to_rotation
     from vioquad_drake.core.flatness import attitude_from_thrust
-    from vioquad_drake.core.rotations import rotation_to_quat
-    from vioquad_drake.mission.descent_override import (damp_start, damp_step,
-                                                        wind_and_trim_step, DAMP_STATE)
+    from vioquad_drake.core.rotations import quat_to_rotation, rotation_to_quat
+    from vioquad_drake.mission.descent_override import (DAMP_STATE, damp_start, damp_step,
+                                                        wind_and_trim_step)
     wind = np.asarray(wind_W, float)
     x = np.zeros(13)
     x[2], x[6] = 3.0, 1.0
@@ -197,12 +215,10 @@ def fly_in_wind(wind_W, learn: bool, t_hover=6.0, t_descent=12.0, dt=0.01, mu=0.
     bias = np.array([*accel_bias, 0.0])
     for k in range(int((t_hover + t_descent) / dt)):
         R = quat_to_rotation(x[6:10] / np.linalg.norm(x[6:10]))
-        air_B = R.T @ (x[3:6] - wind)
-        drag_B = -mu * air_B - body_drag * np.linalg.norm(air_B[0:2]) * air_B
-        drag_B[2] = 0.0
         measured = f_B + bias
         if k * dt < t_hover:                      # the primary's position hold
-            a = -2.0 * x[3:6] - 1.0 * (x[0:3] - [0.0, 0.0, 3.0]) - R @ drag_B
+            a = (-2.0 * x[3:6] - 1.0 * (x[0:3] - [0.0, 0.0, 3.0])
+                 - R @ rotor_plane_drag(x, wind, mu, body_drag))
             thrust = a + [0.0, 0.0, GRAVITY]
             R_cmd = attitude_from_thrust((thrust / np.linalg.norm(thrust))[None, :],
                                          np.zeros(1))[0][0]
@@ -214,22 +230,8 @@ def fly_in_wind(wind_W, learn: bool, t_hover=6.0, t_descent=12.0, dt=0.01, mu=0.
             v = drag_airspeed_W(measured, R, mu) + damp[4:6]
             damp = damp_start(damp, v) if damp[8] < 0.5 else damp_step(damp, v, dt)
             u = level_descent_control(x, 0.2, (0.0, 20.0), np.full(3, 3.0), damp=damp[0:4])
-        R = quat_to_rotation(x[6:10] / np.linalg.norm(x[6:10]))
-        air_B = R.T @ (x[3:6] - wind)
-        drag_B = -mu * air_B - body_drag * np.linalg.norm(air_B[0:2]) * air_B
-        drag_B[2] = 0.0
-        f_B = np.array([0.0, 0.0, u[0]]) + drag_B
-        x[0:3] += x[3:6] * dt
-        x[3:6] += (R @ f_B - [0.0, 0.0, GRAVITY]) * dt
-        w = u[1:4] * dt
-        angle = np.linalg.norm(w)
-        if angle > 0:
-            dq = np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * w / angle])
-            x[6:10] = quat_multiply(x[6:10], dq)
+        f_B = rigid_body_step(x, u, rotor_plane_drag(x, wind, mu, body_drag), dt)
     return x[3:6]
-
-
-from vioquad_drake.mission.descent_override import drag_airspeed_W  # noqa: E402
 
 
 @pytest.mark.parametrize("wind, bias", [([3.0, -3.5, 0.0], (0.0, 0.0)),
@@ -245,3 +247,42 @@ def test_in_wind_the_descent_holds_ground_speed_not_airspeed(wind, bias):
     assert -0.25 < learnt[2] < -0.05
     blind = fly_in_wind(wind, learn=False, accel_bias=bias)
     assert np.linalg.norm(blind[0:2]) > 0.5 * np.linalg.norm(wind)
+
+
+@pytest.mark.parametrize("learn", [True, False])
+def test_at_the_switch_the_descent_keeps_the_tilt_that_held_the_wind(learn):
+    """The system itself: hovering pitched 10 deg into the wind on the primary (velocity 0,
+    the accelerometer showing the drag that tilt balances), the FallbackEstimator's attitude
+    the same but with another yaw (its yaw drifts): after 4 s of that, entering the descent
+    commands no rotation (the trim is kept); a system that did not see the hover levels."""
+    from pydrake.systems.analysis import Simulator
+    from vioquad_drake.core.rotations import rotation_to_quat
+    from vioquad_drake.mission.descent_override import drag_per_mass
+    mu = drag_per_mass(1.5, 5.84e-6, 8.06428e-5)
+    system = DescentOverride(0.2, (0.0, 20.0), np.full(3, 3.0), mu=mu)
+    context = system.CreateDefaultContext()
+    R_primary = RotationMatrix(RollPitchYaw(0.0, np.radians(10.0), 0.3)).matrix()
+    R_fallback = RotationMatrix(RollPitchYaw(0.0, np.radians(10.0), -0.5)).matrix()
+    state = np.zeros(13)
+    state[2], state[6:10] = 2.0, rotation_to_quat(R_primary)[0]
+    f_B = R_primary.T @ np.array([0.0, 0.0, GRAVITY])          # hovering: R f = g e_3
+    system.GetInputPort("control").FixValue(context, [GRAVITY, 0.0, 0.0, 0.0])
+    system.GetInputPort("state_estimate").FixValue(context, state)
+    system.GetInputPort("source").FixValue(context, [0])
+    system.GetInputPort("imu").FixValue(context, [*f_B, 0.0, 0.0, 0.0])
+    system.GetInputPort("fallback_attitude").FixValue(
+        context, [*rotation_to_quat(R_fallback)[0], 0.0, 0.0, 0.0])
+    system.GetInputPort("fallback_vertical").FixValue(context, [2.0, 0.0, 1.0])
+    simulator = Simulator(system, context)
+    if learn:
+        system.GetInputPort("mode").FixValue(context, [mode_code("search")])
+        simulator.AdvanceTo(4.0)           # 8 time constants of the 0.5 s low-pass
+    system.GetInputPort("mode").FixValue(context, [mode_code("fallback_descend")])
+    simulator.AdvanceTo(context.get_time() + 0.01)
+    u = system.GetOutputPort("control").Eval(context)
+    if learn:
+        # within 0.3 deg (K_ATTITUDE 6 -> 0.03 rad/s): the law takes the thrust's vertical
+        # part as g, while tilted the in-plane drag carries g sin^2(10 deg) of the weight
+        np.testing.assert_allclose(u[1:3], 0.0, atol=0.04)
+    else:
+        assert abs(u[2]) > 0.3                  # levelling: pitching back

@@ -38,9 +38,8 @@ what they must hold is the offset at the switch, and an accelerometer bias step 
 drag reading at once but in the primary's velocity only as it integrates, so a long memory
 keeps the old offset (with 2 s, e^(-1.7/2) = 43 % of a 0.125 m/s^2 step was unlearnt when
 the divergence alarm rang 1.7 s after it; measured, the descent touched down at 0.85 m/s
-sideways). What is left:
-the wind's and the bias's change since the switch (|db_xy| / mu) and the primary's velocity
-error at the switch.
+sideways). What is left: the wind's and the bias's change since the switch (|db_xy| / mu)
+and the primary's velocity error at the switch.
 """
 
 import numpy as np
@@ -143,7 +142,8 @@ class DescentOverride(LeafSystem):
     the state-source switch's), `imu` (6: the drag-measured airspeed; needs `mu`,
     `drag_per_mass`), `fallback_attitude` (7) and `fallback_vertical` (3) (the
     FallbackEstimator's: flown on in the descent); output `control` (4).
-    The damping state is updated at `rate_hz` while in fallback_descend."""
+    The state is updated at `rate_hz`: wind and trim while the primary is flown on, the
+    damping while in fallback_descend."""
 
     def __init__(self, descent_speed: float, tau_bounds, omega_max, mu: float | None = None,
                  rate_hz: float = 200.0):
