@@ -82,6 +82,30 @@ def test_estimate_error_is_reported_for_vio():
     assert s["vio_ate_rmse_m"] == pytest.approx(0.05, abs=1e-9)
 
 
+def test_the_vios_largest_error_is_counted_in_flight_until_it_went_unhealthy():
+    """An estimate 5 cm off in flight, thrown 0.4 m off after the touchdown at t = 7 s: the
+    largest error is the flight's; going unhealthy at 5 s stops the count there."""
+    arrays, touch = synthetic_flight()
+    t, X = arrays["true_state"]
+    E = X.copy()
+    E[:, 0] += np.where(t < touch, 0.05 * t / touch, 0.4)
+    arrays["vio_estimate"] = arrays["state_estimate"] = (t, E)
+    health = np.zeros((len(t), 7))
+    health[:, 0:2] = 1.0
+    arrays["vio_health"] = (t, health)
+    scenario = Scenario()
+    scenario.estimator.kind = "vio"
+    camera = CameraModel.from_camera_config(scenario.sensors.down_camera)
+    s = compute_summary(arrays, scenario, camera, 1.0, {})
+    assert s["vio_max_error_m"] == pytest.approx(0.05, abs=1e-3)
+    assert s["vio_unhealthy_t_s"] is None
+    health[t >= 5.0, 1] = 0.0
+    s = compute_summary(arrays, scenario, camera, 1.0, {})
+    assert s["vio_unhealthy_t_s"] == pytest.approx(5.0)
+    assert s["vio_max_error_m"] == pytest.approx(0.05 * 5.0 / touch, abs=1e-3)
+    assert s["vio_unhealthy_error_m"] == pytest.approx(0.05 * 5.0 / touch, abs=1e-3)
+
+
 def test_no_touchdown_means_not_landed():
     arrays, _ = synthetic_flight()
     t, contact = arrays["gear_contact"]

@@ -103,10 +103,12 @@ def image_metrics(arrays, camera_model, t_start, t_end):
             int(np.count_nonzero(~in_view)))
 
 
-def vio_health_summary(t_err, err, t_h, health) -> dict:
+def vio_health_summary(t_err, err, t_h, health, t_touchdown=None) -> dict:
     """The VIO's health over a run (log.npz `vio_health`, VIO_HEALTH_COLUMNS): bias jumps
     detected, the first time it went unhealthy after having been healthy (None: never) and
-    its position error then, and its largest position error before that."""
+    its position error then, and its largest position error before that and before the
+    touchdown (on the ground with the motors off the estimate no longer steers anything, and
+    the impact can throw it off by decimetres)."""
     healthy = health[:, 1] > 0.5
     out = {"vio_bias_jumps": int(health[-1, 3]) if len(health) else 0,
            "vio_unhealthy_t_s": None, "vio_unhealthy_error_m": None, "vio_max_error_m": None}
@@ -115,6 +117,8 @@ def vio_health_summary(t_err, err, t_h, health) -> dict:
         later = np.flatnonzero(~healthy[was[0]:])
         t_bad = float(t_h[was[0] + later[0]]) if len(later) else None
         before = t_err <= (t_bad if t_bad is not None else np.inf)
+        if t_touchdown is not None:
+            before &= t_err < t_touchdown
         finite = before & np.isfinite(err)
         if np.any(finite):
             out["vio_max_error_m"] = float(np.max(err[finite]))
@@ -177,7 +181,7 @@ def compute_summary(arrays, scenario, camera_model, wall_time_s: float, extra: d
         finite = err[np.isfinite(err)]
         summary["vio_ate_rmse_m"] = float(np.sqrt(np.mean(finite ** 2))) if len(finite) else None
         if "vio_health" in arrays:
-            summary.update(vio_health_summary(t_e, err, *arrays["vio_health"]))
+            summary.update(vio_health_summary(t_e, err, *arrays["vio_health"], t_touch))
     if "state_source" in arrays and takeoff_time is not None:
         t_s, source = arrays["state_source"]
         flying = t_s >= takeoff_time
