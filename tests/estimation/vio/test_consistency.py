@@ -45,9 +45,11 @@ def test_innovation_is_the_rotation_vision_sees_beyond_the_prediction():
 SIGMA_R, SIGMA_P = 2e-3, 0.01        # the innovations' noise in these tests
 
 
-def keyframes(monitor, n, bias=np.zeros(3), dt=0.3, t0=0.0, seed=0, stop_at_jump=False):
+def keyframes(monitor, n, bias=np.zeros(3), dt=0.3, t0=0.0, seed=0, stop_at_jump=False,
+              strict=lambda i: True):
     """Feed n keyframes of innovations: noise of the covariance they come with plus a gyro
-    bias error (which nothing absorbs here: that is the estimator's part)."""
+    bias error (which nothing absorbs here: that is the estimator's part); `strict(i)`:
+    whether keyframe i had PnP's consensus at its own threshold."""
     rng = np.random.default_rng(seed)
     C = np.diag([SIGMA_R ** 2] * 3 + [SIGMA_P ** 2] * 3)
     jumps = []
@@ -55,7 +57,7 @@ def keyframes(monitor, n, bias=np.zeros(3), dt=0.3, t0=0.0, seed=0, stop_at_jump
         t = t0 + (i + 1) * dt
         d = np.concatenate([rng.normal(0, SIGMA_R, 3) + np.asarray(bias) * dt,
                             rng.normal(0, SIGMA_P, 3)])
-        if monitor.keyframe(t, d, C):
+        if monitor.keyframe(t, d, C, strict=strict(i)):
             jumps.append(t)
             if stop_at_jump:
                 break
@@ -115,6 +117,27 @@ def test_a_persistent_disagreement_is_divergence_and_missing_vision_is_not():
     for i in range(20):                     # PnP without consensus: no evidence either way
         monitor.keyframe(0.3 * (i + 1), None, None)
     assert monitor.healthy
+
+
+def test_keyframes_found_only_at_the_retry_threshold_set_off_jumps_not_divergence():
+    """The same persistent disagreement: on keyframes whose PnP consensus came only from the
+    wider retry threshold it is a jump (the cheap response) but never divergence; with one
+    keyframe in three strict it is divergence, but no earlier than with all strict."""
+    def first_alarm(strict, n=20):
+        """The number of keyframes after which the monitor is first unhealthy (None: never),
+        and the jumps it reported over n."""
+        for k in range(1, n + 1):
+            monitor = ConsistencyMonitor(ConsistencyParams(adapt=False))
+            jumps = keyframes(monitor, k, bias=[0.05, 0, 0], seed=3, strict=strict)
+            if not monitor.healthy:
+                return k, jumps
+        return None, jumps
+
+    loose, jumps = first_alarm(lambda i: False)
+    assert loose is None and jumps
+    all_strict, _ = first_alarm(lambda i: True)
+    mixed, _ = first_alarm(lambda i: i % 3 == 2)
+    assert all_strict is not None and mixed is not None and mixed >= all_strict
 
 
 def flight_with_step(t_step, step=STEP, duration=12.0):

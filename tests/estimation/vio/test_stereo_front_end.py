@@ -195,7 +195,8 @@ def test_keyframe_pnp_check_removes_tracks_drifting_along_epipolar_lines(scene):
     fe._uv[::5, 1] += 4.0                  # vertical: along the epipolar lines of a climb
     T_kf_cur = np.eye(4)
     T_kf_cur[2, 3] = 0.15                  # the IMU's prediction of the climb (body z)
-    T_cur_kf, cov, fraction = fe._check_against_keyframe(T_kf_cur)
+    T_cur_kf, cov, fraction, strict = fe._check_against_keyframe(T_kf_cur)
+    assert strict                          # four in five tracks agree within 1 px
     kept = set(fe._ids.tolist())
     assert not kept & set(drifting.tolist())
     assert len(kept) > 0.9 * (len(f0.ids) - len(drifting)) * 0.9
@@ -222,8 +223,8 @@ def test_keyframe_pnp_check_still_measures_the_motion_through_pixel_noise(scene)
     fe._uv = fe._uv + np.random.default_rng(4).normal(0.0, 1.0, fe._uv.shape).astype(np.float32)
     T_kf_cur = np.eye(4)
     T_kf_cur[2, 3] = 0.15
-    T_cur_kf, cov, fraction = fe._check_against_keyframe(T_kf_cur)
-    assert T_cur_kf is not None and fraction > 0.9
+    T_cur_kf, cov, fraction, strict = fe._check_against_keyframe(T_kf_cur)
+    assert T_cur_kf is not None and fraction > 0.9 and not strict   # found by the retry
     truth = np.linalg.inv(np.linalg.inv(rig.T_IL) @ T_kf_cur @ rig.T_IL)
     error = T_cur_kf[:3, 3] - truth[:3, 3]
     sigma = np.sqrt(np.diag(cov)[3:6])

@@ -40,6 +40,14 @@ the jump, so this counts from the first window made with the loosened bias: meas
 falls from about 50 to 1-3 at the next keyframe when the bias moves), or when
 the smoother's own position sigma grows beyond `max_position_sigma_m`. A keyframe where PnP
 finds no consensus is no evidence either way (blur and noise do that, not only divergence).
+A keyframe whose consensus PnP found only at its retry threshold (3 px, for noisy tracks) may
+set off a jump but never start a divergence: its covariance, from the inliers' residuals,
+underrates the error of the stereo points it rests on (measured: two fault-campaign runs
+under 1.6-1.9 px of blur and 2-3 grey levels of noise held chi2 at 45-126 for a second with
+the estimate 0.7-6 cm from the truth, and were declared diverged). So divergence needs the
+statistic above the threshold both over the whole window and over its strict keyframes, on a
+strict keyframe; a loose one can end a divergence spell (chi2 back under), not begin one.
+The rule can only delay or drop an alarm of the rule without it, never add one.
 Once diverged it stays so (the supervisor flies on the fallback; re-trusting an estimate
 that went wrong is a decision for a reset, not for the next good keyframe).
 """
@@ -135,6 +143,7 @@ class ConsistencyMonitor:
     def __init__(self, params: ConsistencyParams = ConsistencyParams()):
         self.p = params
         self._window = collections.deque(maxlen=max(2, params.window_keyframes))
+        self._strict = collections.deque(maxlen=max(2, params.window_keyframes))  # divergence
         self.chi2 = 0.0
         self.jumps = 0
         self._last_jump = -np.inf
@@ -146,31 +155,39 @@ class ConsistencyMonitor:
     def adapting(self, t: float) -> bool:
         return self.p.enabled and self.p.adapt and t < self.adapt_until
 
-    def keyframe(self, t: float, innovation, covariance, position_sigma=None) -> bool:
-        """Update with one keyframe; returns True when a bias jump is detected now."""
+    def keyframe(self, t: float, innovation, covariance, position_sigma=None,
+                 strict: bool = True) -> bool:
+        """Update with one keyframe; returns True when a bias jump is detected now. `strict`:
+        vision's motion had consensus at PnP's own threshold, not only at the retry's (the
+        module docstring: such a keyframe may set off a jump, not start a divergence)."""
         p = self.p
         if not p.enabled:
             return False
         jump = False
         if innovation is not None:
-            self._window.append((np.asarray(innovation, float), np.asarray(covariance, float)))
+            entry = (np.asarray(innovation, float), np.asarray(covariance, float))
+            self._window.append(entry)
             self.chi2 = window_chi2([d for d, _ in self._window], [c for _, c in self._window])
-            if self.chi2 > p.chi2_threshold:
-                if self.inconsistent_since is None and self.chi2 > p.divergence_chi2:
+            if strict:
+                self._strict.append(entry)
+            grossly = self.chi2 > p.divergence_chi2
+            if strict and grossly and window_chi2([d for d, _ in self._strict],
+                                                  [c for _, c in self._strict]) > p.divergence_chi2:
+                if self.inconsistent_since is None:
                     self.inconsistent_since = t
-                elif self.chi2 <= p.divergence_chi2:
-                    self.inconsistent_since = None
-                if not self.adapting(t) and t - self._last_jump > p.adapt_s:
-                    jump = True
-                    self.jumps += 1
-                    self._last_jump = t
-                    if p.adapt:
-                        self.adapt_until = t + p.adapt_s
-                        # the innovations so far were made with the old bias: start afresh
-                        self._window.clear()
-                        self.inconsistent_since = None
-            else:
+            elif strict or not grossly:
                 self.inconsistent_since = None
+            if (self.chi2 > p.chi2_threshold and not self.adapting(t)
+                    and t - self._last_jump > p.adapt_s):
+                jump = True
+                self.jumps += 1
+                self._last_jump = t
+                if p.adapt:
+                    self.adapt_until = t + p.adapt_s
+                    # the innovations so far were made with the old bias: start afresh
+                    self._window.clear()
+                    self._strict.clear()
+                    self.inconsistent_since = None
         if self.healthy:
             self._check_divergence(t, position_sigma)
         return jump

@@ -75,6 +75,7 @@ class StereoFrame:
     vision_T_cur_kf: np.ndarray | None = None
     vision_covariance: np.ndarray | None = None
     vision_inlier_fraction: float | None = None
+    vision_strict: bool = True        # PnP's consensus at its own threshold, not the retry's
 
     @property
     def n_stereo(self) -> int:
@@ -186,7 +187,7 @@ class StereoFrontEnd:
                     or self.n_tracked < self.p.keyframe_min_tracked_fraction * self._kf_count)
         n_new = 0
         u_right = np.full(len(self._ids), np.nan)
-        vision = (None, None, None)
+        vision = (None, None, None, False)
         if keyframe:
             if self._prev is not None:
                 vision = self._check_against_keyframe(T_kf_cur)
@@ -200,7 +201,7 @@ class StereoFrontEnd:
                            uv=self._uv.astype(float), u_right=u_right, n_new=n_new,
                            parallax_px=parallax, ms=(time.perf_counter() - start) * 1e3,
                            vision_T_cur_kf=vision[0], vision_covariance=vision[1],
-                           vision_inlier_fraction=vision[2])
+                           vision_inlier_fraction=vision[2], vision_strict=vision[3])
 
     # -- steps -----------------------------------------------------------------------------
 
@@ -264,11 +265,12 @@ class StereoFrontEnd:
         drift along epipolar lines that frame-to-frame epipolar RANSAC cannot see. Returns
         (T_cur_kf of the left camera from vision, inlier fraction): the consistency test's
         measurement (vio/consistency.py), its covariance ([rvec, tvec], from the inliers'
-        residuals) and the inlier fraction; all None with too few tracks to try."""
+        residuals), the inlier fraction and whether the consensus held at the first threshold
+        (not only at the retry's); None for the pose with too few tracks to try."""
         rig, d = self.rig, self._disparity
         have = np.isfinite(d) & (d > 0)
         if np.count_nonzero(have) < 8:
-            return None, None, None
+            return None, None, None, False
         z = rig.fx * rig.baseline / d[have]
         kf_uv = self._kf_uv[have]
         points = np.column_stack([(kf_uv[:, 0] - rig.cx) / rig.fx * z,
@@ -293,7 +295,7 @@ class StereoFrontEnd:
             if ok and inliers is not None and len(inliers) >= 0.5 * len(points):
                 break
         else:
-            return None, None, fraction   # no consensus: leave it to the back end's rejection
+            return None, None, fraction, False  # no consensus: the back end's rejection decides
         inl = inliers.ravel()
         cov = pnp_covariance(points[inl], self._uv[have][inl].astype(float), rvec, tvec, rig.K)
         keep = np.ones(len(self._ids), bool)
@@ -304,7 +306,7 @@ class StereoFrontEnd:
         self._keep(keep)
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = cv2.Rodrigues(rvec)[0], np.ravel(tvec)
-        return T, cov, fraction
+        return T, cov, fraction, threshold == self.p.pnp_threshold_px
 
     def _parallax(self) -> float:
         """Median rotation-compensated displacement of the tracks since the last keyframe."""

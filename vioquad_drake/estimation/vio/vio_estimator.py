@@ -219,7 +219,8 @@ class VioEstimator:
                                                self.p.consistency)
         cov = self.backend.pose_covariance
         sigma = float(np.sqrt(np.max(np.diag(cov)[3:6]))) if cov is not None else None
-        return self.consistency.keyframe(t, innovation, covariance, sigma)
+        return self.consistency.keyframe(t, innovation, covariance, sigma,
+                                         strict=frame.vision_strict)
 
     def _motion_since_keyframe(self):
         """T_kf_cur (4x4) of the IMU frame, predicted by preintegration from the keyframe."""
