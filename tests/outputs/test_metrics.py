@@ -75,11 +75,15 @@ def test_estimate_error_is_reported_for_vio():
     E[:, 0] += 0.03
     E[:, 1] -= 0.04
     arrays["state_estimate"] = (t, E)
+    s = summary_on_vio(arrays)
+    assert s["vio_ate_rmse_m"] == pytest.approx(0.05, abs=1e-9)
+
+
+def summary_on_vio(arrays):
     scenario = Scenario()
     scenario.estimator.kind = "vio"
     camera = CameraModel.from_camera_config(scenario.sensors.down_camera)
-    s = compute_summary(arrays, scenario, camera, 1.0, {})
-    assert s["vio_ate_rmse_m"] == pytest.approx(0.05, abs=1e-9)
+    return compute_summary(arrays, scenario, camera, 1.0, {})
 
 
 def test_the_vios_largest_error_is_counted_in_flight_until_it_went_unhealthy():
@@ -93,14 +97,11 @@ def test_the_vios_largest_error_is_counted_in_flight_until_it_went_unhealthy():
     health = np.zeros((len(t), 7))
     health[:, 0:2] = 1.0
     arrays["vio_health"] = (t, health)
-    scenario = Scenario()
-    scenario.estimator.kind = "vio"
-    camera = CameraModel.from_camera_config(scenario.sensors.down_camera)
-    s = compute_summary(arrays, scenario, camera, 1.0, {})
+    s = summary_on_vio(arrays)
     assert s["vio_max_error_m"] == pytest.approx(0.05, abs=1e-3)
     assert s["vio_unhealthy_t_s"] is None
     health[t >= 5.0, 1] = 0.0
-    s = compute_summary(arrays, scenario, camera, 1.0, {})
+    s = summary_on_vio(arrays)
     assert s["vio_unhealthy_t_s"] == pytest.approx(5.0)
     assert s["vio_max_error_m"] == pytest.approx(0.05 * 5.0 / touch, abs=1e-3)
     assert s["vio_unhealthy_error_m"] == pytest.approx(0.05 * 5.0 / touch, abs=1e-3)
