@@ -42,11 +42,12 @@ the smoother's own position sigma grows beyond `max_position_sigma_m`. A keyfram
 finds no consensus is no evidence either way (blur and noise do that, not only divergence).
 A keyframe whose consensus PnP found only at its retry threshold (3 px, for noisy tracks) may
 set off a jump but never start a divergence: its covariance, from the inliers' residuals,
-underrates the error of the stereo points it rests on (measured: two fault-campaign runs
-under 1.6-1.9 px of blur and 2-3 grey levels of noise held chi2 at 45-126 for a second with
-the estimate 0.7-6 cm from the truth, and were declared diverged). So divergence needs the
-statistic above the threshold both over the whole window and over its strict keyframes, on a
-strict keyframe; a loose one can end a divergence spell (chi2 back under), not begin one.
+underrates the error of the stereo points it rests on (measured: in a fault campaign a
+take-off under 1.9 px of blur and 2 grey levels of noise held chi2 at 40-94 with the
+estimate 7 mm from the truth and was declared diverged; with this rule it flew on). So
+divergence needs the statistic above the threshold both over the whole window and over its
+strict keyframes, on a strict keyframe; a loose one can end a divergence spell (chi2 back
+under), not begin one.
 The rule can only delay or drop an alarm of the rule without it, never add one.
 Once diverged it stays so (the supervisor flies on the fallback; re-trusting an estimate
 that went wrong is a decision for a reset, not for the next good keyframe).
