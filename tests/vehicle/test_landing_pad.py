@@ -2,6 +2,7 @@
 decodability from 3 m down to a camera 0.1 m above it, the corner order of both detectors.
 The pad's pose and motion in the simulated world are in test_pad_motion.py."""
 
+import functools
 import re
 import subprocess
 import sys
@@ -103,9 +104,15 @@ def down_rig():
     return RenderRig(scenario.vehicle, scenario.world, scenario.pad, scenario.sensors)
 
 
+@functools.lru_cache(maxsize=1)
+def pupil_detector():
+    """One detector for the module: pupil_apriltags' Detector.__del__ segfaulted once in CI
+    (a worker died in it after a test that built two)."""
+    return pupil_apriltags.Detector(families="tag36h11", quad_decimate=1.0)
+
+
 def pupil_detect(grey):
-    detector = pupil_apriltags.Detector(families="tag36h11", quad_decimate=1.0)
-    return {d.tag_id: d.corners for d in detector.detect(grey)}
+    return {d.tag_id: d.corners for d in pupil_detector().detect(grey)}
 
 
 def opencv_detect(grey):
