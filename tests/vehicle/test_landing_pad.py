@@ -17,6 +17,7 @@ from vioquad_drake.config.scenario import Scenario
 from vioquad_drake.core.pad_layout import (CELLS, PUPIL_FROM_OPENCV, load_pad_layout,
                                            multiscale_layout)
 from vioquad_drake.core.paths import MODELS_DIR, TOOLS_DIR
+from vioquad_drake.estimation.pad.tag_detection import _pupil_detector_class
 from vioquad_drake.vehicle.render_rig import RenderRig
 from vioquad_drake.vehicle.world import pad_pose
 
@@ -106,9 +107,10 @@ def down_rig():
 
 @functools.lru_cache(maxsize=1)
 def pupil_detector():
-    """One detector for the module: pupil_apriltags' Detector.__del__ segfaulted once in CI
-    (a worker died in it after a test that built two)."""
-    return pupil_apriltags.Detector(families="tag36h11", quad_decimate=1.0)
+    """One detector for the module, of the pad estimator's class that frees its tag family in
+    order: pupil_apriltags' own Detector.__del__ segfaulted a CI worker once
+    (pupil-labs/apriltags#46), and these tests built two per case."""
+    return _pupil_detector_class()(families="tag36h11", quad_decimate=1.0)
 
 
 def pupil_detect(grey):
