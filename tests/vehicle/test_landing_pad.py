@@ -9,7 +9,6 @@ import sys
 
 import cv2
 import numpy as np
-import pupil_apriltags
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
