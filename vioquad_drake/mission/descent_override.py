@@ -88,10 +88,10 @@ def wind_and_trim_step(damp, v_xy, specific_force_B, R_WB, mu: float, dt: float)
     mass that holds the present airspeed) low-passed one sample, from a velocity v_xy and an
     attitude R_WB in the same W."""
     damp = np.array(damp, dtype=float)
-    drag_W = (R_WB @ np.array([specific_force_B[0], specific_force_B[1], 0.0]))[0:2]
+    # the in-plane specific force in W: the drag, whose airspeed (drag_airspeed_W) is -it / mu
+    drag_W = R_WB[0:2, 0:2] @ np.asarray(specific_force_B[0:2], float)
     a = dt / (WIND_TAU_S + dt)
-    damp[4:6] += a * (np.asarray(v_xy, float) - drag_airspeed_W(specific_force_B, R_WB, mu)
-                      - damp[4:6])
+    damp[4:6] += a * (np.asarray(v_xy, float) + drag_W / mu - damp[4:6])
     damp[6:8] += a * (-drag_W - damp[6:8])
     return damp
 
@@ -216,13 +216,13 @@ class DescentOverride(LeafSystem):
                 int(self._source_in.Eval(context)[0]) != SOURCE_PRIMARY:
             return damp
         primary = np.asarray(self._state_in.Eval(context), dtype=float)
-        state = self._descent_state(context)
         f_B = self._imu_in.Eval(context)[0:3]
-        if not (np.all(np.isfinite(primary)) and np.all(np.isfinite(state))
-                and np.all(np.isfinite(f_B))):
+        if not (np.all(np.isfinite(primary)) and np.all(np.isfinite(f_B))):
             return damp
+        # the attitude the descent would fly on (_descent_state's), without building that state
+        attitude = self._own_attitude(context)
         q_primary = primary[6:10] / np.linalg.norm(primary[6:10])
-        q = state[6:10] / np.linalg.norm(state[6:10])
+        q = q_primary if attitude is None else attitude[0:4] / np.linalg.norm(attitude[0:4])
         # the primary's velocity in the W of the descent's attitude (the fallback's yaw drifts)
         yaw = quat_to_yaw(q) - quat_to_yaw(q_primary)
         c, s = np.cos(yaw), np.sin(yaw)
