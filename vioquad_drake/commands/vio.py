@@ -8,8 +8,9 @@ final and yaw drift, and the RPE.
 
 The estimator is the one the LeafSystem runs, with the scenario's `estimator.vio` settings
 (`--scenario`, `--set estimator.vio.KEY=VALUE`) and the dataset's IMU noise (imu0/sensor.yaml).
-It initialises at rest: the sequence must start with the platform still for
-`estimator.vio.init_duration_s`. W is the ground truth's frame when there is one (start pose
+It initialises at rest (the IMU's block means still and no image motion for
+`estimator.vio.init.duration_s`, rotors running or not), or, where the sequence never rests, in
+motion from its first stereo keyframes. W is the ground truth's frame when there is one (start pose
 from it), or the pose given by --start (x, y, z, yaw of the body), otherwise the origin with
 zero yaw. `--scenario RUN/scenario.yaml --scenario-sensors --start ...` (the scenario's start)
 replays a flight recorded with `vioquad sim --record-euroc` exactly as GtsamVio flew it; the
@@ -94,12 +95,15 @@ def run(args) -> int:
     if shown:
         print(file=sys.stderr)
     if len(result.t) == 0:
-        print("error: the estimator never initialised (the sequence must start at rest for "
-              f"{params.init.duration_s} s)", file=sys.stderr)
+        print("error: the estimator never initialised (no rest of "
+              f"{params.init.rest.duration_s} s and no in-motion alignment)", file=sys.stderr)
         return 1
     write_trajectory(args.out, result)
     report = offline_vio_report(args.dataset, dataset, result)
-    print(f"wrote {args.out}: {len(result.t)} poses, initialised at {result.t_initialised:.2f} s, "
+    how = "at rest" if result.init_method == "rest" else "in motion"
+    bias = ", ".join(f"{v:.4f}" for v in result.init_gyro_bias)
+    print(f"wrote {args.out}: {len(result.t)} poses, initialised {how} at "
+          f"{result.t_initialised:.2f} s (gyro bias [{bias}] rad/s), "
           f"{result.keyframes} keyframes, {result.resets} resets")
     print(f"front end {report['frontend_ms']['median']:.1f} ms median "
           f"({report['frontend_ms']['p95']:.1f} p95) per frame", end="")

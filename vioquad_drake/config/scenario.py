@@ -20,6 +20,7 @@ from pydrake.systems.sensors import CameraConfig
 
 from vioquad_drake.config.loader import ScenarioError, field, list_default, load_typed
 from vioquad_drake.config.mavlink_config import HardwareCamerasConfig, MavlinkConfig
+from vioquad_drake.config.vio_config import VioConfig
 from vioquad_drake.config.measurement_config import MeasurementConfig
 from vioquad_drake.config.planner_config import PlannerConfig, planner_half_angles
 from vioquad_drake.config.wind_config import AeroConfig, WindConfig
@@ -295,26 +296,6 @@ class ControllerConfig:
 
 
 # ---- estimation -------------------------------------------------------------------------------
-
-@dataclasses.dataclass
-class VioConfig:
-    max_features: int = field(200, min=10, max=2000, doc="corners tracked at most")
-    grid: list[int] = field(default_factory=lambda: [8, 6], length=2,
-                            doc="buckets for new corners: cells across, down")
-    min_distance_px: float = field(12.0, min=1.0, doc="least distance between corners, px")
-    keyframe_parallax_px: float = field(12.0, min=0.0, doc="parallax that makes a keyframe, px")
-    keyframe_max_interval_s: float = field(0.3, min=0.01, doc="a keyframe at least this often, s")
-    smoother_lag_s: float = field(2.0, min=0.1, max=60.0, doc="fixed-lag smoother's window, s")
-    pixel_sigma: float = field(1.0, min=0.01, doc="stereo factors' pixel noise, px")
-    ransac_threshold_px: float = field(1.0, min=0.1, doc="2-point RANSAC inlier threshold, px")
-    init_duration_s: float = field(0.5, min=0.05, doc="IMU at rest before the first keyframe, s")
-    imu_noise_scale: float = field(1.0, min=0.1, max=100.0,
-                                   doc="inflates the IMU noise densities the smoother assumes")
-    consistency_check: bool = field(True, doc="test vision against the IMU each keyframe: detects "
-                                    "bias jumps and divergence (estimation/vio/consistency.py)")
-    bias_adaptation: bool = field(True, doc="on a detected bias jump, loosen the bias random walk "
-                                  "for 2 s so the smoother absorbs it (false: detect only)")
-
 
 @dataclasses.dataclass
 class EstimatorConfig:

@@ -40,7 +40,10 @@ def offline_vio_report(dataset_path, dataset, result) -> dict:
     """The report of an OfflineResult on `dataset` (read from `dataset_path`); "metrics" only
     where the dataset has ground truth."""
     report = {"dataset": str(dataset_path), "poses": int(len(result.t)),
-              "initialised_at_s": result.t_initialised, "keyframes": result.keyframes,
+              "initialised_at_s": result.t_initialised, "init_method": result.init_method,
+              "init_gyro_bias": None if result.init_gyro_bias is None
+              else [float(v) for v in result.init_gyro_bias],
+              "keyframes": result.keyframes,
               "resets": result.resets, "healthy_fraction": float(np.mean(result.healthy)),
               "frontend_ms": timing_stats(result.frontend_ms * 1e-3),
               "backend_ms": timing_stats(result.backend_ms * 1e-3)

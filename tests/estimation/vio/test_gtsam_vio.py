@@ -12,7 +12,7 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from tests.vio_flight_fixture import replay_args
-from tests.vio_synthetic import TexturedRoom, lawnmower_flight, write_euroc
+from tests.vio_synthetic import Flight, TexturedRoom, lawnmower_flight, write_euroc
 from vioquad_drake.cli import main
 from vioquad_drake.estimation.vio.euroc_dataset import EurocDataset, EurocError
 from vioquad_drake.core.port_types import GRAVITY, VioStatus
@@ -134,6 +134,36 @@ def test_euroc_reader_distortion_imu_axes_and_margins(tmp_path, capsys):
     assert "ATE RMSE" in printed
     assert report["metrics"]["vio_ate_rmse_m"] < 0.05
     assert abs(report["metrics"]["yaw_drift_deg"]) < 1.0
+    t_gt, p_gt, q_gt = ds.body_poses()
+    p_true, _, inside = interpolate_poses(t - ds.t0_ns * 1e-9, t_gt, p_gt, q_gt)
+    assert inside.all() and np.max(np.linalg.norm(p - p_true, axis=1)) < 0.08
+
+
+def test_vio_on_images_that_start_mid_flight_initialises_in_motion(tmp_path, capsys):
+    """The real front end on rendered frames of a sequence that never rests (it starts 3 s
+    into a flight, at 0.47 m/s), with a 0.05-0.06 rad/s gyro bias: `vioquad vio` initialises in
+    motion within 2 s, finds the bias, and tracks the ground truth."""
+    K = np.array([[224.0, 0, 187.5], [0, 224.0, 119.5], [0, 0, 1]])
+    R_BC = np.array([[0, 0, 1.0], [-1, 0, 0], [0, -1, 0]])
+    cams = []
+    for y in (0.055, -0.055):
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R_BC, [0.1, y, 0.0]
+        cams.append(dict(K=K, D=None, T_BC=T, width=376, height=240))
+    full = lawnmower_flight(10.0, rest=1.0, seed=2)
+    i = int(3.0 * 200)
+    bias = np.array([0.05, -0.04, 0.06])
+    flight = Flight(t_imu=full.t_imu[i:] - full.t_imu[i], imu=full.imu[i:] + np.r_[0, 0, 0, bias],
+                    truth_t=full.truth_t[i:] - full.truth_t[i], truth=full.truth[i:],
+                    bias=full.bias[i:])
+    assert np.linalg.norm(flight.truth[0, 3:6]) > 0.3
+    write_euroc(tmp_path / "ds", flight, cams, fps=20.0, world=TexturedRoom(seed=5))
+    (t, p, q), report, printed = run_cli(tmp_path, capsys, tmp_path / "ds", "moving")
+    assert report["init_method"] == "motion" and "in motion" in printed
+    assert report["initialised_at_s"] < 2.0
+    np.testing.assert_allclose(report["init_gyro_bias"], bias + flight.bias[0, 3:], atol=0.01)
+    assert report["metrics"]["vio_ate_rmse_m"] < 0.05
+    ds = EurocDataset(tmp_path / "ds")
     t_gt, p_gt, q_gt = ds.body_poses()
     p_true, _, inside = interpolate_poses(t - ds.t0_ns * 1e-9, t_gt, p_gt, q_gt)
     assert inside.all() and np.max(np.linalg.norm(p - p_true, axis=1)) < 0.08

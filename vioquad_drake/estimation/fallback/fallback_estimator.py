@@ -29,7 +29,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from vioquad_drake.core.port_types import GRAVITY, IMU_SIZE
-from vioquad_drake.core.rest_test import RestTest, still
+from vioquad_drake.core.rest_test import BlockMoments, RestTest, still
 from vioquad_drake.core.rotations import quat_to_rotation
 from vioquad_drake.estimation.fallback.mahony import MahonyGains, mahony_initial, mahony_step
 from vioquad_drake.estimation.fallback.vertical_filter import (VerticalMemory, VerticalParams,
@@ -54,31 +54,26 @@ class FallbackParams:
 
 @dataclasses.dataclass
 class RestBlock:
-    """Running sums of one block of samples (a block, not a sliding window: a fixed-size
-    state; a block that is not still is dropped and a new one begun)."""
-    n: int = 0
-    accel: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((2, 3)))  # sum, sum sq
-    gyro: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((2, 3)))
+    """One block of samples for the rest test (a block, not a sliding window: a fixed-size
+    state; a block that is not still is dropped and a new one begun), with the barometer's and
+    rangefinder's samples over it."""
+    moments: BlockMoments = dataclasses.field(default_factory=BlockMoments)
     baro: list = dataclasses.field(default_factory=list)
     ranges: list = dataclasses.field(default_factory=list)
 
-    def add(self, accel, gyro):
-        self.n += 1
-        self.accel = self.accel + np.stack([accel, np.square(accel)])
-        self.gyro = self.gyro + np.stack([gyro, np.square(gyro)])
+    @property
+    def n(self) -> int:
+        return self.moments.samples
 
-    def stats(self):
-        """(mean accel, std accel, mean gyro, std gyro)."""
-        def mean_std(sums):
-            mean = sums[0] / self.n
-            return mean, np.sqrt(np.maximum(sums[1] / self.n - mean * mean, 0.0))
-        return (*mean_std(self.accel), *mean_std(self.gyro))
+
+def new_block(dt: float, rest: RestParams) -> RestBlock:
+    return RestBlock(BlockMoments(per_block=max(1, int(round(rest.block_s / dt)))))
 
 
 def block_at_rest(block: RestBlock, dt: float, rest: RestParams) -> bool:
     if block.n < 2 or block.n * dt < rest.duration_s - 1e-9:
         return False
-    return still(*block.stats(), rest)
+    return still(block.moments.stats(), rest)          # no camera here
 
 
 @dataclasses.dataclass
@@ -114,9 +109,10 @@ def fallback_step(mem: FallbackMemory, t: float, imu, baro, range_sample, dt: fl
     if not np.all(np.isfinite(imu)):
         return mem                                  # hold everything
     if not mem.initialised:
-        block = mem.block = dataclasses.replace(mem.block, baro=list(mem.block.baro),
-                                                ranges=list(mem.block.ranges))
-        block.add(accel, gyro)
+        block = new_block(dt, params.rest) if mem.block.n == 0 else mem.block
+        block = mem.block = dataclasses.replace(block, moments=dataclasses.replace(block.moments),
+                                                baro=list(block.baro), ranges=list(block.ranges))
+        block.moments.add(accel, gyro)
         if new_baro is not None:
             block.baro.append(new_baro)
         if new_range is not None:
@@ -125,7 +121,7 @@ def fallback_step(mem: FallbackMemory, t: float, imu, baro, range_sample, dt: fl
             if block_at_rest(block, dt, params.rest):
                 _initialise(mem, t, initial_yaw, initial_height, params)
             else:
-                mem.block = RestBlock()
+                mem.block = new_block(dt, params.rest)
         return mem
     g = params.mahony
     mem.q, mem.gyro_bias = mahony_step(mem.q, mem.gyro_bias, gyro, accel, dt, g.kp, g.ki,
@@ -138,7 +134,8 @@ def fallback_step(mem: FallbackMemory, t: float, imu, baro, range_sample, dt: fl
 
 
 def _initialise(mem, t, yaw, height, params):
-    a_mean, _, g_mean, _ = mem.block.stats()
+    stats = mem.block.moments.stats()
+    a_mean, g_mean = stats.accel_mean, stats.gyro_mean
     mem.q, mem.gyro_bias = mahony_initial(a_mean, g_mean, yaw, params.mahony.bias_max)
     mem.omega = np.zeros(3)
     cos_tilt = float(quat_to_rotation(mem.q)[2, 2])

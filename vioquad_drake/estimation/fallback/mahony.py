@@ -48,7 +48,7 @@ class MahonyGains:
     kp: float = 1.0            # 1/s: accelerometer correction (tilt time constant 1 s)
     ki: float = 0.1            # 1/s^2: gyro-bias learning (bias time constant ~9 s)
     accel_band: float = 1.5    # m/s^2: correction weight 0 at | |f| - g | >= this (0.15 g)
-    bias_max: float = 0.1      # rad/s per axis
+    bias_max: float = 0.2      # rad/s per axis (a MEMS gyro bias can be 0.15: the rest test takes it)
     bias_rate_max: float = 1.0  # rad/s: no bias learning above this body rate
 
 

@@ -26,6 +26,8 @@ class OfflineResult:
     keyframes: int
     resets: int
     t_initialised: float | None
+    init_method: str | None       # "rest" or "motion"
+    init_gyro_bias: np.ndarray | None
     healthy: np.ndarray           # (n,) bool
 
     @property
@@ -125,6 +127,8 @@ def run_dataset(root, params: VioParams = VioParams(), drop_fraction: float = 0.
                          backend_ms=np.asarray(est.backend_ms),
                          frame_ms=np.asarray(est.frame_ms), keyframes=st.keyframes,
                          resets=st.resets, t_initialised=st.t_initialised,
+                         init_method=est.init_method,
+                         init_gyro_bias=None if est.init_bias is None else est.init_bias[1],
                          healthy=np.asarray(healthy, bool))
 
 

@@ -6,11 +6,16 @@ axes) and `add_stereo(t, left, right)` (or the measurement-level `add_features(t
 read `state_estimate()` (the 13-state of the body B
 in W, propagated with the IMU to the newest sample) and `status()`.
 
-Initialisation at rest: the newest `init.duration_s` of IMU must be still (accelerometer
-and gyro spread below thresholds, |a| near g). Then roll and pitch come from the mean specific
-force, yaw and position are the given initial ones (the scenario's: W has its origin on the
-ground below take-off), the gyro bias is the mean rate and the accelerometer bias the
-magnitude error along gravity. The first stereo frame after that is keyframe 0.
+Initialisation at rest: the newest `init.rest.duration_s` of IMU still (its 0.1 s block
+means, so that rotor vibration averages out; core/rest_test.py) and the camera seeing no
+motion (tracks of a front end of its own, before the smoother starts). Then roll and pitch
+come from the mean specific force, yaw and position are the given initial ones (the
+scenario's: W has its origin on the ground below take-off), the gyro bias is the mean rate
+(however large: the image, not a gyro threshold, said it is not a rotation) and the
+accelerometer bias the magnitude error along gravity. Where the data never rests
+(`init.in_motion`): gravity, velocity and the gyro bias from the first stereo keyframes and the
+IMU preintegrated between them (motion_init.py). The first stereo frame after that is
+keyframe 0.
 
 IMU samples are held (zero-order) until the next one; a frame at time t integrates the held
 sample up to t exactly, so keyframe intervals are exact whatever the rates.
@@ -26,17 +31,42 @@ import gtsam
 import numpy as np
 
 from vioquad_drake.core.port_types import GRAVITY, VioStatus
-from vioquad_drake.core.rest_test import RestTest, still
+from vioquad_drake.core.rest_test import RestTest, block_stats, still
 from vioquad_drake.core.rotations import rotation_to_quat, skew
 from vioquad_drake.estimation.vio.consistency import (ConsistencyMonitor, ConsistencyParams,
                                                       innovation_covariance, motion_innovation)
+from vioquad_drake.estimation.vio.motion_init import (ImageMotion, initialise_in_motion,
+                                                      so3_exp)
 from vioquad_drake.estimation.vio.stereo_front_end import FrontEndParams, StereoFrontEnd
 from vioquad_drake.estimation.vio.stereo_rig import StereoRig, to_gray
 from vioquad_drake.estimation.vio.vio_backend import BackendParams, VioBackend
 
 
-# The rest test to initialise on (core/rest_test.py, shared with the fallback estimator).
-InitParams = RestTest
+@dataclasses.dataclass(frozen=True)
+class InitParams:
+    rest: RestTest = RestTest()          # core/rest_test.py, shared with the fallback estimator
+    in_motion: bool = True
+    motion_keyframes: int = 6
+    motion_min_span_s: float = 1.0
+
+    @classmethod
+    def from_config(cls, c) -> "InitParams":
+        """From `scenario.VioInitConfig`."""
+        rest = RestTest(duration_s=c.duration_s, block_s=c.block_s,
+                        max_accel_block_std=c.max_accel_block_std,
+                        max_gyro_block_std=c.max_gyro_block_std,
+                        max_gravity_error=c.max_gravity_error,
+                        max_image_motion_px=c.max_image_motion_px,
+                        max_gyro_mean_imu_only=c.max_gyro_mean_imu_only)
+        return cls(rest=rest, in_motion=c.in_motion, motion_keyframes=c.motion_keyframes,
+                   motion_min_span_s=c.motion_min_span_s)
+
+
+# The front end that watches the images before the smoother starts: the gyro's rotation as
+# its prediction has the bias in it (up to ~3 px a frame), so the 2-point RANSAC is wide and the
+# keyframes' PnP (1 px, then 3 px) does the rejecting.
+PRE_INIT_RANSAC_PX = 8.0
+IMU_LOG_S = 4.0                        # IMU kept for the in-motion initialisation, s
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,7 +90,7 @@ class VioParams:
                            accel_random_walk=imu_config.accel_random_walk)
         return cls(frontend=FrontEndParams.from_config(vio_config),
                    backend=BackendParams(**backend),
-                   init=InitParams(duration_s=vio_config.init_duration_s),
+                   init=InitParams.from_config(vio_config.init),
                    consistency=ConsistencyParams.from_config(vio_config), vision=vision)
 
 
@@ -91,6 +121,16 @@ class VioEstimator:
         self.initial_yaw = float(initial_yaw)
         self._initial_pose_at = initial_pose_at
         self.frontend = StereoFrontEnd(rig, params.frontend)
+        self.init_frontend = StereoFrontEnd(rig, dataclasses.replace(
+            params.frontend, ransac_threshold_px=max(params.frontend.ransac_threshold_px,
+                                                     PRE_INIT_RANSAC_PX)))
+        self._image_motion = ImageMotion(params.init.rest.duration_s)
+        self._imu_log = collections.deque()           # (t, accel, gyro) before initialisation
+        self._R_raw = np.eye(3)                       # the raw gyro's attitude, pre-init
+        self._R_raw_frame = np.eye(3)                 # ... at the previous pre-init frame
+        self._motion_keyframes = []                   # (t, T_C0_L) for the in-motion init
+        self.init_method = None                       # "rest" or "motion"
+        self.init_bias = None                         # (accel, gyro) the smoother started with
         self.consistency = ConsistencyMonitor(params.consistency)
         self.backend = VioBackend(params.backend, rig.fx, rig.fy, rig.cx, rig.cy,
                                   rig.baseline, rig.T_IL)
@@ -121,6 +161,8 @@ class VioEstimator:
         if self._held is not None and t <= self._held[0]:
             return
         sample = (float(t), accel, gyro)
+        if not self.initialised and self._held is not None:
+            self._R_raw = self._R_raw @ so3_exp(self._held[2] * (t - self._held[0]))
         while self._pending and self._pending[0][0] <= t:
             t_c, measure = self._pending.popleft()
             self._integrate(self._held, sample, t_c)
@@ -129,8 +171,11 @@ class VioEstimator:
         self._held = sample
         if not self.initialised:
             self._window.append(sample)
-            while self._window and self._window[0][0] < t - self.p.init.duration_s - 1e-9:
+            while self._window and self._window[0][0] < t - self.p.init.rest.duration_s - 1e-9:
                 self._window.popleft()
+            self._imu_log.append(sample)
+            while self._imu_log and self._imu_log[0][0] < t - IMU_LOG_S:
+                self._imu_log.popleft()
 
     def add_stereo(self, t: float, left, right):
         """A stereo frame captured at t. It is processed once the IMU sample at or after t is
@@ -140,18 +185,20 @@ class VioEstimator:
         if self.p.vision and left is not None:
             # own grey copies: a frame may wait, and Drake's image memory is not ours to keep
             left, right = to_gray(left).copy(), to_gray(right).copy()
-        return self._queue(t, lambda R, T: self.frontend.process(t, left, right, R, T))
+        measure = (lambda fe, R, T: fe.process(t, left, right, R, T))
+        measure.sees = left is not None            # a capture without images shows nothing
+        return self._queue(t, measure)
 
     def add_features(self, t: float, features):
         """A measurement-level stereo capture at t (core.measurements.StereoFeatures): the
         front end's `process_tracks` takes it where KLT and matching would end; queued and
         processed as `add_stereo`'s frames."""
         t = float(t)
-        return self._queue(t, lambda R, T: self.frontend.process_tracks(t, features, R, T))
+        return self._queue(t, lambda fe, R, T: fe.process_tracks(t, features, R, T))
 
     def _queue(self, t: float, measure):
         """A capture at t: processed now if an IMU sample at or after t is held, else queued.
-        `measure(R_prev_cur, T)` runs its front end (on images or on measured tracks)."""
+        `measure(front_end, R_prev_cur, T)` runs a front end (on images or measured tracks)."""
         if self._held is not None and t <= self._held[0]:
             return self._process(t, measure)
         self._pending.append((t, measure))
@@ -167,7 +214,7 @@ class VioEstimator:
 
     def _process(self, t: float, measure):
         if not self.initialised:
-            if not self._try_initialise(t):
+            if not self._try_initialise(t, measure):
                 return None
         elif self.backend.t is not None and t <= self.backend.t:
             return None
@@ -179,7 +226,7 @@ class VioEstimator:
         if self.p.vision:
             R = None if first else R_prev_cur
             T = None if first else self._motion_since_keyframe()
-            frame = measure(R, T)
+            frame = measure(self.frontend, R, T)
             self.tracked = len(frame.ids)
         t_front = time.perf_counter()
         if first:
@@ -262,18 +309,47 @@ class VioEstimator:
     def initialised(self) -> bool:
         return self.backend.started
 
-    def at_rest(self) -> bool:
-        ip = self.p.init
+    def at_rest(self, image_motion_px: float | None = None) -> bool:
+        """The IMU window passes the rest test, and the camera saw no motion over it
+        (`image_motion_px`; None: run IMU-only, no camera to ask)."""
+        rest = self.p.init.rest
         w = self._window
-        if len(w) < 2 or w[-1][0] - w[0][0] < ip.duration_s - 0.02:
+        if len(w) < 2 or w[-1][0] - w[0][0] < rest.duration_s - 0.02:
             return False
-        acc = np.array([s[1] for s in w])
-        gyr = np.array([s[2] for s in w])
-        return still(acc.mean(axis=0), acc.std(axis=0), gyr.mean(axis=0), gyr.std(axis=0), ip)
+        rate = (len(w) - 1) / (w[-1][0] - w[0][0])
+        stats = block_stats([s[1] for s in w], [s[2] for s in w], rate, rest)
+        return still(stats, rest, image_motion_px)
 
-    def _try_initialise(self, t: float) -> bool:
-        if not self.at_rest():
+    def _try_initialise(self, t: float, measure) -> bool:
+        """A frame before the smoother has started: its own front end tracks it (for the
+        image motion and the in-motion keyframes), then at rest or in motion if it can."""
+        frame = None
+        sees = self.p.vision and getattr(measure, "sees", True)
+        if sees:
+            R_prev_cur = self._R_raw_frame.T @ self._R_raw
+            self._R_raw_frame = self._R_raw
+            frame = measure(self.init_frontend, R_prev_cur, None)
+            self._image_motion.add(t, frame.ids, frame.uv)
+        motion = self._image_motion.motion_px() if sees else None
+        if self.at_rest(motion):
+            self._initialise_at_rest(t)
+        elif not (frame is not None and frame.keyframe and self.p.init.in_motion
+                  and self._initialise_in_motion(t, frame)):
             return False
+        self.init_frontend = self._image_motion = None
+        self._imu_log.clear()
+        self._motion_keyframes = []
+        self._window.clear()
+        self.t_init = float(t)
+        return True
+
+    def _start(self, t: float, R_WI, p_WI, v_WI, bias):
+        self._t_integrated = t
+        self.backend.start(t, gtsam.NavState(gtsam.Rot3(R_WI), p_WI, v_WI), bias)
+        self.init_bias = (np.array(bias.accelerometer()), np.array(bias.gyroscope()))
+        self._kf_pim = self.backend.new_pim()
+
+    def _initialise_at_rest(self, t: float):
         if self._initial_pose_at is not None:
             position, yaw = self._initial_pose_at(t)
             self.initial_position, self.initial_yaw = np.asarray(position, float), float(yaw)
@@ -284,14 +360,47 @@ class VioEstimator:
         R_WI = R_WB @ self.T_BI[:3, :3]
         p_WI = self.initial_position + R_WB @ self.T_BI[:3, 3]
         g_I = R_WI.T @ np.array([0.0, 0.0, GRAVITY])
-        bias = gtsam.imuBias.ConstantBias(acc - g_I, gyr)
-        nav = gtsam.NavState(gtsam.Rot3(R_WI), p_WI, np.zeros(3))
-        self._t_integrated = t
-        self.backend.start(t, nav, bias)
-        self._kf_pim = self.backend.new_pim()
-        self._window.clear()
-        self.t_init = float(t)
+        self._start(t, R_WI, p_WI, np.zeros(3), gtsam.imuBias.ConstantBias(acc - g_I, gyr))
+        self.init_method = "rest"
+
+    def _initialise_in_motion(self, t: float, frame) -> bool:
+        """Collect the pre-init front end's keyframes (poses chained from vision's PnP; a
+        keyframe without consensus starts the chain again) and align them with the IMU."""
+        kfs = self._motion_keyframes
+        if not kfs or frame.vision_T_cur_kf is None:
+            kfs[:] = [(t, np.eye(4))]
+            return False
+        kfs.append((t, kfs[-1][1] @ np.linalg.inv(frame.vision_T_cur_kf)))
+        ip = self.p.init
+        del kfs[:max(0, len(kfs) - ip.motion_keyframes)]
+        if len(kfs) < ip.motion_keyframes or kfs[-1][0] - kfs[0][0] < ip.motion_min_span_s:
+            return False
+        if not self._imu_log or self._imu_log[0][0] > kfs[0][0]:
+            return False
+        imu = (np.array([s[0] for s in self._imu_log]), np.array([s[1] for s in self._imu_log]),
+               np.array([s[2] for s in self._imu_log]))
+        result = initialise_in_motion(imu, [k[0] for k in kfs], [k[1] for k in kfs],
+                                      self.rig.T_IL, lambda R_WpI: self._place(t, R_WpI))
+        if result is None:
+            kfs[:] = kfs[-1:]
+            return False
+        self._start(t, result.R_WI, result.p_WI, result.v_WI,
+                    gtsam.imuBias.ConstantBias(np.zeros(3), result.gyro_bias))
+        self.init_method = "motion"
         return True
+
+    def _place(self, t: float, R_WpI):
+        """(R_WW', p_WI): the yaw of W' turned so that the body has the initial yaw, and the
+        body at the initial position (both the caller's: given, or from ground truth)."""
+        if self._initial_pose_at is not None:
+            position, yaw = self._initial_pose_at(t)
+            self.initial_position, self.initial_yaw = np.asarray(position, float), float(yaw)
+        R_WpB = R_WpI @ self.T_IB[:3, :3]
+        turn = self.initial_yaw - float(np.arctan2(R_WpB[1, 0], R_WpB[0, 0]))
+        c, s = np.cos(turn), np.sin(turn)
+        R_WWp = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        p_WI = self.initial_position + R_WWp @ R_WpB @ self.T_BI[:3, 3]
+        return R_WWp, p_WI
 
     # -- outputs ---------------------------------------------------------------------------
 
