@@ -49,7 +49,8 @@ from vioquad_drake.core.rotations import quat_to_rotation
 from vioquad_drake.hardware.thrust_map import ThrustMap
 from vioquad_drake._data.tools.px4_commander import Commander, Px4Params
 from vioquad_drake._data.tools.fake_px4_telemetry import (
-    imu_frd, peer_sensors, send_altitude, send_distance_sensor, send_estimator_status)
+    imu_frd, peer_sensors, send_altitude, send_distance_sensor, send_estimator_status,
+    setpoint_stream_stats)
 
 R = mavlink
 STREAMS = {   # message id -> default rate (Hz), about PX4's onboard profile
@@ -120,6 +121,8 @@ class FakePx4:
         self.commands, self.truth, self.odometry_in = [], [], []
         self.ev_in = []                   # external vision as EKF2 receives it
         self.setpoints_in = 0
+        self.setpoint_times = []          # on the peer's clock (simulated time in lockstep)
+        self._armed_at = None
         self.onboard_time = None          # the interface's SYSTEM_TIME (lockstep)
         self.onboard_time_wall = -math.inf
         self.onboard_rx_wall = time.monotonic()     # any message from the interface
@@ -170,6 +173,7 @@ class FakePx4:
             self._telemetry()
             for entry in self.commander.log[logged:]:
                 self.say(entry[1])
+                self._stream_report(entry)
             logged = len(self.commander.log)
             if self.lockstep and self.ticks % self.sync_every == 0:
                 self._send_msg(self.conn.mav.system_time_send, int(time.time() * 1e6),
@@ -177,6 +181,18 @@ class FakePx4:
                 self._await_sync()
             else:
                 self._pace()
+
+    def _stream_report(self, entry):
+        """At each disarm, the setpoint stream over the armed time, on PX4's clock."""
+        t, text = entry
+        if text == "armed":
+            self._armed_at = t
+        elif text.startswith("disarmed") and self._armed_at is not None:
+            s = setpoint_stream_stats(self.setpoint_times, self._armed_at, t)
+            self.say(f"setpoints while armed ({t - self._armed_at:.2f} s on PX4's clock): "
+                     f"{s['setpoints']}, {s['rate_hz']:.1f} Hz mean, {s['min_1s_hz']:.0f} in the "
+                     f"fewest 1 s, largest gap {s['max_gap_s']:.3f} s")
+            self._armed_at = None
 
     def _pace(self):
         if self.lockstep and not self.free_running:
@@ -251,6 +267,7 @@ class FakePx4:
             self.onboard_rx_wall = time.monotonic()
         if kind == "SET_ATTITUDE_TARGET" and msg.target_system == self.system_id:
             self.setpoints_in += 1
+            self.setpoint_times.append(t)
             self.commander.on_setpoint(t, msg.type_mask, msg.thrust, [
                 msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate])
         elif kind == "COMMAND_LONG" and msg.target_system in (0, self.system_id):
