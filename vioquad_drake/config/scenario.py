@@ -18,6 +18,7 @@ from pydrake.common.yaml import yaml_dump_typed
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.sensors import CameraConfig
 
+from vioquad_drake.config.imu_vibration_config import ImuVibrationConfig
 from vioquad_drake.config.loader import ScenarioError, field, list_default, load_typed
 from vioquad_drake.config.mavlink_config import HardwareCamerasConfig, MavlinkConfig
 from vioquad_drake.config.measurement_config import MeasurementConfig
@@ -129,6 +130,8 @@ class ImuConfig:
                                             doc="turn-on accelerometer bias, m/s^2")
     gyro_bias_initial: list[float] = field(default_factory=_vec(0.0, 0.0, 0.0), length=3,
                                            doc="turn-on gyro bias, rad/s")
+    vibration: ImuVibrationConfig = field(default_factory=ImuVibrationConfig,
+                                          doc="rotor vibration, filtered and aliased")
 
 
 @dataclasses.dataclass
@@ -462,6 +465,7 @@ class Scenario:
         if self.planner.segments * (self.planner.order + 1) > 400:
             raise ValueError("key 'planner.segments': too many coefficients (segments * (order+1) > 400)")
         self.vehicle.wind.turbulence.validate()
+        self.sensors.imu.vibration.validate()
         if self.sensors.down_camera_enabled:
             from vioquad_drake.core.camera_model import CameraIntrinsics
             planner_half_angles(self.planner,
