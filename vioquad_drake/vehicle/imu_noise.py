@@ -7,6 +7,9 @@ with n_k, m_k standard normal. The normal samples come from a Drake `RandomSourc
 `noise`, 12), so the diagram's `SetRandomContext(context, RandomGenerator(seed))` (called by
 `vioquad sim` with the scenario seed) makes the noise reproducible. A scenario's
 `faults.imu_bias_step` adds a constant to the bias from its time on.
+With `vibration.enabled` the rotors' vibration, after the IMU's anti-alias filter and aliased
+by its sampling (vehicle/imu_vibration.py), is added to the measurement (not to `imu_bias`):
+input `rotor_thrusts` (4, N; declared always, read only then), the rotor angles in the state.
 Layout of `imu` and `imu_bias`: [accel (3, m/s^2), gyro (3, rad/s)], body axes.
 """
 
@@ -18,9 +21,12 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from vioquad_drake.core.port_types import GRAVITY, IMU_SIZE
+from vioquad_drake.vehicle.imu_vibration import (NUM_ROTORS, advance_phases, rotor_speeds,
+                                                 vibration_model, vibration_sample)
 
 NOISE_SIZE = 12      # white (accel 3, gyro 3), then walk (accel 3, gyro 3)
-STATE_SIZE = 13      # imu (6), bias incl. step (6), sample time (1)
+# imu (6), bias incl. step (6), sample time (1), rotor angles (4), rotor speeds (4)
+STATE_SIZE = 13 + 2 * NUM_ROTORS
 
 
 def white_noise_std(density: float, rate_hz: float) -> float:
@@ -60,20 +66,30 @@ def noisy_sample(true_imu, walk_bias, noise, white_std, walk_std, offset):
 
 
 class ImuNoise(LeafSystem):
-    """Inputs `accel` (3), `gyro` (3) (true specific force and rate, body axes), `noise` (12);
-    outputs `imu` (6), `imu_bias` (6: the bias in the current sample, fault step included) and
-    `imu_time` (1: the current sample's time, -1 before the first)."""
+    """Inputs `accel` (3), `gyro` (3) (true specific force and rate, body axes), `noise` (12),
+    `rotor_thrusts` (4, N: read only with vibration on); outputs `imu` (6), `imu_bias` (6: the
+    bias in the current sample, fault step included) and `imu_time` (1: the current sample's
+    time, -1 before the first). Vibration needs the vehicle's `thrust_coefficient`,
+    N/(rad/s)^2, and `hover_thrust` per rotor, N."""
 
-    def __init__(self, config, bias_step_config=None):
+    def __init__(self, config, bias_step_config=None, *, thrust_coefficient=None,
+                 hover_thrust=None):
         super().__init__()
         self._white, self._walk = noise_scales(config)
         self._step = bias_step_config
+        self._vibration = None
+        if config.vibration.enabled:
+            if thrust_coefficient is None or hover_thrust is None:
+                raise ValueError("ImuNoise: vibration needs thrust_coefficient and hover_thrust")
+            self._vibration = vibration_model(config.vibration, thrust_coefficient, hover_thrust)
         self._accel = self.DeclareVectorInputPort("accel", 3)
         self._gyro = self.DeclareVectorInputPort("gyro", 3)
         self._noise = self.DeclareVectorInputPort("noise", NOISE_SIZE)
+        self._thrusts = self.DeclareVectorInputPort("rotor_thrusts", NUM_ROTORS)
         b0 = np.concatenate([config.accel_bias_initial, config.gyro_bias_initial]).astype(float)
-        # Before the first sample: at rest, level, with the initial bias.
-        initial = np.concatenate([np.array([0.0, 0.0, GRAVITY, 0.0, 0.0, 0.0]) + b0, b0, [-1.0]])
+        # Before the first sample: at rest, level, with the initial bias; rotors at angle 0.
+        initial = np.concatenate([np.array([0.0, 0.0, GRAVITY, 0.0, 0.0, 0.0]) + b0, b0, [-1.0],
+                                  np.zeros(2 * NUM_ROTORS)])
         self.DeclareDiscreteState(BasicVector(initial))
         # An unrestricted update, like the cameras' image holds: it runs before the plant's
         # step at the same instant, so every sensor sample at t sees the plant state of t.
@@ -94,8 +110,24 @@ class ImuNoise(LeafSystem):
         true_imu = np.concatenate([self._accel.Eval(context), self._gyro.Eval(context)])
         y, walk_bias = noisy_sample(true_imu, walk_bias, self._noise.Eval(context),
                                     self._white, self._walk, offset)
+        rotors = x[13:]
+        if self._vibration is not None:
+            rotors, vibration = self._vibrate(context, t, x)
+            y = y + vibration
         state.get_mutable_discrete_state().get_mutable_vector(0).SetFromVector(
-            np.concatenate([y, walk_bias + offset, [t]]))
+            np.concatenate([y, walk_bias + offset, [t], rotors]))
+
+    def _vibrate(self, context, t, x):
+        """(rotor angles and speeds (8), vibration (6)) at this sample."""
+        model = self._vibration
+        thrusts = self._thrusts.Eval(context)
+        omega = rotor_speeds(thrusts, model.thrust_coefficient, model.factors)
+        if x[12] < 0.0:      # the first sample: the rotors' angles start here
+            theta = x[13:13 + NUM_ROTORS]
+        else:
+            theta = advance_phases(x[13:13 + NUM_ROTORS], x[13 + NUM_ROTORS:], omega, t - x[12])
+        return (np.concatenate([theta, omega]),
+                vibration_sample(model, theta, omega, thrusts))
 
     def _calc_imu(self, context, output):
         output.SetFromVector(context.get_discrete_state_vector().value()[0:6])

@@ -174,7 +174,8 @@ def add_cameras(builder, vehicle, sensors, faults=None, seed: int = 0) -> dict:
 
 def add_imu(builder, vehicle, config, bias_step=None):
     """The IMU (`config`: ImuConfig) on the vehicle's body, with `bias_step` (the faults'
-    ImuBiasStep, or None) applied."""
+    ImuBiasStep, or None) applied; its vibration model reads SimVehicle's motors (connected
+    always: a diagram's wiring does not depend on `vibration.enabled`)."""
     plant, body = vehicle.plant, vehicle.body
     gravity = plant.gravity_field().gravity_vector()
     accel = builder.AddNamedSystem("accelerometer", Accelerometer(body, RigidTransform(), gravity))
@@ -187,10 +188,13 @@ def add_imu(builder, vehicle, config, bias_step=None):
                     accel.get_body_accelerations_input_port())
     random = builder.AddNamedSystem("imu_random", RandomSource(
         RandomDistribution.kGaussian, NOISE_SIZE, 1.0 / config.rate_hz))
-    noise = builder.AddNamedSystem("imu_noise", ImuNoise(config, bias_step))
+    noise = builder.AddNamedSystem("imu_noise", ImuNoise(
+        config, bias_step, thrust_coefficient=vehicle.params.thrust_coefficient,
+        hover_thrust=vehicle.params.hover_rotor_thrust))
     builder.Connect(accel.get_measurement_output_port(), noise.GetInputPort("accel"))
     builder.Connect(gyro.get_measurement_output_port(), noise.GetInputPort("gyro"))
     builder.Connect(random.get_output_port(), noise.GetInputPort("noise"))
+    builder.Connect(vehicle.motors.get_output_port(), noise.GetInputPort("rotor_thrusts"))
     for name in ("imu", "imu_time", "imu_bias"):
         builder.ExportOutput(noise.GetOutputPort(name), name)
 
