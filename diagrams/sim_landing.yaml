@@ -11,3 +11,6 @@ duration: 90.0
 controller: {kind: pampc}
 estimator: {kind: vio}
 mission: {kind: search_and_land}
+# The IMU shakes with the rotors as a real one does (sensors.imu.vibration; docs/DECISIONS.md).
+sensors:
+  imu: {vibration: {enabled: true}}

@@ -5,5 +5,7 @@ duration: 90.0
 controller: {kind: pampc}
 estimator: {kind: ground_truth}
 mission: {kind: search_and_land}
+# The IMU shakes with the rotors as a real one does (sensors.imu.vibration; docs/DECISIONS.md).
 sensors:
   stereo: {enabled: false}
+  imu: {vibration: {enabled: true}}

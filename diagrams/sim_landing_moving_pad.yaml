@@ -12,3 +12,6 @@ pad:
   position: [2.5, 3.0, 0.0]
   motion: {kind: line, speed: 0.3, extent: 1.0, heading: 0.0}
 pad_estimator: {filter: kalman}
+# The IMU shakes with the rotors as a real one does (sensors.imu.vibration; docs/DECISIONS.md).
+sensors:
+  imu: {vibration: {enabled: true}}

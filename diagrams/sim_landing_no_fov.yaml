@@ -9,3 +9,6 @@ controller:
 estimator: {kind: vio}
 planner: {fov: false}
 mission: {kind: search_and_land}
+# The IMU shakes with the rotors as a real one does (sensors.imu.vibration; docs/DECISIONS.md).
+sensors:
+  imu: {vibration: {enabled: true}}

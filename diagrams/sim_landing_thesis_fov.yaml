@@ -7,3 +7,6 @@ controller: {kind: pampc}
 estimator: {kind: vio}
 planner: {fov_method: thesis}
 mission: {kind: search_and_land}
+# The IMU shakes with the rotors as a real one does (sensors.imu.vibration; docs/DECISIONS.md).
+sensors:
+  imu: {vibration: {enabled: true}}

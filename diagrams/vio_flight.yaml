@@ -8,8 +8,10 @@ controller:
   kind: geometric
 estimator:
   kind: vio
+# The IMU shakes with the rotors as a real one does (sensors.imu.vibration; docs/DECISIONS.md).
 sensors:
   down_camera_enabled: false
+  imu: {vibration: {enabled: true}}
 mission:
   kind: scripted
   takeoff_delay: 1.0
