@@ -15,6 +15,7 @@ from vioquad_drake.core.pad_layout import load_pad_layout
 from vioquad_drake.core.paths import resolve
 from vioquad_drake.core.port_types import MODES
 from vioquad_drake.core.rotations import quat_to_rotation
+from vioquad_drake.estimation.pad.tag_detection import TagDetection, gate_border
 from vioquad_drake.outputs.sim_clock import SIM_EPOCH_NS
 
 LAYOUT = Path(__file__).resolve().parents[2] / "docs" / "foxglove_layout.json"
@@ -152,7 +153,11 @@ def test_tag_outlines_are_the_true_tags_projected(landing_start):
     R_WA = quat_to_rotation(X_pad[6:10])
     corners_W = {tag.id: tag.corners_A @ R_WA.T + X_pad[0:3] for tag in layout.tags}
     t_frames = sim_ns(run.log["true_state_at_frames_t"])
-    errors, frames = [], 0
+    errors, frames, outside = [], 0, 0
+    k = camera.intrinsics
+
+    def inside(uv):
+        return len(gate_border([TagDetection(0, uv)], k.width, k.height)) == 1
     for m in run.mcap.messages["/down_camera/tags"]:
         if not m.value.points:
             continue
@@ -166,9 +171,14 @@ def test_tag_outlines_are_the_true_tags_projected(landing_start):
             uv, depth = camera.project_many(corners_W[tag_id], x[0:3], R)
             assert np.all(depth > 0)
             seen = np.array([[p.x, p.y] for p in outline.points])
+            if not (inside(uv) and inside(seen)):
+                # cut by the border: AprilTag 3 extrapolates a corner the camera cannot see
+                # (measured 4-13 px off); the outline still shows what the detector returned
+                outside += 1
+                continue
             errors.append(np.linalg.norm(seen - uv, axis=1))
+    assert frames >= 5 and len(errors) >= 20 and outside < len(errors) / 4
     errors = np.concatenate(errors)
-    assert frames >= 5
     # sub-pixel corners; a tag at the image border or under motion blur is off by ~2 px
     assert np.max(errors) < 3.0 and np.mean(errors) < 0.5
 
