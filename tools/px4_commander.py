@@ -196,8 +196,7 @@ class Commander:
         return self._position_control(t, state, dt)
 
     def _precland_control(self, t, state, dt):
-        height = state[2] - self.ground_z - self.rest_height
-        p_set, speed = self.precland.step(t, state[0:3], height)
+        p_set, speed = self.precland.step(t, state[0:3], self.landed)
         self.log.extend(self.precland.log)
         self.precland.log.clear()
         if speed > 0:

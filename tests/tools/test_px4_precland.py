@@ -1,85 +1,143 @@
-"""PX4's precision landing in the peer, as PX4 documents it: approach at altitude, descend
-within PLD_HACC_RAD, a target lost high up starts a search at PLD_SRCH_ALT (at most
-PLD_MAX_SRCH, each PLD_SRCH_TOUT long) and then a normal landing; lost near the ground, the
-final approach; opportunistic without a target, a normal landing at once. The closed loop: the
-peer's vehicle lands on a LANDING_TARGET."""
+"""PX4's precision landing in the peer, as PX4's documentation and navigator (precland.cpp)
+have it: approach at altitude, descend within PLD_HACC_RAD (both axes) after 2 s; a target lost
+(PLD_BTOUT) high up starts again where the vehicle is, and without a target for 2 s the
+required mode searches at PLD_SRCH_ALT above home (PLD_SRCH_TOUT, then a normal landing); at
+most 1 + PLD_MAX_SRCH starts; lost near the target, the final approach; opportunistic without a
+target, a normal landing at once. The closed loop: the peer's vehicle lands on a
+LANDING_TARGET."""
 
 import numpy as np
 import pytest
 
-from vioquad_drake._data.tools.px4_precland import APPROACH_SETTLE_S, PrecLand, PrecLandParams
+from vioquad_drake._data.tools.px4_precland import (APPROACH_SETTLE_S, APPROACH_TIMEOUT_S,
+                                                    SEARCH_SETTLE_S, START_POINT_WAIT_S,
+                                                    PrecLand, PrecLandParams)
 
 P = PrecLandParams()
 TARGET = np.array([1.0, 0.5, 0.0])
+DT = 0.05
 
 
-def run(pl, t0, t1, position, height, target_until=np.inf, dt=0.05):
+def run(pl, t0, t1, position, target_until=np.inf, target_from=-np.inf):
+    """Steps over [t0, t1) at a still `position`, LANDING_TARGET in [target_from,
+    target_until]; returns the last output and the time after it."""
     t, out = t0, None
     while t < t1 - 1e-9:
-        if t <= target_until:
+        if target_from <= t <= target_until:
             pl.on_target(t, TARGET)
-        out = pl.step(t, position, height)
-        t += dt
-    return out
+        out = pl.step(t, position)
+        t += DT
+    return out, t
+
+
+def descending(t_end=3.0):
+    """A landing in its descent at 3 m above TARGET at t_end."""
+    pl = PrecLand(P, land_speed=0.7, home_z=0.0)
+    run(pl, 0.0, t_end, [*TARGET[0:2], 3.0])
+    assert pl.state == "descend_above_target"
+    return pl
 
 
 def test_approach_at_altitude_then_descend_above_the_target():
     pl = PrecLand(P, land_speed=0.7, home_z=0.0)
-    sp, speed = run(pl, 0.0, 0.5, [0.0, 0.0, 3.0], 3.0)
+    (sp, speed), _ = run(pl, 0.0, 0.5, [0.0, 0.0, 3.0])
     assert pl.state == "horizontal_approach" and speed == 0.0
     np.testing.assert_allclose(sp, [1.0, 0.5, 3.0])              # over the target, same altitude
-    # Above the target (within PLD_HACC_RAD): it descends after the settle time, not before.
-    above = [1.0 + 0.5 * P.PLD_HACC_RAD, 0.5, 3.0]
-    run(pl, 0.5, 0.5 + APPROACH_SETTLE_S - 0.1, above, 3.0)
+    # Within PLD_HACC_RAD on each axis (not of the distance): it descends after the settle time.
+    above = [1.0 + 0.9 * P.PLD_HACC_RAD, 0.5 + 0.9 * P.PLD_HACC_RAD, 3.0]
+    run(pl, 0.5, 0.5 + APPROACH_SETTLE_S - 0.1, above)
     assert pl.state == "horizontal_approach"
-    sp, speed = run(pl, 0.5 + APPROACH_SETTLE_S - 0.1, 0.5 + APPROACH_SETTLE_S + 0.2, above, 3.0)
+    (sp, speed), _ = run(pl, 0.5 + APPROACH_SETTLE_S - 0.1, 0.5 + APPROACH_SETTLE_S + 0.2, above)
     assert pl.state == "descend_above_target" and speed == 0.7
     np.testing.assert_allclose(sp[0:2], TARGET[0:2])
 
 
-def test_a_target_lost_high_up_searches_at_most_max_times_then_lands_normally():
+def test_the_approach_flies_to_where_the_target_was_last_seen():
+    """Unseen on the way there it is not lost; seen nowhere once there, it is."""
     pl = PrecLand(P, land_speed=0.7, home_z=0.0)
-    run(pl, 0.0, 3.0, [1.0, 0.5, 3.0], 3.0)
+    run(pl, 0.0, 0.2, [-2.0, 0.0, 3.0])
+    (sp, _), t = run(pl, 0.2, 0.2 + P.PLD_BTOUT + 1.0, [-2.0, 0.0, 3.0], target_until=0.2)
+    assert pl.state == "horizontal_approach"
+    np.testing.assert_allclose(sp, [1.0, 0.5, 3.0])
+    run(pl, t, t + 0.1, [1.0, 0.5, 3.0], target_until=0.2)
+    assert pl.state == "start" and pl.starts == 2
+
+
+def test_the_approach_times_out_into_a_normal_landing():
+    pl = PrecLand(P, land_speed=0.7, home_z=0.0)
+    (sp, speed), _ = run(pl, 0.0, APPROACH_TIMEOUT_S + 0.2, [-2.0, 0.0, 3.0])  # never there
+    assert pl.state == "fallback" and speed == 0.7
+    np.testing.assert_allclose(sp[0:2], [-2.0, 0.0])             # lands where it is
+
+
+def test_a_target_lost_high_up_starts_again_then_searches_at_the_search_altitude():
+    pl = descending()
+    here = [*TARGET[0:2], 2.0]
+    # The target stays valid for PLD_BTOUT after its last message: the descent goes on.
+    run(pl, 3.0, 3.0 + P.PLD_BTOUT - 0.1, here, target_until=3.0)
     assert pl.state == "descend_above_target"
-    t = 3.0
-    for k in range(1, P.PLD_MAX_SRCH + 1):
-        # No LANDING_TARGET for PLD_BTOUT: a search at PLD_SRCH_ALT above home.
-        sp, _ = run(pl, t, t + P.PLD_BTOUT + 0.2, [1.0, 0.5, 2.0], 2.0, target_until=t)
-        assert pl.state == "search" and pl.searches == k and sp[2] == P.PLD_SRCH_ALT
-        t += P.PLD_BTOUT + 0.2
-        run(pl, t, t + 0.2, [1.0, 0.5, 5.0], 5.0)               # found again: approach
-        assert pl.state == "horizontal_approach"
-        t += 0.2
-    run(pl, t, t + P.PLD_BTOUT + 0.2, [1.0, 0.5, 5.0], 5.0, target_until=t)
-    assert pl.state == "fallback" and pl.searches == P.PLD_MAX_SRCH
-    sp, speed = pl.step(t + 6.0, [3.0, 3.0, 8.0], 8.0)
-    assert speed == 0.7 and np.allclose(sp[0:2], [1.0, 0.5])    # lands where it was
+    (sp, speed), t = run(pl, 3.0 + P.PLD_BTOUT - 0.1, 3.0 + P.PLD_BTOUT + 0.2, here,
+                         target_until=3.0)
+    assert pl.state == "start" and pl.starts == 2 and speed == 0.0
+    np.testing.assert_allclose(sp, here)                         # holds where it lost it
+    (sp, _), t = run(pl, t, t + START_POINT_WAIT_S + 0.2, here, target_until=3.0)
+    assert pl.state == "search" and sp[2] == P.PLD_SRCH_ALT
+    np.testing.assert_allclose(sp[0:2], TARGET[0:2])
+    # Seen again 4 m up: it stops climbing within 1 m, settles, then approaches.
+    t_seen = t + 1.0
+    (sp, _), t = run(pl, t, t_seen + 0.1, [*TARGET[0:2], 4.0], target_from=t_seen)
+    assert pl.state == "search" and sp[2] == pytest.approx(5.0)
+    run(pl, t, t_seen + SEARCH_SETTLE_S + 0.2, [*TARGET[0:2], 4.0], target_from=t_seen)
+    assert pl.state == "horizontal_approach"
 
 
 def test_a_search_that_finds_nothing_times_out_into_a_normal_landing():
     pl = PrecLand(P, land_speed=0.7, home_z=0.0)
-    sp, speed = pl.step(0.0, [2.0, 2.0, 3.0], 3.0)              # required, no target yet
+    (sp, speed), t = run(pl, 0.0, START_POINT_WAIT_S + 0.2, [2.0, 2.0, 3.0],
+                         target_until=-1.0)                      # required, no target at all
     assert pl.state == "search" and speed == 0.0 and sp[2] == P.PLD_SRCH_ALT
-    run(pl, 0.0, P.PLD_SRCH_TOUT - 0.1, [2.0, 2.0, 10.0], 10.0, target_until=-1.0)
+    t_search = pl.since
+    run(pl, t, t_search + P.PLD_SRCH_TOUT - 0.1, [2.0, 2.0, 10.0], target_until=-1.0)
     assert pl.state == "search"
-    run(pl, P.PLD_SRCH_TOUT - 0.1, P.PLD_SRCH_TOUT + 0.2, [2.0, 2.0, 10.0], 10.0,
-        target_until=-1.0)
+    (sp, speed), _ = run(pl, t_search + P.PLD_SRCH_TOUT - 0.1, t_search + P.PLD_SRCH_TOUT + 0.2,
+                         [2.0, 2.0, 10.0], target_until=-1.0)
     assert pl.state == "fallback" and "search timed out" in pl.log[-1][1]
+    assert speed == 0.7 and np.allclose(sp[0:2], [2.0, 2.0])     # lands where it is
 
 
-def test_a_target_lost_near_the_ground_is_the_final_approach():
-    pl = PrecLand(P, land_speed=0.7, home_z=0.0)
-    run(pl, 0.0, 3.0, [1.0, 0.5, 3.0], 3.0)
-    low = 0.5 * P.PLD_FAPPR_ALT
-    sp, speed = run(pl, 3.0, 3.0 + P.PLD_BTOUT + 0.2, [1.02, 0.5, low], low, target_until=3.0)
+def test_at_most_max_searches_starts_again_after_losses_then_lands_normally():
+    pl = descending()
+    t = 3.0
+    for k in range(P.PLD_MAX_SRCH):
+        # Lost (PLD_BTOUT), then seen again at once from the start point: an approach.
+        _, t = run(pl, t, t + P.PLD_BTOUT + 0.2, [*TARGET[0:2], 3.0], target_until=t)
+        assert pl.state == "start" and pl.starts == k + 2
+        _, t = run(pl, t, t + 0.1, [*TARGET[0:2], 3.0])
+        assert pl.state == "horizontal_approach"
+    _, t = run(pl, t, t + P.PLD_BTOUT + 0.2, [*TARGET[0:2], 3.0], target_until=t)
+    assert pl.state == "fallback" and "starts used up" in pl.log[-1][1]
+
+
+def test_a_target_lost_near_it_is_the_final_approach_on_the_last_target():
+    pl = descending()
+    low = [1.02, 0.5, TARGET[2] + 0.5 * P.PLD_FAPPR_ALT]
+    run(pl, 3.0, 3.4, low, target_until=3.0)
+    assert pl.state == "descend_above_target"                    # within 0.5 s: not yet
+    (sp, speed), _ = run(pl, 3.4, 3.7, low, target_until=3.0)
     assert pl.state == "final_approach" and speed == 0.7
-    np.testing.assert_allclose(sp[0:2], [1.02, 0.5])             # no horizontal positioning
+    np.testing.assert_allclose(sp[0:2], TARGET[0:2])              # the last target's place
 
 
 def test_opportunistic_without_a_target_lands_normally_at_once():
     pl = PrecLand(P, land_speed=0.7, home_z=0.0, required=False)
-    sp, speed = pl.step(0.0, [2.0, 2.0, 3.0], 3.0)
-    assert pl.state == "fallback" and speed == 0.7 and pl.searches == 0
+    sp, speed = pl.step(0.0, [2.0, 2.0, 3.0])
+    assert pl.state == "fallback" and speed == 0.7 and pl.starts == 1
+
+
+def test_landed_is_done():
+    pl = descending()
+    sp, speed = pl.step(3.0, [*TARGET[0:2], 0.1], landed=True)
+    assert pl.state == "done" and speed == 0.0
 
 
 @pytest.mark.slow
