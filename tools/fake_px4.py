@@ -261,6 +261,7 @@ class FakePx4:
             if msg.command == R.MAV_CMD_SET_MESSAGE_INTERVAL:
                 result = self._set_interval(int(msg.param1), msg.param2)
             else:
+                self.commander.local_position_ok = self.estimate_healthy   # as EKF2's flags
                 result = self.commander.handle_command(t, msg)
             self.commands.append((t, msg.command, msg.confirmation, result))
             self._send_msg(self.conn.mav.command_ack_send, msg.command, result, 0, 0,

@@ -7,6 +7,9 @@ Modelled on PX4 1.14: OFFBOARD is accepted only with > 1 s of >= 2 Hz setpoints;
 COM_OF_LOSS_T without setpoints the failsafe holds for COM_FAIL_ACT_T and then acts
 (COM_OBL_RC_ACT: 4 land, 5 hold); an in-air disarm is refused unless forced (param2 21196);
 landed for COM_DISARM_LAND disarms; setpoints move the motors only when armed in OFFBOARD.
+PRECLAND is the DO_SET_MODE AUTO / PRECLAND flight mode (required, tools/px4_precland.py),
+refused without a local position (PX4's mode requirement); a NAV_LAND command is AUTO_LAND
+whatever its param2, as PX4's commander has it (PRECISION_LAND_MODE is read from mission items).
 """
 
 import dataclasses
@@ -67,6 +70,7 @@ class Commander:
         self.landing_target = None           # (t, position W) of the newest LANDING_TARGET
         self.home_z = None                   # z of the vehicle where it armed (PX4's home)
         self._descent = None                 # (z0, t0) of a precland descent
+        self.local_position_ok = True        # EKF2's local position (the peer's estimate_healthy)
         self.ground_z = 0.0
 
     # ---- inputs ----------------------------------------------------------------------------
@@ -85,7 +89,7 @@ class Commander:
         if type_mask & 128 and np.all(np.isfinite(rates_frd)) and math.isfinite(thrust):
             self.setpoint = (t, float(np.clip(thrust, 0.0, 1.0)), np.asarray(rates_frd, float))
 
-    def _set_mode(self, t: float, custom_mode: int, why: str = "", required: bool = True):
+    def _set_mode(self, t: float, custom_mode: int, why: str = ""):
         if custom_mode != self.custom_mode:
             self.custom_mode = custom_mode
             self.hold_target = None
@@ -93,7 +97,7 @@ class Commander:
             self.precland = None
             if self.mode == "precland":
                 self.precland = PrecLand(self.p.precland, self.p.MPC_LAND_SPEED,
-                                         self.home_z or 0.0, required=required)
+                                         self.home_z or 0.0, required=True)
                 if self.landing_target is not None:
                     self.precland.on_target(*self.landing_target)
 
@@ -142,17 +146,15 @@ class Commander:
                 self.failsafe_since = None
                 self._set_mode(t, encode(MAIN_OFFBOARD))
                 return R.MAV_RESULT_ACCEPTED
+            if main == MAIN_AUTO and sub == SUB_AUTO_PRECLAND and not self.local_position_ok:
+                self.log.append((round(t, 3), "precland refused: no local position"))
+                return R.MAV_RESULT_TEMPORARILY_REJECTED
             if main == MAIN_AUTO and sub in (SUB_AUTO_LOITER, SUB_AUTO_LAND, SUB_AUTO_PRECLAND):
                 self._set_mode(t, encode(main, sub), "commanded")
                 return R.MAV_RESULT_ACCEPTED
             return R.MAV_RESULT_DENIED          # manual modes need RC, which the peer has not
-        if c == R.MAV_CMD_NAV_LAND:
-            precision = int(msg.param2) if math.isfinite(msg.param2) else 0
-            if precision in (1, 2):          # PRECISION_LAND_MODE opportunistic / required
-                self._set_mode(t, encode(MAIN_AUTO, SUB_AUTO_PRECLAND), "commanded",
-                               required=precision == 2)
-            else:
-                self._set_mode(t, encode(MAIN_AUTO, SUB_AUTO_LAND), "commanded")
+        if c == R.MAV_CMD_NAV_LAND:          # "Landing at current position", param2 or not
+            self._set_mode(t, encode(MAIN_AUTO, SUB_AUTO_LAND), "commanded")
             return R.MAV_RESULT_ACCEPTED
         return R.MAV_RESULT_UNSUPPORTED
 

@@ -36,15 +36,37 @@ def test_landing_target_in_px4s_local_frame_through_pymavlink():
         receiver.close()
 
 
-@pytest.mark.parametrize("name, mode", [("land", "land"), ("precland", "precland")])
-def test_a_landing_handed_to_px4_is_land_or_its_precision_landing(name, mode):
-    """land_mode precland sends NAV_LAND with PRECISION_LAND_MODE 2 (required), which PX4
-    (the peer's commander) flies as AUTO_PRECLAND."""
-    command, params = COMMANDS[name]
-    commander = Commander(Px4Params(), thrust_map=None, gains=None, rest_height=0.1)
+def _command(commander, command, params, t=1.0):
     msg = types.SimpleNamespace(command=command, **{f"param{i + 1}": p
                                                     for i, p in enumerate(params)})
-    assert commander.handle_command(1.0, msg) == mavlink.MAV_RESULT_ACCEPTED
+    return commander.handle_command(t, msg)
+
+
+@pytest.mark.parametrize("name, mode", [("land", "land"), ("precland", "precland")])
+def test_a_landing_handed_to_px4_is_land_or_its_precision_landing(name, mode):
+    """`precland` is the PRECLAND flight mode (DO_SET_MODE AUTO / PRECLAND), which PX4 (the
+    peer's commander) flies in the required mode."""
+    commander = Commander(Px4Params(), thrust_map=None, gains=None, rest_height=0.1)
+    assert _command(commander, *COMMANDS[name]) == mavlink.MAV_RESULT_ACCEPTED
     assert commander.mode == mode
     if mode == "precland":
         assert commander.precland.required
+
+
+def test_nav_land_with_a_precision_land_mode_is_a_normal_landing_as_px4s_commander_has_it():
+    """PX4's commander takes MAV_CMD_NAV_LAND as AUTO_LAND ("Landing at current position");
+    PRECISION_LAND_MODE (param2) is read from mission items only."""
+    commander = Commander(Px4Params(), thrust_map=None, gains=None, rest_height=0.1)
+    nan = float("nan")
+    assert _command(commander, mavlink.MAV_CMD_NAV_LAND,
+                    (0.0, 2.0, 0.0, nan, nan, nan, nan)) == mavlink.MAV_RESULT_ACCEPTED
+    assert commander.mode == "land" and commander.precland is None
+
+
+def test_precland_is_refused_without_a_local_position():
+    """PX4's mode requirements: AUTO_PRECLAND needs a local position."""
+    commander = Commander(Px4Params(), thrust_map=None, gains=None, rest_height=0.1)
+    commander.local_position_ok = False
+    assert (_command(commander, *COMMANDS["precland"])
+            == mavlink.MAV_RESULT_TEMPORARILY_REJECTED)
+    assert commander.mode == "hold" and "precland refused" in commander.log[-1][1]

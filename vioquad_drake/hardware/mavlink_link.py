@@ -310,8 +310,8 @@ class MavlinkLink:
             tel.mode = px4_modes.mode_name(tel.custom_mode)
         elif handle.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
             tel.armed = p[0] > 0.5
-        elif handle.command == mavlink.MAV_CMD_NAV_LAND:
-            tel.mode = "precland" if p[1] in (1.0, 2.0) else "land"
+        elif handle.command == mavlink.MAV_CMD_NAV_LAND:      # whatever its param2
+            tel.mode = "land"
             tel.custom_mode = px4_modes.custom_mode_of(tel.mode)
 
     def pending_commands(self) -> frozenset:

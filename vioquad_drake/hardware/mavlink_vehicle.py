@@ -39,7 +39,7 @@ from vioquad_drake.core.port_types import (CONTROL_SIZE, STATE_SIZE, VEHICLE_COM
 from vioquad_drake.hardware import frames_ned
 from vioquad_drake.hardware.mavlink_link import mavlink
 from vioquad_drake.hardware.offboard_policy import AutopilotView, PolicyState, policy_step
-from vioquad_drake.hardware.px4_modes import MAIN_OFFBOARD
+from vioquad_drake.hardware.px4_modes import MAIN_AUTO, MAIN_OFFBOARD, SUB_AUTO_PRECLAND
 from vioquad_drake.hardware.thrust_map import ThrustMap
 
 # Latched vector state: [imu (6), fcu_state (13), true_state (13), gear (1), rotors (4),
@@ -60,10 +60,11 @@ COMMANDS = {   # policy request -> (MAV_CMD, params)
                  (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MAIN_OFFBOARD, 0.0)),
     "land": (mavlink.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, float("nan"), float("nan"),
                                         float("nan"), float("nan"))),
-    # NAV_LAND param2 PRECISION_LAND_MODE 2 (required): PX4's precision landing, which searches
-    # when it sees no target (docs/HARDWARE.md).
-    "precland": (mavlink.MAV_CMD_NAV_LAND, (0.0, 2.0, 0.0, float("nan"), float("nan"),
-                                            float("nan"), float("nan"))),
+    # The PRECLAND flight mode (PX4 runs it in the required mode: it searches when it sees no
+    # target). Not NAV_LAND's PRECISION_LAND_MODE: PX4's commander lands a NAV_LAND command
+    # normally, the mode is read from mission items only (docs/HARDWARE.md).
+    "precland": (mavlink.MAV_CMD_DO_SET_MODE,
+                 (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MAIN_AUTO, SUB_AUTO_PRECLAND)),
 }
 
 
