@@ -36,6 +36,9 @@ def write(tmp_path, text):
     ("name: x", ["pad.yaw"], "--set 'pad.yaw': expected key=value"),
     ("search: {x_range: [4, 0]}", [], "key 'search.x_range': expected [min, max]"),
     ("pad: {yaw: [unclosed", [], "not valid YAML"),
+    ("mission: {final_descent: px4_precland}", [],
+     "key 'mission.final_descent': 'px4_precland' is PX4's precision landing and needs "
+     "vehicle.kind 'mavlink', got 'sim'"),
 ])
 def test_bad_input_is_named(tmp_path, text, overrides, expected):
     path = write(tmp_path, text)

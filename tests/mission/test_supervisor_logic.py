@@ -78,8 +78,8 @@ class Flight:
         return self.mem.request
 
 
-def airborne_search():
-    f = Flight()
+def airborne_search(cfg=None):
+    f = Flight(cfg)
     f.step()
     assert f.mem.mode == "idle"                               # waits for the start delay
     f.run_until(1.0 + DT)

@@ -1,9 +1,11 @@
 """The `mission` section of the scenario: what the vehicle does (the scripted flight or the
-thesis's search and land)."""
+thesis's search and land) and, on a MAVLink vehicle, who flies the final descent."""
 
 import dataclasses
 
 from vioquad_drake.config.loader import field
+
+FINAL_DESCENTS = ("planner", "px4_precland")
 
 
 @dataclasses.dataclass
@@ -27,3 +29,9 @@ class MissionConfig:
     climb_height: float = field(0.5, min=0.0, max=10.0, doc="climb to regain the view, m")
     fallback_descent_speed: float = field(0.2, min=0.05, max=1.0,
                                           doc="blind descent with no position, m/s")
+    final_descent: str = field(
+        "planner", choices=FINAL_DESCENTS,
+        doc="search_and_land: planner (the thesis's landing plans); px4_precland (vehicle.kind "
+            "mavlink only): once the pad is found and its estimate converged, PX4's precision "
+            "landing on our LANDING_TARGET flies the descent")
+

@@ -437,6 +437,10 @@ class Scenario:
             raise ValueError("key 'estimator.kind': 'fcu' needs vehicle.kind 'mavlink'")
         if self.vehicle.kind == "mavlink" and self.estimator.kind == "ground_truth":
             raise ValueError("key 'estimator.kind': 'ground_truth' needs vehicle.kind 'sim'")
+        if self.mission.final_descent == "px4_precland" and self.vehicle.kind != "mavlink":
+            raise ValueError(f"key 'mission.final_descent': 'px4_precland' is PX4's precision "
+                             f"landing and needs vehicle.kind 'mavlink', got "
+                             f"'{self.vehicle.kind}' (no PX4 there)")
         if self.planner.segments * (self.planner.order + 1) > 400:
             raise ValueError("key 'planner.segments': too many coefficients (segments * (order+1) > 400)")
         self.vehicle.wind.turbulence.validate()

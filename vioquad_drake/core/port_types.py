@@ -24,6 +24,9 @@ MODEL_STATE_SIZE = 10    # [r_W, v_W, q_WB], the rate model (2.1)
 CONTROL_SIZE = 4         # [tau (m/s^2), omega_B (rad/s)]
 IMU_SIZE = 6             # [specific force a_B, omega_B]
 VEHICLE_COMMAND_SIZE = 3  # [arm, offboard, land]
+# vehicle_command's land: nothing, the autopilot's own landing (PX4: LAND, or its precision
+# landing with vehicle.mavlink.land_mode precland), or its precision landing whatever land_mode.
+LAND_NONE, LAND_AUTOPILOT, LAND_PRECISION = 0.0, 1.0, 2.0
 
 # Slices into the 13-state.
 POS = slice(0, 3)
@@ -201,7 +204,7 @@ class PlanStatus:
 # these names; a new mode is appended, never inserted, so that old logs keep their meaning.
 MODES = ("idle", "takeoff", "hover", "waypoints", "search", "plan_landing", "landing",
          "regain_view", "recenter", "abort_land", "fallback_pad_relative", "fallback_descend",
-         "landed", "aborted", "slow_down", "autopilot_land")
+         "landed", "aborted", "slow_down", "autopilot_land", "px4_precland")
 
 
 def mode_code(name: str) -> int:

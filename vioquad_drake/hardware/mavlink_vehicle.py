@@ -1,7 +1,8 @@
 """`MavlinkVehicle`: PX4 over MAVLink as a LeafSystem, the drop-in for SimVehicle's ports.
 
-In: `control` [tau, omega_B FLU], `vehicle_command` [arm, offboard, land], `state_estimate` (13,
-optional: when connected it goes to PX4 as external-vision ODOMETRY at `odometry_rate_hz`),
+In: `control` [tau, omega_B FLU], `vehicle_command` [arm, offboard, land (port_types.LAND_*)],
+`state_estimate` (13, optional: when connected it goes to PX4 as external-vision ODOMETRY at
+`odometry_rate_hz`),
 `vio_status` (optional: the VIO's resets and marginals for ODOMETRY's reset_counter,
 covariances and quality).
 Out: `imu` (HIGHRES_IMU, FLU), `fcu_state` (PX4's own estimate: ATTITUDE_QUATERNION +

@@ -5,7 +5,9 @@ Phases: idle -> entering (OFFBOARD after `offboard_min_stream_s` of streaming, t
 flying -> motors_off (zero thrust until PX4's land detector says landed, then DISARM: PX4
 refuses an in-air disarm, and zero thrust is idle, not off) -> idle. `land` (or low battery)
 sends NAV_LAND, which takes PX4 out of OFFBOARD; PX4 lands and disarms itself, and OFFBOARD is
-not asked for again while land is held (the landing phase asks for nothing else). If PX4
+not asked for again while land is held (the landing phase asks for nothing else). A land of
+LAND_PRECISION asks for PRECLAND (DO_SET_MODE) until PX4 reports it, and never again once PX4
+has left it (a pilot or a failsafe took over; PX4's own fallback stays in PRECLAND). If PX4
 leaves OFFBOARD on its own (RC takeover, failsafe) the watchdog reports it and the phase is
 `lost`: nothing asks for OFFBOARD again unless the offboard request rises again. Arming
 needs a rising edge of the arm request, so a vehicle that PX4 disarmed (after a failsafe
@@ -27,6 +29,8 @@ class PolicyState:
     previous_command: tuple = (0.0, 0.0, 0.0)
     phase_since: float = 0.0
     low_battery: bool = False
+    precland_seen: bool = False          # PX4 reported PRECLAND in this landing
+    precland_left: bool = False          # ... and then another mode
 
 
 @dataclasses.dataclass
@@ -47,6 +51,7 @@ class AutopilotView:
 class PolicyOutput:
     setpoint: np.ndarray | None = None   # [tau, omega_B FLU] to send, or None
     requests: list = dataclasses.field(default_factory=list)   # "offboard" "arm" "disarm" "land"
+    #                                                               "precland"
     events: list = dataclasses.field(default_factory=list)
 
 
@@ -57,6 +62,7 @@ def policy_step(state: PolicyState, view: AutopilotView, command, control, contr
     out = PolicyOutput()
     now = view.now
     arm_req, off_req, land_req = (bool(c > 0.5) for c in command)
+    precision = bool(command[2] > 1.5)            # LAND_PRECISION
     prev_arm, prev_off, _ = (bool(c > 0.5) for c in state.previous_command)
     s.previous_command = tuple(float(c) for c in command)
 
@@ -137,6 +143,8 @@ def policy_step(state: PolicyState, view: AutopilotView, command, control, contr
         if s.phase == "landing":
             if view.landed and not arm_req:
                 request("disarm")
+            elif precision:
+                _precision_landing(s, view, out, request)
             elif view.mode not in ("land", "precland"):
                 request("land")
 
@@ -147,3 +155,15 @@ def policy_step(state: PolicyState, view: AutopilotView, command, control, contr
     elif fresh:
         out.setpoint = np.asarray(control, dtype=float).copy()
     return s, out
+
+
+def _precision_landing(s: PolicyState, view: AutopilotView, out: PolicyOutput, request):
+    """Ask for PRECLAND until PX4 is in it (a refusal is asked again after
+    command_retry_interval_s); once it has left, PX4 is landing on its own terms: watch."""
+    if view.mode == "precland":
+        s.precland_seen = True
+    elif not s.precland_seen:
+        request("precland")
+    elif not s.precland_left:
+        s.precland_left = True
+        out.events.append(f"autopilot left precland for {view.mode}: not asked again")

@@ -3,16 +3,18 @@
 Inputs `state_estimate` (13), `pad_estimate`, `plan_status`, `vehicle_status`, `control` (4, the
 command actually sent, for touchdown), `source` (1, StateSourceSwitch's state source).
 Outputs `request` (PlanRequest, to FovMinSnapPlanner), `vehicle_command` (3: [arm, offboard,
-land], land raised in autopilot_land), `mode` (1, an index into port_types.MODES). Every mode
-change and its reason stays in the Context's `SupervisorMemory.log` (`events(context)`),
-written out as mission_events.json.
+land], land LAND_AUTOPILOT in autopilot_land, LAND_PRECISION in px4_precland), `mode` (1, an
+index into port_types.MODES). Every mode change and its reason, and the events that change no
+mode, stay in the Context's `SupervisorMemory.log` (`events(context)`), written out as
+mission_events.json.
 """
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from vioquad_drake.core.port_types import (CONTROL_SIZE, STATE_SIZE, VEHICLE_COMMAND_SIZE,
+from vioquad_drake.core.port_types import (CONTROL_SIZE, LAND_AUTOPILOT, LAND_NONE,
+                                           LAND_PRECISION, STATE_SIZE, VEHICLE_COMMAND_SIZE,
                                            PadEstimate, PlanRequest, PlanStatus, VehicleStatus,
                                            mode_code)
 from vioquad_drake.mission.supervisor_logic import (SupervisorConfig, SupervisorInputs,
@@ -20,8 +22,10 @@ from vioquad_drake.mission.supervisor_logic import (SupervisorConfig, Supervisor
 
 
 def vehicle_command(mem: SupervisorMemory) -> list:
-    """[arm, offboard, land]: offboard always asked for; land once the autopilot is to land."""
-    return [1.0 if mem.armed else 0.0, 1.0, 1.0 if mem.land else 0.0]
+    """[arm, offboard, land]: offboard always asked for; land once the autopilot is to land
+    (LAND_PRECISION: with its precision landing)."""
+    land = LAND_PRECISION if mem.precision_land else LAND_AUTOPILOT if mem.land else LAND_NONE
+    return [1.0 if mem.armed else 0.0, 1.0, land]
 
 
 class LandingSupervisor(LeafSystem):

@@ -18,6 +18,11 @@ disarm -> landed. Failure paths, after PX4's precision landing:
   healthy (`autopilot_land`, `vehicle.estimate_ok`) autopilot_land (vehicle_command's land:
   PX4 lands in place on its estimate, not on the failed VIO), else fallback_descend (level,
   slow descent in place); both -> aborted.
+- `final_descent` px4_precland (a MAVLink vehicle): no landing plans. In the search, the pad in
+  view for PRECLAND_SIGHTING_S with a converged estimate hands the descent to PX4
+  (`_hand_to_px4`): px4_precland asks for PX4's precision landing, PX4 flies on the
+  LANDING_TARGET the vehicle keeps sending, and the mission only watches (`_watch_px4`) until
+  PX4's land detector says landed. PX4 refusing or leaving PRECLAND is an event, nothing more.
 """
 
 from __future__ import annotations
@@ -46,6 +51,10 @@ MOVING_PAD_SPEED = 0.05        # m/s: a pad estimated faster than this is moving
 MOVING_PAD_REPLAN_S = 0.5      # and its landing plan is regenerated at least this often
 SLOW_DOWN_SPEED = 0.3          # m/s horizontal: above it a refused plan brakes first
 SLOW_DOWN_DECEL = 1.5          # m/s^2: the stop is where this deceleration would end
+PRECLAND_PAD_STD_M = 0.05      # px4_precland: the pad position's std below this is converged
+PRECLAND_SIGHTING_S = 0.3      # and the pad in view this long (~10 frames): not a lone frame
+PRECLAND_ACCEPT_S = 2.0        # PX4 not in precland this long after the request: an event
+FINAL_PLANNER, FINAL_PX4_PRECLAND = "planner", "px4_precland"
 
 
 @dataclasses.dataclass
@@ -66,6 +75,7 @@ class SupervisorConfig:
     start_delay: float = 1.0   # at rest on the ground before take-off (VIO initialisation)
     time_limit: float = 1e9
     autopilot_land: bool = False   # an autopilot (PX4 over MAVLink) can land on its own estimate
+    final_descent: str = FINAL_PLANNER   # or FINAL_PX4_PRECLAND: PX4 flies the descent
 
     @classmethod
     def from_configs(cls, mission, planner, search, rest_height: float,
@@ -80,7 +90,7 @@ class SupervisorConfig:
                    s_base=p.s_base, mu=p.mu, camera_p_BC=np.asarray(camera_p_BC, dtype=float),
                    touchdown=TouchdownParams(rest_height=rest_height),
                    start_delay=m.takeoff_delay, time_limit=m.time_limit,
-                   autopilot_land=autopilot_land)
+                   autopilot_land=autopilot_land, final_descent=m.final_descent)
 
 
 @dataclasses.dataclass
@@ -90,6 +100,11 @@ class SupervisorMemory:
     request: PlanRequest = dataclasses.field(default_factory=PlanRequest)
     armed: bool = False
     land: bool = False               # vehicle_command's land: the autopilot lands on its own
+    precision_land: bool = False     # ... with its precision landing (px4_precland)
+    px4_mode: str = ""               # px4_precland: PX4's mode last seen
+    px4_precland_seen: bool = False  # PX4 has reported precland since the hand-off
+    px4_refusal_logged: bool = False
+    sighting_since: float | None = None   # first step of the current sighting of the pad
     retries: int = 0                 # climbs to regain a lost pad, this landing
     recoveries: int = 0              # refused plans in a row (slow_down, recenter)
     search_passes: int = 0
@@ -102,7 +117,7 @@ class SupervisorMemory:
     infeasible_since: float | None = None   # first failed FOV check of this sighting
     last_check: float = -np.inf
     last_pad_time: float = -np.inf   # newest fresh detection seen
-    log: tuple = ()                  # (t, mode, why) of every change
+    log: tuple = ()                  # (t, mode, why) of every change, and events (same mode)
 
 
 @dataclasses.dataclass
@@ -130,6 +145,11 @@ def _set_mode(mem: SupervisorMemory, t: float, mode: str, why: str) -> None:
     if mode != mem.mode:
         mem.mode, mem.mode_since = mode, t
         mem.log = mem.log + ((round(t, 3), mode, why),)
+
+
+def _event(mem: SupervisorMemory, t: float, why: str) -> None:
+    """Something to record that does not change the mode."""
+    mem.log = mem.log + ((round(t, 3), mem.mode, why),)
 
 
 def _request(mem: SupervisorMemory, t: float, kind: str, keep_flying: bool = False,
@@ -226,6 +246,82 @@ def _check_touchdown(mem, inp, cfg, dt, terminal: str) -> bool:
     return touched
 
 
+def pad_position_std(pad: PadEstimate) -> float:
+    """The pad estimate's largest position std (m), inf when it has none."""
+    var = np.diag(np.asarray(pad.covariance, dtype=float))[3:6]
+    return float(np.sqrt(np.max(var))) if pad.valid and np.all(np.isfinite(var)) else np.inf
+
+
+def _ready_for_px4(mem, inp) -> bool:
+    """px4_precland: the pad is seen (a fresh detection, for PRECLAND_SIGHTING_S) and its
+    estimate converged, so that the LANDING_TARGET PX4 is about to fly on means something."""
+    return bool(pad_in_view(inp) and mem.sighting_since is not None
+                and inp.t - mem.sighting_since >= PRECLAND_SIGHTING_S
+                and pad_position_std(inp.pad) <= PRECLAND_PAD_STD_M)
+
+
+def _hand_to_px4(mem, inp, cfg):
+    """Ask PX4 for its precision landing. The one plan asked for is a hold where a brake would
+    stop: should PX4 refuse and stay in OFFBOARD it follows our setpoints, and those then hold
+    the vehicle over the pad rather than fly the rest of the search."""
+    p, v = inp.x[0:3], np.array([inp.x[3], inp.x[4], 0.0])
+    _goto(mem, inp, GOTO, p + v * float(np.linalg.norm(v)) / (2.0 * SLOW_DOWN_DECEL),
+          RECENTER_SPEED)
+    mem.land = mem.precision_land = True
+    mem.px4_mode = inp.vehicle.mode
+    _set_mode(mem, inp.t, "px4_precland",
+              f"pad in view {inp.t - mem.sighting_since:.2f} s, estimate std "
+              f"{100 * pad_position_std(inp.pad):.1f} cm: PX4's precision landing")
+
+
+def _watch_px4(mem, inp, cfg, arrived):
+    """px4_precland: PX4 flies; record what it does and end when its land detector says landed
+    (or it disarmed). Nothing here takes the vehicle back (PX4 lands on its own whatever
+    mode it goes to) and nothing is planned: the vehicle asks for PRECLAND again while PX4
+    refuses, and LANDING_TARGET goes out while the pad is seen."""
+    t, vehicle = inp.t, inp.vehicle
+    if arrived is False:
+        _event(mem, t, f"hold plan failed ({inp.plan.message}): should PX4 stay in OFFBOARD "
+                       "the previous reference goes on")
+    if vehicle.mode != mem.px4_mode:
+        if vehicle.mode == "precland":
+            mem.px4_precland_seen = True
+            _event(mem, t, "PX4 in precland")
+        elif mem.px4_precland_seen:
+            _event(mem, t, f"PX4 left precland for {vehicle.mode}: watching, PX4 lands on its own")
+        else:
+            _event(mem, t, f"PX4 in {vehicle.mode}")
+        mem.px4_mode = vehicle.mode
+    elif (not mem.px4_precland_seen and not mem.px4_refusal_logged
+          and t - mem.mode_since > PRECLAND_ACCEPT_S):
+        mem.px4_refusal_logged = True
+        _event(mem, t, f"PX4 not in precland {PRECLAND_ACCEPT_S:g} s after the request (still "
+                       f"{vehicle.mode}): holding, asking again")
+    pad = inp.pad.position_at(t) if inp.pad.valid else None
+    off = "" if pad is None else (f", {np.linalg.norm(inp.x[0:2] - pad[0:2]):.2f} m from the "
+                                  "pad estimate")
+    if vehicle.landed:
+        mem.armed = False
+        _set_mode(mem, t, "landed", f"PX4's land detector: landed{off}")
+    elif not vehicle.armed:
+        # PX4 disarms only once landed; a disarm in the air is a kill or a crash.
+        height = float(inp.x[2] - (pad[2] if pad is not None else 0.0))
+        on_ground = height < cfg.touchdown.rest_height + cfg.touchdown.contact_window
+        mem.armed = False
+        _set_mode(mem, t, "landed" if on_ground else "aborted",
+                  f"PX4 disarmed {'on the ground' if on_ground else 'in the air'}{off}")
+
+
+def _search_again(mem, inp, cfg):
+    """A search pass flown to its end without a pad: again (reversed), or abort."""
+    mem.search_passes += 1
+    if mem.search_passes > cfg.search_repeats:
+        _abort(mem, inp, cfg, "search finished without a pad")
+    else:
+        _request(mem, inp.t, KIND_SEARCH, reverse=bool(mem.search_passes % 2))
+        _set_mode(mem, inp.t, "search", "search again")
+
+
 def _autopilot_land(mem, inp, cfg) -> bool:
     """Hand the landing to the autopilot (land in place on its own estimate), if it can."""
     if not (cfg.autopilot_land and inp.vehicle.estimate_ok):
@@ -243,6 +339,9 @@ def supervisor_step(mem: SupervisorMemory, inp: SupervisorInputs, cfg: Superviso
     t = inp.t
     if pad_in_view(inp):
         mem.last_pad_time = inp.pad.t_last
+        mem.sighting_since = t if mem.sighting_since is None else mem.sighting_since
+    else:
+        mem.sighting_since = None
     arrived = _plan_arrived(mem, inp)
     mode = mem.mode
     if mode in ("landed", "aborted"):
@@ -253,6 +352,9 @@ def supervisor_step(mem: SupervisorMemory, inp: SupervisorInputs, cfg: Superviso
             p = inp.x[0:3]
             _goto(mem, inp, KIND_TAKEOFF, [p[0], p[1], cfg.takeoff_height], cfg.takeoff_speed)
             _set_mode(mem, t, "takeoff", "estimator ready")
+        return mem
+    if mode == "px4_precland":    # PX4 flies on its own estimate: our sources do not matter
+        _watch_px4(mem, inp, cfg, arrived)
         return mem
     # The state source overrides the flow: a dead estimate is never flown on.
     if inp.source == SOURCE_INERTIAL and mode not in ("fallback_descend", "autopilot_land"):
@@ -287,6 +389,11 @@ def supervisor_step(mem: SupervisorMemory, inp: SupervisorInputs, cfg: Superviso
         elif _reference_done(mem, inp):
             _request(mem, t, KIND_SEARCH, reverse=False)
             _set_mode(mem, t, "search", "at altitude")
+    elif mode == "search" and cfg.final_descent == FINAL_PX4_PRECLAND:
+        if _ready_for_px4(mem, inp):
+            _hand_to_px4(mem, inp, cfg)
+        elif mem.plan_ok and not mem.awaiting and t >= mem.plan_t + mem.plan_duration:
+            _search_again(mem, inp, cfg)
     elif mode == "search":
         checking = mem.request.kind == KIND_LANDING
         if checking and arrived is True:
@@ -305,12 +412,7 @@ def supervisor_step(mem: SupervisorMemory, inp: SupervisorInputs, cfg: Superviso
               and t - mem.last_pad_time > RECENTER_AFTER_S):
             _recenter(mem, inp, cfg, "pad seen but infeasible, now out of view")
         elif mem.plan_ok and not mem.awaiting and t >= mem.plan_t + mem.plan_duration:
-            mem.search_passes += 1
-            if mem.search_passes > cfg.search_repeats:
-                _abort(mem, inp, cfg, "search finished without a pad")
-            else:
-                _request(mem, t, KIND_SEARCH, reverse=bool(mem.search_passes % 2))
-                _set_mode(mem, t, "search", "search again")
+            _search_again(mem, inp, cfg)
     elif mode == "plan_landing" and not mem.plan_ok:
         if arrived is False:   # the plan came back without a reference
             _retry_or_abort(mem, inp, cfg, _recover, f"no landing plan: {inp.plan.message}",
