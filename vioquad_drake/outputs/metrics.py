@@ -75,11 +75,14 @@ def pad_image_track(arrays, camera_model, t_start, t_end):
 
 
 def landing_window(arrays, sim_time: float):
-    """(first landing plan, cut-off or end): the landing phase."""
+    """(first landing plan, or the hand-off to PX4's precision landing; cut-off or end): the
+    landing phase."""
     t_ref, ref = arrays["reference"]
     start, _ = (first_time(t_ref, ref[:, 0].astype(int) == kind_code(KIND_LANDING))
                 if len(t_ref) else (None, None))
     t_mode, modes = arrays["mode"]
+    if start is None and len(t_mode):
+        start, _ = first_time(t_mode, modes[:, 0].astype(int) == mode_code("px4_precland"))
     cutoff, _ = (first_time(t_mode, np.isin(modes[:, 0].astype(int),
                                             [mode_code("landed"), mode_code("aborted")]))
                  if len(t_mode) else (None, None))
