@@ -49,7 +49,7 @@ class MavlinkConfig:
     low_battery_v: float = field(0.0, min=0.0, doc="LAND below this voltage (0: off)")
     land_mode: str = field("land", choices=("land", "precland"),
                            doc="a landing handed to PX4: its LAND, or its precision landing "
-                               "(NAV_LAND precision mode required) on our LANDING_TARGET")
+                               "(the PRECLAND flight mode, required) on our LANDING_TARGET")
     command_timeout_s: float = field(0.5, min=0.01, doc="resend a COMMAND_LONG without ACK after")
     command_retries: int = field(3, min=0, max=20, doc="resends of an unacknowledged command")
     command_retry_interval_s: float = field(1.0, min=0.0, doc="after a rejection, ask again after")
