@@ -46,3 +46,8 @@ def test_lockstep_sitl_landing_ends_on_the_pad(tmp_path):
         gap = np.abs(np.interp(t_true[airborne], t_est, est[:, i]) - truth[airborne, i])
         assert np.percentile(gap, 95) < 0.03, (i, gap.max())
     assert json.loads((tmp_path / "fly.json").read_text())["link_lost_at"] is None
+    # The setpoint stream on PX4's clock (simulated in lockstep), as the interface reports it
+    # and as the peer counted it: the 50 Hz of setpoint_rate_hz, whatever the wall clock did.
+    assert report["setpoint_rate_hz"] >= 45.0 and report["setpoint_gap_max_s"] < 0.1
+    seen = [line for line in peer_log.splitlines() if "setpoints while armed" in line][-1]
+    assert float(seen.split(",")[1].split("Hz")[0]) >= 45.0

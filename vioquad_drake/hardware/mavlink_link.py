@@ -106,7 +106,7 @@ class MavlinkLink:
         self.events = []                             # (flight clock, text)
         self.timesync = []                           # (rtt s, offset s = autopilot - ours)
         self.clock_offset = None                     # autopilot - ours, s (real time)
-        self.setpoint_times = collections.deque(maxlen=4096)    # wall clock of each send
+        self.setpoint_times = collections.deque(maxlen=4096)    # PX4's clock at each send
         self.setpoint_ages = collections.deque(maxlen=4096)     # now - the setpoint's stamp
         self.stream_start = self.last_setpoint = -np.inf   # flight clock, what went out
         self.odometry_sent = 0
@@ -210,8 +210,8 @@ class MavlinkLink:
         self._send(self.conn.mav.set_attitude_target_send, int(t * 1e3) & 0xFFFFFFFF,
                    self.target_system, self.target_component, TYPE_MASK_BODY_RATES,
                    [1.0, 0.0, 0.0, 0.0], rates[0], rates[1], rates[2], thrust)
-        self.setpoint_times.append(self.wall())
         now = self.now()
+        self.setpoint_times.append(now)
         self.setpoint_ages.append(now - t)
         if now - self.last_setpoint > STREAM_GAP_S:
             self.stream_start = now

@@ -311,8 +311,9 @@ def fly(scenario, out: Path, spawn_peer: bool = False, meshcat=None, progress: b
 
 
 def setpoint_stream_figures(sent) -> dict:
-    """The stream as PX4 saw it (wall times of the sends): mean rate, the lowest rate over any
-    1 s window and the longest gap."""
+    """The stream as PX4 saw it (the sends on PX4's clock: the wall clock in real time, the
+    simulated one in lockstep, where the wall clock says nothing PX4 sees): mean rate, the
+    lowest rate over any 1 s window and the longest gap."""
     sent = np.asarray(sent, dtype=float)
     if len(sent) < 2:
         return {"setpoint_rate_hz": None, "setpoint_rate_min_1s_hz": None,
