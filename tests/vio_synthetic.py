@@ -120,6 +120,21 @@ def lawnmower_flight(duration=20.0, rest=1.5, seed=0, rate=200.0, noise=True,
     return Flight(t_imu=t, imu=imu, truth_t=t, truth=truth, bias=bias)
 
 
+def rotor_vibration(t, seed=0):
+    """Rotor vibration as a 200 Hz IMU reads it: per-rotor lines at 1x and 2x rotor speed
+    (120-135 Hz and their blade pass), above Nyquist, so they land aliased at 50-80 Hz;
+    per-axis std about 0.5-0.9 m/s^2 and 0.03 rad/s, as EuRoC V1_01 shows on its stand."""
+    rng = np.random.default_rng(seed)
+    accel, gyro = np.zeros((len(t), 3)), np.zeros((len(t), 3))
+    for f in rng.uniform(120.0, 135.0, 4):
+        for h, a_amp, g_amp in ((1, 0.45, 0.02), (2, 0.35, 0.012)):
+            phase = rng.uniform(0, 2 * np.pi, 3)
+            s = np.sin(2 * np.pi * h * f * t[:, None] + phase)
+            accel += a_amp * rng.uniform(0.5, 1.0, 3) * s
+            gyro += g_amp * rng.uniform(0.5, 1.0, 3) * s
+    return accel, gyro
+
+
 def truth_at(flight: Flight, times):
     """Interpolated (position, R_WB) at given times (linear; 200 Hz makes it exact enough)."""
     idx = np.clip(np.searchsorted(flight.truth_t, times), 1, len(flight.truth_t) - 1)

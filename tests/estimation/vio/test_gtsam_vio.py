@@ -12,7 +12,8 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from tests.vio_flight_fixture import replay_args
-from tests.vio_synthetic import Flight, TexturedRoom, lawnmower_flight, write_euroc
+from tests.vio_synthetic import (Flight, TexturedRoom, lawnmower_flight, rotor_vibration,
+                                 write_euroc)
 from vioquad_drake.cli import main
 from vioquad_drake.estimation.vio.euroc_dataset import EurocDataset, EurocError
 from vioquad_drake.core.port_types import GRAVITY, VioStatus
@@ -139,10 +140,7 @@ def test_euroc_reader_distortion_imu_axes_and_margins(tmp_path, capsys):
     assert inside.all() and np.max(np.linalg.norm(p - p_true, axis=1)) < 0.08
 
 
-def test_vio_on_images_that_start_mid_flight_initialises_in_motion(tmp_path, capsys):
-    """The real front end on rendered frames of a sequence that never rests (it starts 3 s
-    into a flight, at 0.47 m/s), with a 0.05-0.06 rad/s gyro bias: `vioquad vio` initialises in
-    motion within 2 s, finds the bias, and tracks the ground truth."""
+def _half_size_pair():
     K = np.array([[224.0, 0, 187.5], [0, 224.0, 119.5], [0, 0, 1]])
     R_BC = np.array([[0, 0, 1.0], [-1, 0, 0], [0, -1, 0]])
     cams = []
@@ -150,6 +148,34 @@ def test_vio_on_images_that_start_mid_flight_initialises_in_motion(tmp_path, cap
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = R_BC, [0.1, y, 0.0]
         cams.append(dict(K=K, D=None, T_BC=T, width=376, height=240))
+    return cams
+
+
+@pytest.mark.slow
+def test_vio_on_a_v1_01_like_sequence_with_rotors_running(tmp_path, capsys):
+    """As EuRoC V1_01 begins: 2 s on the ground with the rotors running (per-sample spread
+    0.4-0.6 m/s^2, 0.02 rad/s) and a 0.08 rad/s gyro bias, then the take-off and a lawnmower
+    flight, rendered: `vioquad vio` with its defaults initialises at rest at once, takes the
+    mean rate for the bias (the images did not move), and tracks to ATE < 3 cm."""
+    flight = lawnmower_flight(12.0, rest=2.0, seed=3)
+    accel, gyro = rotor_vibration(flight.t_imu, seed=1)
+    bias = np.array([-0.002, 0.02, 0.08])
+    imu = flight.imu + np.hstack([accel, gyro + bias])
+    flight = Flight(t_imu=flight.t_imu, imu=imu, truth_t=flight.truth_t, truth=flight.truth,
+                    bias=flight.bias)
+    assert np.max(imu[:300, :3].std(axis=0)) > 0.3                   # rotors running
+    write_euroc(tmp_path / "ds", flight, _half_size_pair(), fps=20.0, world=TexturedRoom(seed=5))
+    _, report, printed = run_cli(tmp_path, capsys, tmp_path / "ds", "v101")
+    assert report["init_method"] == "rest" and report["initialised_at_s"] < 1.0
+    np.testing.assert_allclose(report["init_gyro_bias"], bias + flight.bias[0, 3:], atol=3e-3)
+    assert report["metrics"]["vio_ate_se3_rmse_m"] < 0.03
+    assert report["metrics"]["vio_ate_rmse_m"] < 0.05
+
+
+def test_vio_on_images_that_start_mid_flight_initialises_in_motion(tmp_path, capsys):
+    """The real front end on rendered frames of a sequence that never rests (it starts 3 s
+    into a flight, at 0.47 m/s), with a 0.05-0.06 rad/s gyro bias: `vioquad vio` initialises in
+    motion within 2 s, finds the bias, and tracks the ground truth."""
     full = lawnmower_flight(10.0, rest=1.0, seed=2)
     i = int(3.0 * 200)
     bias = np.array([0.05, -0.04, 0.06])
@@ -157,7 +183,7 @@ def test_vio_on_images_that_start_mid_flight_initialises_in_motion(tmp_path, cap
                     truth_t=full.truth_t[i:] - full.truth_t[i], truth=full.truth[i:],
                     bias=full.bias[i:])
     assert np.linalg.norm(flight.truth[0, 3:6]) > 0.3
-    write_euroc(tmp_path / "ds", flight, cams, fps=20.0, world=TexturedRoom(seed=5))
+    write_euroc(tmp_path / "ds", flight, _half_size_pair(), fps=20.0, world=TexturedRoom(seed=5))
     (t, p, q), report, printed = run_cli(tmp_path, capsys, tmp_path / "ds", "moving")
     assert report["init_method"] == "motion" and "in motion" in printed
     assert report["initialised_at_s"] < 2.0

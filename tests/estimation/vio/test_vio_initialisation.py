@@ -14,26 +14,11 @@ from vioquad_drake.estimation.vio.motion_init import (gravity_aligning_rotation,
 from vioquad_drake.estimation.vio.vio_estimator import VioEstimator, VioParams
 
 from tests.vio_synthetic import (Flight, ProjectingFrontEnd, lawnmower_flight, room_landmarks,
-                                 scenario_stereo, truth_at)
+                                 rotor_vibration, scenario_stereo, truth_at)
 
 RATE = 200.0
 FPS = 20.0
 DUMMY = np.zeros((2, 2), np.uint8)          # the projecting front ends ignore the pixels
-
-
-def vibration(t, seed=0):
-    """Rotor vibration as a 200 Hz IMU reads it: per-rotor lines at 1x and 2x rotor speed
-    (120-135 Hz and their blade pass), above Nyquist, so they land aliased at 50-80 Hz;
-    per-axis std about 0.5-0.9 m/s^2 and 0.03 rad/s, as EuRoC V1_01 shows on its stand."""
-    rng = np.random.default_rng(seed)
-    accel, gyro = np.zeros((len(t), 3)), np.zeros((len(t), 3))
-    for f in rng.uniform(120.0, 135.0, 4):
-        for h, a_amp, g_amp in ((1, 0.45, 0.02), (2, 0.35, 0.012)):
-            phase = rng.uniform(0, 2 * np.pi, 3)
-            s = np.sin(2 * np.pi * h * f * t[:, None] + phase)
-            accel += a_amp * rng.uniform(0.5, 1.0, 3) * s
-            gyro += g_amp * rng.uniform(0.5, 1.0, 3) * s
-    return accel, gyro
 
 
 def still_flight(duration, yaw_rate=0.0, gyro_bias=(0.0, 0.0, 0.0), vibrate=True, seed=0):
@@ -49,7 +34,7 @@ def still_flight(duration, yaw_rate=0.0, gyro_bias=(0.0, 0.0, 0.0), vibrate=True
     imu[:, 3:] += gyro_bias
     imu += rng.standard_normal(imu.shape) * np.repeat([2e-3, 1.7e-4], 3) * np.sqrt(RATE)
     if vibrate:
-        a, g = vibration(t, seed)
+        a, g = rotor_vibration(t, seed)
         imu[:, :3] += a
         imu[:, 3:] += g
     bias = np.zeros((len(t), 6))
@@ -85,7 +70,7 @@ def feed(est, flight, t0, t1):
 
 
 def test_vibration_model_has_the_real_spread():
-    a, g = vibration(np.arange(0.0, 2.0, 1.0 / RATE))
+    a, g = rotor_vibration(np.arange(0.0, 2.0, 1.0 / RATE))
     assert np.all((a.std(axis=0) > 0.2) & (a.std(axis=0) < 1.3))
     assert np.all((g.std(axis=0) > 0.01) & (g.std(axis=0) < 0.1))
 
