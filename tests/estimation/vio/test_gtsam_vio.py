@@ -105,20 +105,26 @@ def test_ten_percent_of_frames_dropped(vio_flight, offline, tmp_path, capsys):
     assert "ATE RMSE" in printed and "RPE" in printed
 
 
-# ---- the EuRoC reader on a synthetic, distorted dataset ----------------------------------------
-
-def test_euroc_reader_distortion_imu_axes_and_margins(tmp_path, capsys):
-    """A half-size radtan-distorted pair, the IMU mounted rotated (T_BS of imu0 not identity)
-    and recording 0.4 s before and after the cameras: the reader rectifies, rotates the IMU
-    into the body, and the run tracks the ground truth (given in the body frame)."""
-    D = [-0.28, 0.074, 2e-4, 1.8e-5]
+def _half_size_pair(distortion=None):
+    """A forward stereo pair at half EuRoC size, 11 cm baseline (radtan `distortion` or none)."""
     K = np.array([[224.0, 0, 187.5], [0, 224.0, 119.5], [0, 0, 1]])
     R_BC = np.array([[0, 0, 1.0], [-1, 0, 0], [0, -1, 0]])
     cams = []
     for y in (0.055, -0.055):
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = R_BC, [0.1, y, 0.0]
-        cams.append(dict(K=K, D=np.array(D), T_BC=T, width=376, height=240))
+        cams.append(dict(K=K, D=None if distortion is None else np.array(distortion), T_BC=T,
+                         width=376, height=240))
+    return cams
+
+
+# ---- the EuRoC reader on a synthetic, distorted dataset ----------------------------------------
+
+def test_euroc_reader_distortion_imu_axes_and_margins(tmp_path, capsys):
+    """A half-size radtan-distorted pair, the IMU mounted rotated (T_BS of imu0 not identity)
+    and recording 0.4 s before and after the cameras: the reader rectifies, rotates the IMU
+    into the body, and the run tracks the ground truth (given in the body frame)."""
+    cams = _half_size_pair(distortion=[-0.28, 0.074, 2e-4, 1.8e-5])
     T_BI = np.eye(4)
     T_BI[:3, :3] = np.array([[0, -1.0, 0], [1, 0, 0], [0, 0, 1]])     # IMU yawed 90 deg
     flight = lawnmower_flight(7.0, rest=1.4, seed=2)
@@ -138,17 +144,6 @@ def test_euroc_reader_distortion_imu_axes_and_margins(tmp_path, capsys):
     t_gt, p_gt, q_gt = ds.body_poses()
     p_true, _, inside = interpolate_poses(t - ds.t0_ns * 1e-9, t_gt, p_gt, q_gt)
     assert inside.all() and np.max(np.linalg.norm(p - p_true, axis=1)) < 0.08
-
-
-def _half_size_pair():
-    K = np.array([[224.0, 0, 187.5], [0, 224.0, 119.5], [0, 0, 1]])
-    R_BC = np.array([[0, 0, 1.0], [-1, 0, 0], [0, -1, 0]])
-    cams = []
-    for y in (0.055, -0.055):
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = R_BC, [0.1, y, 0.0]
-        cams.append(dict(K=K, D=None, T_BC=T, width=376, height=240))
-    return cams
 
 
 @pytest.mark.slow
