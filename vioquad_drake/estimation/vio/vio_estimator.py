@@ -164,9 +164,9 @@ class VioEstimator:
         if not self.initialised and self._held is not None:
             self._R_raw = self._R_raw @ so3_exp(self._held[2] * (t - self._held[0]))
         while self._pending and self._pending[0][0] <= t:
-            t_c, measure = self._pending.popleft()
+            t_c, measure, sees = self._pending.popleft()
             self._integrate(self._held, sample, t_c)
-            self._process(t_c, measure)
+            self._process(t_c, measure, sees)
         self._integrate(self._held, sample, t)
         self._held = sample
         if not self.initialised:
@@ -185,9 +185,9 @@ class VioEstimator:
         if self.p.vision and left is not None:
             # own grey copies: a frame may wait, and Drake's image memory is not ours to keep
             left, right = to_gray(left).copy(), to_gray(right).copy()
-        measure = (lambda fe, R, T: fe.process(t, left, right, R, T))
-        measure.sees = left is not None            # a capture without images shows nothing
-        return self._queue(t, measure)
+        # a capture without images shows nothing to the rest test
+        return self._queue(t, lambda fe, R, T: fe.process(t, left, right, R, T),
+                           sees=left is not None)
 
     def add_features(self, t: float, features):
         """A measurement-level stereo capture at t (core.measurements.StereoFeatures): the
@@ -196,25 +196,25 @@ class VioEstimator:
         t = float(t)
         return self._queue(t, lambda fe, R, T: fe.process_tracks(t, features, R, T))
 
-    def _queue(self, t: float, measure):
+    def _queue(self, t: float, measure, sees: bool = True):
         """A capture at t: processed now if an IMU sample at or after t is held, else queued.
         `measure(front_end, R_prev_cur, T)` runs a front end (on images or measured tracks)."""
         if self._held is not None and t <= self._held[0]:
-            return self._process(t, measure)
-        self._pending.append((t, measure))
+            return self._process(t, measure, sees)
+        self._pending.append((t, measure, sees))
         return None
 
     def flush(self):
         """Process frames still waiting for IMU (end of data), holding the newest sample."""
         while self._pending:
-            t_c, measure = self._pending.popleft()
+            t_c, measure, sees = self._pending.popleft()
             if self._held is not None:
                 self._integrate(self._held, self._held, t_c)
-            self._process(t_c, measure)
+            self._process(t_c, measure, sees)
 
-    def _process(self, t: float, measure):
+    def _process(self, t: float, measure, sees: bool = True):
         if not self.initialised:
-            if not self._try_initialise(t, measure):
+            if not self._try_initialise(t, measure, sees):
                 return None
         elif self.backend.t is not None and t <= self.backend.t:
             return None
@@ -320,11 +320,11 @@ class VioEstimator:
         stats = block_stats([s[1] for s in w], [s[2] for s in w], rate, rest)
         return still(stats, rest, image_motion_px)
 
-    def _try_initialise(self, t: float, measure) -> bool:
+    def _try_initialise(self, t: float, measure, sees: bool) -> bool:
         """A frame before the smoother has started: its own front end tracks it (for the
         image motion and the in-motion keyframes), then at rest or in motion if it can."""
         frame = None
-        sees = self.p.vision and getattr(measure, "sees", True)
+        sees = sees and self.p.vision
         if sees:
             R_prev_cur = self._R_raw_frame.T @ self._R_raw
             self._R_raw_frame = self._R_raw
