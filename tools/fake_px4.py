@@ -45,12 +45,12 @@ import numpy as np
 from vioquad_drake.hardware import frames_ned
 from vioquad_drake.control.geometric_controller import GeometricGains
 from vioquad_drake.hardware.mavlink_link import LOCKSTEP_ANNOUNCE, mavlink, open_connection
+from vioquad_drake.hardware.setpoint_sender import setpoint_stream_figures
 from vioquad_drake.core.rotations import quat_to_rotation
 from vioquad_drake.hardware.thrust_map import ThrustMap
 from vioquad_drake._data.tools.px4_commander import Commander, Px4Params
 from vioquad_drake._data.tools.fake_px4_telemetry import (
-    imu_frd, peer_sensors, send_altitude, send_distance_sensor, send_estimator_status,
-    setpoint_stream_stats)
+    imu_frd, peer_sensors, send_altitude, send_distance_sensor, send_estimator_status)
 
 R = mavlink
 STREAMS = {   # message id -> default rate (Hz), about PX4's onboard profile
@@ -188,10 +188,14 @@ class FakePx4:
         if text == "armed":
             self._armed_at = t
         elif text.startswith("disarmed") and self._armed_at is not None:
-            s = setpoint_stream_stats(self.setpoint_times, self._armed_at, t)
-            self.say(f"setpoints while armed ({t - self._armed_at:.2f} s on PX4's clock): "
-                     f"{s['setpoints']}, {s['rate_hz']:.1f} Hz mean, {s['min_1s_hz']:.0f} in the "
-                     f"fewest 1 s, largest gap {s['max_gap_s']:.3f} s")
+            sent = np.asarray(self.setpoint_times)
+            sent = sent[(sent >= self._armed_at) & (sent <= t)]
+            s = setpoint_stream_figures(sent)
+            if s["setpoint_rate_hz"] is not None:
+                self.say(f"setpoints while armed ({t - self._armed_at:.2f} s on PX4's clock): "
+                         f"{len(sent)}, {s['setpoint_rate_hz']:.1f} Hz mean, "
+                         f"{s['setpoint_rate_min_1s_hz'] or 0:.0f} in the fewest 1 s, "
+                         f"largest gap {s['setpoint_gap_max_s']:.3f} s")
             self._armed_at = None
 
     def _pace(self):

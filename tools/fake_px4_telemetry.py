@@ -96,17 +96,3 @@ def send_estimator_status(peer, t_us: int):
     peer._send_msg(peer.conn.mav.estimator_status_send, t_us, flags, 0.0, 0.0, 0.0, 0.0, 0.0,
                    0.0, 0.01 if healthy else 10.0, 0.01)
 
-
-def setpoint_stream_stats(times, t0: float, t1: float) -> dict:
-    """The offboard setpoint stream as PX4 saw it on its own clock between t0 and t1 (armed):
-    mean rate, least count in any 1 s window, largest gap (what COM_OF_LOSS_T is tested on)."""
-    t = np.asarray(times, float)
-    t = t[(t >= t0) & (t <= t1)]
-    if len(t) < 2 or t1 - t0 <= 0:
-        return {"setpoints": int(len(t)), "rate_hz": 0.0, "min_1s_hz": 0.0,
-                "max_gap_s": float(t1 - t0)}
-    edges = np.concatenate([[t0], t, [t1]])
-    starts = np.arange(t0, max(t0, t1 - 1.0) + 1e-9, 0.1)
-    counts = np.searchsorted(t, starts + 1.0) - np.searchsorted(t, starts)
-    return {"setpoints": int(len(t)), "rate_hz": float(len(t) / (t1 - t0)),
-            "min_1s_hz": float(counts.min()), "max_gap_s": float(np.max(np.diff(edges)))}

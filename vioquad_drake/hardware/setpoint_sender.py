@@ -23,6 +23,8 @@ import os
 import threading
 import time
 
+import numpy as np
+
 from vioquad_drake.hardware.mavlink_link import mavlink
 from vioquad_drake.hardware.px4_modes import MAIN_AUTO, SUB_AUTO_LOITER
 
@@ -121,3 +123,18 @@ class SetpointSender:
         self.handovers.append((round(self.link.now(), 3), text))
         self.link.event(text)
         self.link.command(command, params, name=f"{mode} (handover)")
+
+
+def setpoint_stream_figures(sent) -> dict:
+    """The stream as PX4 saw it (the sends on PX4's clock: the wall clock in real time, the
+    simulated one in lockstep, where the wall clock says nothing PX4 sees): mean rate, the
+    lowest rate over any 1 s window and the longest gap."""
+    sent = np.asarray(sent, dtype=float)
+    if len(sent) < 2:
+        return {"setpoint_rate_hz": None, "setpoint_rate_min_1s_hz": None,
+                "setpoint_gap_max_s": None}
+    in_window = np.searchsorted(sent, sent + 1.0) - np.arange(len(sent))
+    full = sent + 1.0 <= sent[-1]
+    return {"setpoint_rate_hz": float((len(sent) - 1) / (sent[-1] - sent[0])),
+            "setpoint_rate_min_1s_hz": float(np.min(in_window[full])) if np.any(full) else None,
+            "setpoint_gap_max_s": float(np.max(np.diff(sent)))}

@@ -291,6 +291,7 @@ def fly(scenario, out: Path, spawn_peer: bool = False, meshcat=None, progress: b
             peer.terminate()
             peer.wait(timeout=10)
     summary = write_outputs(built, context, scenario, out, wall)
+    from vioquad_drake.hardware.setpoint_sender import setpoint_stream_figures
     sent = np.array(link.setpoint_times)
     report = {
         "url": link.url, "lockstep": mc.lockstep, "sitl": mc.sitl,
@@ -308,21 +309,6 @@ def fly(scenario, out: Path, spawn_peer: bool = False, meshcat=None, progress: b
     }
     (out / "fly.json").write_text(json.dumps(report, indent=2) + "\n")
     return summary, report
-
-
-def setpoint_stream_figures(sent) -> dict:
-    """The stream as PX4 saw it (the sends on PX4's clock: the wall clock in real time, the
-    simulated one in lockstep, where the wall clock says nothing PX4 sees): mean rate, the
-    lowest rate over any 1 s window and the longest gap."""
-    sent = np.asarray(sent, dtype=float)
-    if len(sent) < 2:
-        return {"setpoint_rate_hz": None, "setpoint_rate_min_1s_hz": None,
-                "setpoint_gap_max_s": None}
-    in_window = np.searchsorted(sent, sent + 1.0) - np.arange(len(sent))
-    full = sent + 1.0 <= sent[-1]
-    return {"setpoint_rate_hz": float((len(sent) - 1) / (sent[-1] - sent[0])),
-            "setpoint_rate_min_1s_hz": float(np.min(in_window[full])) if np.any(full) else None,
-            "setpoint_gap_max_s": float(np.max(np.diff(sent)))}
 
 
 def _print_events(link, printed: int, progress: bool) -> int:

@@ -9,8 +9,9 @@ import pytest
 
 from vioquad_drake.core.port_types import GRAVITY
 from vioquad_drake.core.rotations import quat_to_rotation, quat_to_yaw
+from vioquad_drake.core.rotations import rot_exp
 from vioquad_drake.estimation.vio.motion_init import (gravity_aligning_rotation, preintegrate,
-                                                      so3_exp, so3_log)
+                                                      so3_log)
 from vioquad_drake.estimation.vio.vio_estimator import VioEstimator, VioParams
 
 from tests.vio_synthetic import (Flight, ProjectingFrontEnd, lawnmower_flight, room_landmarks,
@@ -130,11 +131,11 @@ def test_preintegration_matches_a_known_motion():
     w = np.array([0.0, 0.0, 0.8])
     a_W, g = np.array([0.5, -0.2, 0.1]), np.array([0.0, 0.0, -GRAVITY])
     t = np.arange(0.0, 1.0 + 1e-9, 1.0 / RATE)
-    R = np.array([so3_exp(w * ti) for ti in t])
+    R = np.array([rot_exp(w * ti) for ti in t])
     accel = np.einsum("nji,j->ni", R, a_W - g)                 # f_B = R^T (a - g)
     pre = preintegrate(t, accel, np.tile(w, (len(t), 1)), 0.1, 0.9, np.zeros(3))
-    R0 = so3_exp(w * 0.1)
-    np.testing.assert_allclose(pre.dR, so3_exp(w * 0.8), atol=1e-9)
+    R0 = rot_exp(w * 0.1)
+    np.testing.assert_allclose(pre.dR, rot_exp(w * 0.8), atol=1e-9)
     np.testing.assert_allclose(R0 @ pre.dv, (a_W - g) * 0.8, atol=2e-4)
     np.testing.assert_allclose(R0 @ pre.dp, 0.5 * (a_W - g) * 0.8 ** 2, atol=2e-4)
 

@@ -24,19 +24,13 @@ import dataclasses
 import numpy as np
 
 from vioquad_drake.core.port_types import GRAVITY
-from vioquad_drake.core.rotations import skew
-
-
-def so3_exp(w) -> np.ndarray:
-    w = np.asarray(w, float)
-    theta = float(np.linalg.norm(w))
-    K = skew(w)
-    if theta < 1e-9:
-        return np.eye(3) + K
-    return np.eye(3) + np.sin(theta) / theta * K + (1 - np.cos(theta)) / theta ** 2 * (K @ K)
+from vioquad_drake.core.rotations import rot_exp
 
 
 def so3_log(R) -> np.ndarray:
+    """log of a rotation as a rotation vector, accurate to the smallest angles (core.rotations'
+    rot_log, OpenCV's, returns zero below ~1e-5 rad: the gyro-bias fit differentiates
+    residuals of that size)."""
     cos = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
     theta = float(np.arccos(cos))
     v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
@@ -96,11 +90,11 @@ def preintegrate(t, accel, gyro, t0: float, t1: float, gyro_bias) -> Preintegrat
         mid = 0.5 * (a + b)
         w = np.array([np.interp(mid, t, gyro[:, k]) for k in range(3)]) - gyro_bias
         f = np.array([np.interp(mid, t, accel[:, k]) for k in range(3)])
-        R_mid = dR @ so3_exp(0.5 * h * w)
+        R_mid = dR @ rot_exp(0.5 * h * w)
         acc = R_mid @ f
         dp = dp + dv * h + 0.5 * acc * h * h
         dv = dv + acc * h
-        dR = dR @ so3_exp(h * w)
+        dR = dR @ rot_exp(h * w)
     return Preintegrated(float(t1 - t0), dR, dv, dp)
 
 
@@ -161,7 +155,7 @@ def gravity_aligning_rotation(g_C0) -> np.ndarray:
     s, c = np.linalg.norm(axis), float(np.dot(u, z))
     if s < 1e-12:
         return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
-    return so3_exp(axis / s * np.arctan2(s, c))
+    return rot_exp(axis / s * np.arctan2(s, c))
 
 
 @dataclasses.dataclass(frozen=True)

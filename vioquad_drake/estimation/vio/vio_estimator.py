@@ -32,11 +32,12 @@ import numpy as np
 
 from vioquad_drake.core.port_types import GRAVITY, VioStatus
 from vioquad_drake.core.rest_test import RestTest, block_stats, still
-from vioquad_drake.core.rotations import rotation_to_quat, skew
+from pydrake.math import RotationMatrix
+
+from vioquad_drake.core.rotations import rot_exp, rotation_to_quat, rotation_yaw, skew
 from vioquad_drake.estimation.vio.consistency import (ConsistencyMonitor, ConsistencyParams,
                                                       innovation_covariance, motion_innovation)
-from vioquad_drake.estimation.vio.motion_init import (ImageMotion, initialise_in_motion,
-                                                      so3_exp)
+from vioquad_drake.estimation.vio.motion_init import ImageMotion, initialise_in_motion
 from vioquad_drake.estimation.vio.stereo_front_end import FrontEndParams, StereoFrontEnd
 from vioquad_drake.estimation.vio.stereo_rig import StereoRig, to_gray
 from vioquad_drake.estimation.vio.vio_backend import BackendParams, VioBackend
@@ -66,7 +67,7 @@ class InitParams:
 # its prediction has the bias in it (up to ~3 px a frame), so the 2-point RANSAC is wide and the
 # keyframes' PnP (1 px, then 3 px) does the rejecting.
 PRE_INIT_RANSAC_PX = 8.0
-IMU_LOG_S = 4.0                        # IMU kept for the in-motion initialisation, s
+IMU_LOG_S = 4.0                        # IMU kept for the in-motion initialisation (at least), s
 
 
 @dataclasses.dataclass(frozen=True)
@@ -134,7 +135,6 @@ class VioEstimator:
         self.consistency = ConsistencyMonitor(params.consistency)
         self.backend = VioBackend(params.backend, rig.fx, rig.fy, rig.cx, rig.cy,
                                   rig.baseline, rig.T_IL)
-        self._window = collections.deque()            # (t, accel, gyro) for initialisation
         self._pending = collections.deque()           # frames waiting for the next IMU sample
         self.history: list = []                       # (t, state_estimate) after each frame
         self._held = None                             # newest IMU sample (t, accel, gyro)
@@ -162,7 +162,7 @@ class VioEstimator:
             return
         sample = (float(t), accel, gyro)
         if not self.initialised and self._held is not None:
-            self._R_raw = self._R_raw @ so3_exp(self._held[2] * (t - self._held[0]))
+            self._R_raw = self._R_raw @ rot_exp(self._held[2] * (t - self._held[0]))
         while self._pending and self._pending[0][0] <= t:
             t_c, measure, sees = self._pending.popleft()
             self._integrate(self._held, sample, t_c)
@@ -170,11 +170,9 @@ class VioEstimator:
         self._integrate(self._held, sample, t)
         self._held = sample
         if not self.initialised:
-            self._window.append(sample)
-            while self._window and self._window[0][0] < t - self.p.init.rest.duration_s - 1e-9:
-                self._window.popleft()
             self._imu_log.append(sample)
-            while self._imu_log and self._imu_log[0][0] < t - IMU_LOG_S:
+            keep = max(IMU_LOG_S, self.p.init.rest.duration_s + 0.1)   # the rest window too
+            while self._imu_log and self._imu_log[0][0] < t - keep:
                 self._imu_log.popleft()
 
     def add_stereo(self, t: float, left, right):
@@ -309,11 +307,19 @@ class VioEstimator:
     def initialised(self) -> bool:
         return self.backend.started
 
+    def _rest_window(self) -> list:
+        """The newest `rest.duration_s` of the IMU log: the rest test's samples."""
+        log = self._imu_log
+        if not log:
+            return []
+        t0 = log[-1][0] - self.p.init.rest.duration_s - 1e-9
+        return [s for s in log if s[0] >= t0]
+
     def at_rest(self, image_motion_px: float | None = None) -> bool:
         """The IMU window passes the rest test, and the camera saw no motion over it
         (`image_motion_px`; None: run IMU-only, no camera to ask)."""
         rest = self.p.init.rest
-        w = self._window
+        w = self._rest_window()
         if len(w) < 2 or w[-1][0] - w[0][0] < rest.duration_s - 0.02:
             return False
         rate = (len(w) - 1) / (w[-1][0] - w[0][0])
@@ -339,7 +345,6 @@ class VioEstimator:
         self.init_frontend = self._image_motion = None
         self._imu_log.clear()
         self._motion_keyframes = []
-        self._window.clear()
         self.t_init = float(t)
         return True
 
@@ -353,8 +358,9 @@ class VioEstimator:
         if self._initial_pose_at is not None:
             position, yaw = self._initial_pose_at(t)
             self.initial_position, self.initial_yaw = np.asarray(position, float), float(yaw)
-        acc = np.mean([s[1] for s in self._window], axis=0)
-        gyr = np.mean([s[2] for s in self._window], axis=0)
+        window = self._rest_window()
+        acc = np.mean([s[1] for s in window], axis=0)
+        gyr = np.mean([s[2] for s in window], axis=0)
         R_IB = self.T_IB[:3, :3]
         R_WB = gravity_aligned_rotation(R_IB.T @ acc, self.initial_yaw)
         R_WI = R_WB @ self.T_BI[:3, :3]
@@ -396,9 +402,7 @@ class VioEstimator:
             position, yaw = self._initial_pose_at(t)
             self.initial_position, self.initial_yaw = np.asarray(position, float), float(yaw)
         R_WpB = R_WpI @ self.T_IB[:3, :3]
-        turn = self.initial_yaw - float(np.arctan2(R_WpB[1, 0], R_WpB[0, 0]))
-        c, s = np.cos(turn), np.sin(turn)
-        R_WWp = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        R_WWp = RotationMatrix.MakeZRotation(self.initial_yaw - float(rotation_yaw(R_WpB))).matrix()
         p_WI = self.initial_position + R_WWp @ R_WpB @ self.T_BI[:3, 3]
         return R_WWp, p_WI
 
