@@ -201,21 +201,25 @@ class MavlinkLink:
             except OSError:
                 pass          # a full or vanished link must not take the simulator down
 
-    def send_setpoint(self, t: float, thrust: float, rates_frd):
-        """SET_ATTITUDE_TARGET, type_mask 128: body rates (FRD) and thrust in [0, 1]."""
+    def send_setpoint(self, t: float, thrust: float, rates_frd, max_age: float | None = None):
+        """SET_ATTITUDE_TARGET, type_mask 128: body rates (FRD), thrust in [0, 1]; dropped if
+        older than `max_age` when it would go out (load can delay it). Returns whether sent."""
         thrust = float(np.clip(thrust, 0.0, 1.0))
         rates = [float(r) for r in rates_frd]
         if not (np.isfinite(thrust) and np.all(np.isfinite(rates))):
-            return
+            return False
+        now = self.now()
+        if max_age is not None and now - t > max_age:
+            return False
         self._send(self.conn.mav.set_attitude_target_send, int(t * 1e3) & 0xFFFFFFFF,
                    self.target_system, self.target_component, TYPE_MASK_BODY_RATES,
                    [1.0, 0.0, 0.0, 0.0], rates[0], rates[1], rates[2], thrust)
-        now = self.now()
         self.setpoint_times.append(now)
         self.setpoint_ages.append(now - t)
         if now - self.last_setpoint > STREAM_GAP_S:
             self.stream_start = now
         self.last_setpoint = now
+        return True
 
     def streaming_for(self) -> float:
         """How long setpoints have gone out without a gap PX4 would notice (> 0.5 s)."""

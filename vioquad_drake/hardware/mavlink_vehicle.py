@@ -292,7 +292,7 @@ class MavlinkVehicle(LeafSystem):
         if link.sender is not None:          # real time: the sender thread streams it
             link.sender.offer(t_flight, setpoint)
         elif setpoint is not None:
-            link.send_setpoint(t_flight, *setpoint)
+            link.send_setpoint(t_flight, *setpoint, max_age=self._config.setpoint_timeout_s)
         for name in out.requests:
             command, params = COMMANDS["precland" if name == "land" and
                                        self._config.land_mode == "precland" else name]
