@@ -26,7 +26,9 @@ project's own, announced with a NAMED_VALUE_INT "VQLOCKSTEP" beside every heartb
 interface answers with a SYSTEM_TIME at least as late (the interface has run its diagram up to
 there). It waits as long as the interface is alive (any message from it); after
 `--lockstep-timeout` s of wall time with nothing it runs free in real time (so the failsafes
-still act when the interface is gone) until answers come back.
+still act when the interface is gone) until it hears from the interface again, then waits for
+it to catch up. The default, 10 s, is long: the interface's heartbeats come from a Python thread
+that a loaded machine can starve for seconds while the diagram is built or renders.
 """
 
 import argparse
@@ -74,7 +76,7 @@ class FakePx4:
     an estimate without horizontal aiding."""
 
     def __init__(self, scenario, url="udpout:127.0.0.1:14540", lockstep=False, tick=0.004,
-                 sync=0.01, lockstep_timeout=3.0, params=None, drop_commands=0, battery_v=16.2,
+                 sync=0.01, lockstep_timeout=10.0, params=None, drop_commands=0, battery_v=16.2,
                  battery_drain_v_per_s=0.0, system_id=1, verbose=False, estimate_healthy=True):
         from pydrake.systems.analysis import Simulator
         from vioquad_drake.vehicle.sim_vehicle import SimVehicle
@@ -127,6 +129,7 @@ class FakePx4:
         self.onboard_time_wall = -math.inf
         self.onboard_rx_wall = time.monotonic()     # any message from the interface
         self.free_running = False
+        self._free_since = 0.0                      # wall time the peer last went free
         self._running = False
         self._thread = None
         self._anchor = None               # wall time at peer time 0 (real time)
@@ -229,12 +232,17 @@ class FakePx4:
                 self.free_running = False
                 return
             if self.free_running:
-                self._pace()
-                return
+                if self.onboard_rx_wall <= self._free_since:
+                    self._pace()
+                    return
+                # It speaks again (it was starved, not gone): wait for it to catch up.
+                self.say("lockstep: the interface is back, waiting for it")
+                self.free_running = False
             if time.monotonic() - self.onboard_rx_wall > self.lockstep_timeout:
                 self.say(f"lockstep: nothing from the interface for {self.lockstep_timeout:g} s,"
                          " running free")
                 self.free_running = True
+                self._free_since = time.monotonic()
                 self._anchor = time.monotonic() - self.t
                 return
             if time.monotonic() >= next_beat:      # we are alive too, while we wait
@@ -458,7 +466,7 @@ def main(argv=None) -> int:
     parser.add_argument("--url", default="udpout:127.0.0.1:14540")
     parser.add_argument("--lockstep", action="store_true")
     parser.add_argument("--sync", type=float, default=0.01, help="lockstep period, s")
-    parser.add_argument("--lockstep-timeout", type=float, default=3.0)
+    parser.add_argument("--lockstep-timeout", type=float, default=10.0)
     parser.add_argument("--duration", type=float, default=math.inf, help="simulated seconds")
     parser.add_argument("--set", dest="overrides", action="append", default=[])
     parser.add_argument("--fail-act-t", type=float, default=5.0, help="COM_FAIL_ACT_T, s")

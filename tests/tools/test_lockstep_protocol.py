@@ -67,3 +67,32 @@ def test_in_real_time_the_autopilots_clock_is_followed_through_timesync():
         t_autopilot = peer.clock()
         assert abs(link.to_ours(t_autopilot, arrival=0.0) - (t_autopilot - true_offset)) \
             <= worst_rtt / 2 + 1e-3
+
+
+@pytest.mark.timeout(60)
+def test_a_peer_that_ran_free_waits_again_once_the_interface_speaks():
+    """An interface starved for longer than --lockstep-timeout (a loaded machine building its
+    diagram) is not gone: when it speaks again the peer stops and waits for it to catch up,
+    instead of running ahead in real time for the rest of the flight."""
+    import time
+
+    from vioquad_drake.hardware.mavlink_common import local_port, open_connection
+    from tests.px4_peer_harness import FakePx4, hover_scenario, wait_for
+    onboard = open_connection("udpin:127.0.0.1:0", 1, 191)       # a raw, silent interface
+    peer = FakePx4(hover_scenario(), url=f"udpout:127.0.0.1:{local_port(onboard)}",
+                   lockstep=True, lockstep_timeout=0.5).start()
+    try:
+        assert onboard.recv_match(type="HEARTBEAT", blocking=True, timeout=5.0) is not None
+        onboard.mav.system_time_send(0, 0)               # first contact, then silence
+        assert wait_for(lambda: peer.free_running, 5.0)
+        assert wait_for(lambda: peer.t > 0.3, 5.0)       # free: its clock runs on
+        onboard.mav.heartbeat_send(18, 8, 0, 0, 0)       # alive again, still at t = 0
+        assert wait_for(lambda: not peer.free_running, 2.0)
+        held = peer.t
+        time.sleep(0.5)
+        assert peer.t - held <= 0.011                   # waiting for the interface
+        onboard.mav.system_time_send(0, int((held + 0.2) * 1e3))
+        assert wait_for(lambda: peer.t >= held + 0.19, 5.0)
+    finally:
+        peer.stop()
+        onboard.close()
