@@ -19,6 +19,12 @@ NEAR_PAD = ["vehicle.mavlink.url=udpin:127.0.0.1:0", "vehicle.initial_position=[
             "mission.final_descent=px4_precland", "sensors.stereo.enabled=false"]
 
 
+# What PX4 does with our LANDING_TARGET (or without it) does not depend on how the tag corners
+# were made: the flights below get them projected (sensors.model measurement, the same pad
+# estimator after them); the hand-off above is the one flown on rendered frames.
+MEASURED = ["sensors.model=measurement"]
+
+
 def scenario(*overrides):
     return load_scenario(DIAGRAMS_DIR / "sitl_landing.yaml", [*NEAR_PAD, *overrides])
 
@@ -96,7 +102,7 @@ def test_a_target_lost_in_the_descent_is_what_px4_does_start_search_then_a_norma
     from vioquad_drake._data.tools.px4_precland import PrecLandParams
     pld = PrecLandParams(PLD_BTOUT=1.0, PLD_SRCH_ALT=2.5, PLD_SRCH_TOUT=3.0)
     summary, report, log, targets, truth = fly_in_process(
-        tmp_path, ["duration=30.0", "controller.kind=geometric",
+        tmp_path, ["duration=30.0", "controller.kind=geometric", *MEASURED,
                    "faults.tag_occlusions=[{start: 7.9, end: 1000.0}]"],
         params=Px4Params(precland=pld))
     t, z = truth[:, 0], truth[:, 3]
@@ -136,7 +142,8 @@ def test_a_refused_precland_leaves_the_vehicle_holding_in_offboard(tmp_path):
     again every command_retry_interval_s, the mission records it once, stays in px4_precland
     and the hold is flown where the search handed over."""
     summary, report, log, targets, truth = fly_in_process(
-        tmp_path, ["duration=9.0", "controller.kind=geometric"], estimate_healthy=False)
+        tmp_path, ["duration=9.0", "controller.kind=geometric", *MEASURED],
+        estimate_healthy=False)
     refused = [t for t, text in report["events"] if text.startswith("precland: rejected")]
     assert len(refused) >= 3 and np.all(np.diff(refused) >= 0.99)
     assert "precland refused: no local position" in [text for _, text in log]

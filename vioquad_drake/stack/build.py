@@ -59,9 +59,10 @@ def add_vehicle(builder, scenario, link=None, diagnostics=None) -> VehiclePorts:
         vehicle = builder.AddNamedSystem("vehicle", SimVehicle(
             s.vehicle, s.world, s.pad, sensors=s.sensors, faults=s.faults, seed=s.seed))
         return VehiclePorts(vehicle, vehicle.params, vehicle.GetOutputPort("true_state"))
-    if s.sensors.model == "measurement":
+    if s.sensors.model == "measurement" and not s.vehicle.mavlink.sitl:
         raise ScenarioError("key 'sensors.model': 'measurement' replaces the simulated cameras "
-                            "and needs vehicle.kind 'sim'")
+                            "and needs vehicle.kind 'sim' or a SITL peer "
+                            "(vehicle.mavlink.sitl)")
     if link is None:
         raise ScenarioError("key 'vehicle.kind': 'mavlink' talks to a flight controller and "
                             "runs only under `vioquad fly`; use kind 'sim' for `vioquad sim`")

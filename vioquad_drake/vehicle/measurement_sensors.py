@@ -325,6 +325,7 @@ class TagCornerSensor(_Sampled):
                  near: float, fps: float, offset: float, faults=None, seed: int = 0):
         super().__init__(body_index, 1.0 / fps, offset, seed)
         self.camera, self.config, self.layout = camera, config, layout
+        self._corners_A = np.concatenate([tag.corners_A for tag in layout.tags])   # (4T, 3)
         self.boxes = BoxSet.of(boxes)
         self._pad_pose, self.near = pad_pose, near
         self._drop = float(faults.dropped_frame_fraction) if faults is not None else 0.0
@@ -356,26 +357,31 @@ class TagCornerSensor(_Sampled):
         state.get_mutable_abstract_state(self._held).set_value(HeldCorners(value))
 
     def measure(self, X_WB, X_WA, t: float, rng) -> TagCorners:
+        """Every tag at once (one projection, one ray test); the draws per tag in layout order
+        (a uniform for the decode, then the corners' noise), whether or not the tag is seen."""
         c = self.config
-        X_WC = self.camera.X_WC(X_WB)
-        tags = []
-        for tag in self.layout.tags:
-            corners_W = X_WA.multiply(tag.corners_A.T).T + SURFACE_OFFSET_M * \
-                X_WA.rotation().matrix()[:, 2]
-            uv, depth = self.camera.project_many(corners_W, X_WB.translation(),
-                                                 X_WB.rotation().matrix())
-            p_detect = decode_probability(tag_cell_px(uv), self._blur, c.tag_min_cell_px,
-                                          c.tag_softness_px, c.tag_blur_weight) \
-                if np.all(np.isfinite(uv)) else 0.0
+        tags = self.layout.tags
+        R_WA = X_WA.rotation().matrix()
+        corners_W = self._corners_A @ R_WA.T + (X_WA.translation() + SURFACE_OFFSET_M * R_WA[:, 2])
+        uv, depth = self.camera.project_many(corners_W, X_WB.translation(),
+                                             X_WB.rotation().matrix())
+        uv4, depth4 = uv.reshape(-1, 4, 2), depth.reshape(-1, 4)
+        cell = np.linalg.norm(np.roll(uv4, -1, axis=1) - uv4, axis=2).min(axis=1) / CELLS
+        finite = np.all(np.isfinite(uv4), axis=(1, 2))
+        p_detect = np.where(finite, decode_probability(np.where(finite, cell, 0.0), self._blur,
+                                                       c.tag_min_cell_px, c.tag_softness_px,
+                                                       c.tag_blur_weight), 0.0)
+        origin = self.camera.X_WC(X_WB).translation()
+        seen = (np.all(self.camera.in_image(uv4, depth4), axis=1)
+                & np.all(depth4 >= self.near, axis=1)
+                & ~np.any(segments_blocked(origin, corners_W, self.boxes).reshape(-1, 4), axis=1))
+        facing = np.dot(origin - X_WA.translation(), R_WA[:, 2]) > 0.0
+        out = []
+        for i, tag in enumerate(tags):
             draw, noise = rng.uniform(), rng.normal(0.0, self._noise, (4, 2))
-            if (not np.all(self.camera.in_image(uv, depth)) or np.any(depth < self.near)
-                    or np.dot(X_WC.translation() - X_WA.translation(),
-                              X_WA.rotation().matrix()[:, 2]) <= 0.0
-                    or np.any(segments_blocked(X_WC.translation(), corners_W, self.boxes))
-                    or draw >= p_detect):
-                continue
-            tags.append((int(tag.id), uv + noise))
-        return TagCorners(float(t), tuple(tags))
+            if facing and seen[i] and draw < p_detect[i]:
+                out.append((int(tag.id), uv4[i] + noise))
+        return TagCorners(float(t), tuple(out))
 
 
 # ---- wiring (SimVehicle) ---------------------------------------------------------------------
@@ -389,9 +395,10 @@ def _pad_pose_function(world):
 
 
 def add_measurement_cameras(builder, vehicle, sensors, world_config, faults=None,
-                            seed: int = 0) -> dict:
+                            seed: int = 0, body_poses=None) -> dict:
     """The measurement-level cameras `sensors` (SensorsConfig) enables, on SimVehicle
-    `vehicle` (its plant, body and world handles); returns their CameraModels by port
+    `vehicle` (its plant, body and world handles) or the SITL RenderWorld (its posed body's
+    `body_poses`, since that plant is never simulated); returns their CameraModels by port
     prefix, as sensors.add_cameras does."""
     plant, body = vehicle.plant, vehicle.body
     config = sensors.measurement
@@ -399,7 +406,7 @@ def add_measurement_cameras(builder, vehicle, sensors, world_config, faults=None
     cameras = enabled_cameras(sensors)
     models = {prefix: CameraModel.from_camera_config(c) for prefix, c in cameras.items()}
     occluders = [b for b in boxes if "ground_plane" not in b.name]
-    poses = plant.get_body_poses_output_port()
+    poses = body_poses if body_poses is not None else plant.get_body_poses_output_port()
     if "stereo_left" in cameras:
         textured = [b for b in occluders if any(m in b.name for m in TEXTURED_MODELS)
                     and (world_config.textured or "world_scene::" not in b.name)]

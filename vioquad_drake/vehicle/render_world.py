@@ -12,12 +12,17 @@ the engine `sensors.render_engine` resolves to (vehicle/render_engine.py), as Si
 import numpy as np
 from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
 from vioquad_drake.config.loader import ScenarioError
 from vioquad_drake.vehicle import world as world_module
 from vioquad_drake.vehicle.render_engine import engine_report, resolve_engine
+from vioquad_drake.vehicle.measurement_sensors import add_measurement_cameras
 from vioquad_drake.vehicle.sensors import add_cameras
 from vioquad_drake.vehicle.sim_vehicle import (add_vehicle_and_world, hide_from_own_cameras,
                                                initial_body_pose, read_vehicle_params)
@@ -42,6 +47,30 @@ class StateToPositions(LeafSystem):
         output.SetFromVector(np.concatenate([q / np.linalg.norm(q), x[0:3]]))
 
 
+class StateToBodyPoses(LeafSystem):
+    """13-state -> the render plant's body poses (the posed body's from the state, the others
+    where the world welds them): what measurement-level cameras read in SITL."""
+
+    def __init__(self, plant, body_index, fallback):
+        super().__init__()
+        context = plant.CreateDefaultContext()
+        self._poses = [plant.EvalBodyPoseInWorld(context, plant.get_body(BodyIndex(i)))
+                       for i in range(plant.num_bodies())]
+        self._index, self._fallback = int(body_index), np.asarray(fallback, dtype=float)
+        self.DeclareVectorInputPort("state", 13)
+        self.DeclareAbstractOutputPort("body_poses", lambda: AbstractValue.Make(
+            [RigidTransform()]), self._calc)
+
+    def _calc(self, context, output):
+        x = self.get_input_port(0).Eval(context)
+        q, r = x[6:10], x[0:3]
+        if not (np.all(np.isfinite(x[0:10])) and np.linalg.norm(q) > 0.5):
+            q, r = self._fallback[0:4], self._fallback[4:7]
+        poses = list(self._poses)
+        poses[self._index] = RigidTransform(Quaternion(q / np.linalg.norm(q)), r)
+        output.set_value(poses)
+
+
 class RenderWorld(Diagram):
     """See the module docstring. Attributes `plant`, `scene_graph`, `body`, `world`, `params`,
     `camera_models` as SimVehicle's. Sections as SimVehicle's; with `sensors` the enabled
@@ -52,7 +81,7 @@ class RenderWorld(Diagram):
         if pad.motion.kind != "still":
             raise ScenarioError("key 'pad.motion.kind': a moving pad is simulated only (vehicle "
                                 "kind 'sim'); over MAVLink the pad is still")
-        vc = vehicle
+        vc, world_config = vehicle, world
         builder = DiagramBuilder()
         scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
         plant = MultibodyPlant(time_step=0.0)
@@ -78,10 +107,19 @@ class RenderWorld(Diagram):
         builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
         builder.ExportOutput(world_module.add_true_pad_state(builder, world), "true_pad_state")
         self.camera_models = {}
-        if sensors is not None:
+        measured = sensors is not None and sensors.model == "measurement"
+        if measured:          # SITL with measurement-level cameras: nothing is rendered
+            poses = builder.AddNamedSystem("state_to_body_poses",
+                                           StateToBodyPoses(plant, body.index(), fallback))
+            builder.ConnectInput("state", poses.get_input_port())
+            self.camera_models = add_measurement_cameras(
+                builder, self, sensors, world_config, faults, seed,
+                body_poses=poses.get_output_port())
+        elif sensors is not None:
             self.camera_models = add_cameras(builder, self, sensors, faults, seed)
-        # "gl" or "vtk" (None without cameras), as SimVehicle's
-        self.render_engine = resolve_engine(sensors.render_engine) if self.camera_models else None
+        # "gl" or "vtk" (None without rendered cameras), as SimVehicle's
+        self.render_engine = (resolve_engine(sensors.render_engine)
+                              if self.camera_models and not measured else None)
         builder.BuildInto(self)
 
     def summary_fields(self, root_context) -> dict:
