@@ -80,6 +80,11 @@ class Reference(abc.ABC):
         # Ports deep-copy abstract values: `uid` tells copies of one plan from a new plan.
         self.uid = next(_REFERENCE_UIDS)
 
+    def __deepcopy__(self, memo):
+        # Immutable once published (a planner attaches its certificate before): Drake's
+        # abstract-state copies, one per update of every system holding it, share it.
+        return self
+
     @property
     def t_end(self) -> float:
         return self.t0 + self.duration
@@ -160,6 +165,11 @@ class VioStatus:
     # order, right perturbation), velocity 3x3 in W.
     pose_covariance: object = None
     velocity_covariance: object = None
+
+    def __deepcopy__(self, memo):      # copied at every update: the arrays only, no recursion
+        return dataclasses.replace(self, **{
+            k: None if getattr(self, k) is None else np.array(getattr(self, k))
+            for k in ("pose_covariance", "velocity_covariance")})
 
 
 # GtsamVio's `vio_health` vector (VioStatus's numbers, for log.npz)

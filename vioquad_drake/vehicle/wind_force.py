@@ -50,8 +50,8 @@ def aerodynamic_forces(plant_state, thrusts, wind_W, rotor_positions_B, thrust_c
 
 class WindForce(LeafSystem):
     """Inputs `plant_state` (13, Drake's floating body: q, p, omega_W, v_W), `rotor_thrusts`
-    (4, N), `wind_velocity` (3, W); output `spatial_forces`: rotor drag at each hub, body
-    drag at the body origin (the CoM)."""
+    (4, N), `wind_velocity` (3, W); output `spatial_forces`: the rotor drag at the hubs and
+    the body drag, as one wrench at the body origin (the CoM)."""
 
     def __init__(self, body_index, rotor_poses_B, thrust_coefficient: float, aero_config):
         super().__init__()
@@ -64,20 +64,22 @@ class WindForce(LeafSystem):
         self._thrusts = self.DeclareVectorInputPort("rotor_thrusts", len(self._hubs))
         self._wind = self.DeclareVectorInputPort("wind_velocity", 3)
         self.DeclareAbstractOutputPort(
-            "spatial_forces",
-            lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()] * (len(self._hubs) + 1)),
+            "spatial_forces", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
             self._calc)
 
     def _calc(self, context, output):
+        """One wrench at the CoM: the rotor forces' sum and their moments about it (h_i x f_i),
+        plus the body drag; the same as a force at each hub for the rigid body, and one
+        pybind object instead of five at the plant's rate."""
+        x = self._state.Eval(context)
         rotors, body = aerodynamic_forces(
-            self._state.Eval(context), self._thrusts.Eval(context), self._wind.Eval(context),
+            x, self._thrusts.Eval(context), self._wind.Eval(context),
             self._hubs, self._k_T, self._c, self._k)
-        forces = []
-        for p_B, f in list(zip(self._hubs, rotors)) + [(np.zeros(3), body)]:
-            force = ExternallyAppliedSpatialForce()
-            force.body_index = self._body_index
-            force.p_BoBq_B = p_B
-            force.F_Bq_W = SpatialForce(np.zeros(3), f)
-            forces.append(force)
-        output.set_value(forces)
-
+        q = x[0:4]
+        hubs_W = self._hubs @ quat_to_rotation(q / np.linalg.norm(q)).T
+        force = ExternallyAppliedSpatialForce()
+        force.body_index = self._body_index
+        force.p_BoBq_B = np.zeros(3)
+        force.F_Bq_W = SpatialForce(np.cross(hubs_W, rotors).sum(axis=0),
+                                    rotors.sum(axis=0) + body)
+        output.set_value([force])

@@ -88,6 +88,12 @@ class FallbackMemory:
     last_range: float = math.nan
     t_initialised: float = math.nan
 
+    def __deepcopy__(self, memo):
+        # fallback_step copies on write (dataclasses.replace, then new values assigned; the
+        # rest block and the vertical memory replaced before they change): Drake's copy of
+        # the state at each of its 400 Hz updates need not recurse.
+        return dataclasses.replace(self)
+
 
 def _new_sample(sample, last: float):
     """The sample's value if it is valid, finite and new; else None."""
