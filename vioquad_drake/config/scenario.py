@@ -191,7 +191,8 @@ class SensorsConfig:
                                    "RenderEngineGl or an error; vtk: RenderEngineVtk")
     model: str = field("rendered", choices=("rendered", "measurement"),
                        doc="rendered: images for the VIO and the tag detector; measurement: "
-                           "no rendering, feature tracks and tag corners (campaigns)")
+                           "no rendering, feature tracks and tag corners (campaigns; a "
+                           "simulated vehicle or a SITL peer's truth)")
     measurement: MeasurementConfig = field(default_factory=MeasurementConfig,
                                            doc="the error model of sensors.model measurement")
 
@@ -247,7 +248,7 @@ class PampcConfig:
     horizon: int = field(20, min=2, max=200, doc="N, steps of the prediction horizon")
     dt: float = field(0.1, min=0.005, max=1.0, doc="step of the horizon, s")
     rate_hz: float = field(50.0, min=1.0, max=1000.0, doc="control rate, Hz")
-    iterations: int = field(3, min=1, max=50, doc="real-time iterations per control step "
+    iterations: int = field(1, min=1, max=50, doc="real-time iterations per control step "
                             "from the previous solution shifted on (warm)")
     cold_start_iterations: int = field(3, min=1, max=50, doc="real-time iterations of a step "
                                        "without a previous solution (the first, after a failure)")

@@ -80,6 +80,9 @@ class WindForce(LeafSystem):
         force = ExternallyAppliedSpatialForce()
         force.body_index = self._body_index
         force.p_BoBq_B = np.zeros(3)
-        force.F_Bq_W = SpatialForce(np.cross(hubs_W, rotors).sum(axis=0),
-                                    rotors.sum(axis=0) + body)
+        h, f = hubs_W, rotors             # sum of h_i x f_i as dot products (np.cross: 80 us)
+        moment = np.array([h[:, 1] @ f[:, 2] - h[:, 2] @ f[:, 1],
+                           h[:, 2] @ f[:, 0] - h[:, 0] @ f[:, 2],
+                           h[:, 0] @ f[:, 1] - h[:, 1] @ f[:, 0]])
+        force.F_Bq_W = SpatialForce(moment, rotors.sum(axis=0) + body)
         output.set_value([force])
