@@ -80,7 +80,7 @@ def test_a_peer_that_ran_free_waits_again_once_the_interface_speaks():
     from tests.px4_peer_harness import FakePx4, hover_scenario, wait_for
     onboard = open_connection("udpin:127.0.0.1:0", 1, 191)       # a raw, silent interface
     peer = FakePx4(hover_scenario(), url=f"udpout:127.0.0.1:{local_port(onboard)}",
-                   lockstep=True, lockstep_timeout=0.5).start()
+                   lockstep=True, lockstep_timeout=1.0).start()
     try:
         assert onboard.recv_match(type="HEARTBEAT", blocking=True, timeout=5.0) is not None
         onboard.mav.system_time_send(0, 0)               # first contact, then silence
@@ -89,7 +89,7 @@ def test_a_peer_that_ran_free_waits_again_once_the_interface_speaks():
         onboard.mav.heartbeat_send(18, 8, 0, 0, 0)       # alive again, still at t = 0
         assert wait_for(lambda: not peer.free_running, 2.0)
         held = peer.t
-        time.sleep(0.5)
+        time.sleep(0.4)                                  # well inside the 1 s timeout
         assert peer.t - held <= 0.011                   # waiting for the interface
         onboard.mav.system_time_send(0, int((held + 0.2) * 1e3))
         assert wait_for(lambda: peer.t >= held + 0.19, 5.0)
