@@ -26,9 +26,8 @@ project's own, announced with a NAMED_VALUE_INT "VQLOCKSTEP" beside every heartb
 interface answers with a SYSTEM_TIME at least as late (the interface has run its diagram up to
 there). It waits as long as the interface is alive (any message from it); after
 `--lockstep-timeout` s of wall time with nothing it runs free in real time (so the failsafes
-still act when the interface is gone) until it hears from the interface again, then waits for
-it to catch up. The default, 10 s, is long: the interface's heartbeats come from a Python thread
-that a loaded machine can starve for seconds while the diagram is built or renders.
+still act when the interface is gone) until it hears from it again, then waits once more; the
+10 s default allows for a heartbeat thread starved while a loaded machine builds the diagram.
 """
 
 import argparse

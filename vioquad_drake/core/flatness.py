@@ -15,7 +15,7 @@ import dataclasses
 import numpy as np
 
 from vioquad_drake.core.port_types import GRAVITY
-from vioquad_drake.core.rotations import rotation_to_quat
+from vioquad_drake.core.rotations import cross, rotation_to_quat
 
 _EPS = 1e-9
 
@@ -36,24 +36,16 @@ class FlatState:
         return np.hstack([self.tau[:, None], self.omega])
 
 
-def _cross(a, b):
-    """a x b over (..., 3) by components (np.cross costs ~60 us a call: the controllers call
-    this at their rate, the flatness map for every reference sample)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
-
-
 def attitude_from_thrust(z_b, yaw):
     """R_WB with body z along z_b (n, 3) and Z-Y-X yaw `yaw` (n,); also x_C, y_C, |y_C x z_B|."""
     c, s = np.cos(yaw), np.sin(yaw)
     zeros = np.zeros_like(yaw)
     x_c = np.stack([c, s, zeros], axis=-1)
     y_c = np.stack([-s, c, zeros], axis=-1)
-    x_b_raw = _cross(y_c, z_b)
+    x_b_raw = cross(y_c, z_b)
     norm = np.maximum(np.linalg.norm(x_b_raw, axis=-1), _EPS)
     x_b = x_b_raw / norm[..., None]
-    y_b = _cross(z_b, x_b)
+    y_b = cross(z_b, x_b)
     return np.stack([x_b, y_b, z_b], axis=-1), x_c, y_c, norm
 
 

@@ -44,6 +44,14 @@ def quat_to_rotation(q) -> np.ndarray:
     return R
 
 
+def cross(a, b) -> np.ndarray:
+    """a x b over (..., 3) by components (np.cross costs ~60 us a call; the controllers, the
+    flatness map and the drag call this at their rates)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def quat_multiply(p, q) -> np.ndarray:
     """Hamilton product p (x) q, vectorised over leading dimensions (written out by component:
     it sits in the MPC's innermost loop, where np.cross's overhead dominated)."""

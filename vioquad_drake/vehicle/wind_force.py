@@ -13,7 +13,7 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem
 
-from vioquad_drake.core.rotations import quat_to_rotation, skew
+from vioquad_drake.core.rotations import cross, quat_to_rotation, skew
 
 
 def rotor_speeds(thrusts, thrust_coefficient: float) -> np.ndarray:
@@ -37,7 +37,8 @@ def body_drag(R_WB, airspeed_W, coefficients) -> np.ndarray:
 
 def aerodynamic_forces(plant_state, thrusts, wind_W, rotor_positions_B, thrust_coefficient,
                        rotor_drag_coefficient, body_drag_coefficients):
-    """(rotor forces (4, 3) in W at the hubs, body force (3) in W at the CoM)."""
+    """(rotor forces (4, 3) in W at the hubs, body force (3) in W at the CoM, the hubs'
+    offsets from the CoM (4, 3) in W)."""
     q, v, w = plant_state[0:4], plant_state[10:13], plant_state[7:10]
     R = quat_to_rotation(q / np.linalg.norm(q))
     air = v - wind_W
@@ -45,7 +46,7 @@ def aerodynamic_forces(plant_state, thrusts, wind_W, rotor_positions_B, thrust_c
     air_hubs = air + hubs_W @ skew(w).T                  # w x h per hub (np.cross is slow)
     omega = rotor_speeds(thrusts, thrust_coefficient)
     return (rotor_drag(R, air_hubs, omega, rotor_drag_coefficient),
-            body_drag(R, air, body_drag_coefficients))
+            body_drag(R, air, body_drag_coefficients), hubs_W)
 
 
 class WindForce(LeafSystem):
@@ -71,18 +72,11 @@ class WindForce(LeafSystem):
         """One wrench at the CoM: the rotor forces' sum and their moments about it (h_i x f_i),
         plus the body drag; the same as a force at each hub for the rigid body, and one
         pybind object instead of five at the plant's rate."""
-        x = self._state.Eval(context)
-        rotors, body = aerodynamic_forces(
-            x, self._thrusts.Eval(context), self._wind.Eval(context),
+        rotors, body, hubs_W = aerodynamic_forces(
+            self._state.Eval(context), self._thrusts.Eval(context), self._wind.Eval(context),
             self._hubs, self._k_T, self._c, self._k)
-        q = x[0:4]
-        hubs_W = self._hubs @ quat_to_rotation(q / np.linalg.norm(q)).T
         force = ExternallyAppliedSpatialForce()
         force.body_index = self._body_index
         force.p_BoBq_B = np.zeros(3)
-        h, f = hubs_W, rotors             # sum of h_i x f_i as dot products (np.cross: 80 us)
-        moment = np.array([h[:, 1] @ f[:, 2] - h[:, 2] @ f[:, 1],
-                           h[:, 2] @ f[:, 0] - h[:, 0] @ f[:, 2],
-                           h[:, 0] @ f[:, 1] - h[:, 1] @ f[:, 0]])
-        force.F_Bq_W = SpatialForce(moment, rotors.sum(axis=0) + body)
+        force.F_Bq_W = SpatialForce(cross(hubs_W, rotors).sum(axis=0), rotors.sum(axis=0) + body)
         output.set_value([force])
