@@ -20,14 +20,7 @@ LOCAL_POSITION_NED is exact, its ALTITUDE's altitude_local the barometer's (PX4'
 height reference, EKF2_HGT_REF baro). The rules are tools/px4_commander.py's.
 Rates follow MAV_CMD_SET_MESSAGE_INTERVAL.
 
-Lockstep (--lockstep): the peer's simulated clock drives the diagram, as PX4 SITL's lockstep
-does with its simulator (PX4 never offers lockstep to an offboard client: this protocol is the
-project's own, announced with a NAMED_VALUE_INT "VQLOCKSTEP" beside every heartbeat). Every `--sync` seconds of simulated time it sends SYSTEM_TIME and waits until the
-interface answers with a SYSTEM_TIME at least as late (the interface has run its diagram up to
-there). It waits as long as the interface is alive (any message from it); after
-`--lockstep-timeout` s of wall time with nothing it runs free in real time (so the failsafes
-still act when the interface is gone) until it hears from it again, then waits once more; the
-10 s default allows for a heartbeat thread starved while a loaded machine builds the diagram.
+Lockstep (--lockstep): tools/fake_px4_lockstep.py.
 """
 
 import argparse
@@ -50,6 +43,7 @@ from vioquad_drake.hardware.setpoint_sender import setpoint_stream_figures
 from vioquad_drake.core.rotations import quat_to_rotation
 from vioquad_drake.hardware.thrust_map import ThrustMap
 from vioquad_drake._data.tools.px4_commander import Commander, Px4Params
+from vioquad_drake._data.tools.fake_px4_lockstep import LockstepPeer
 from vioquad_drake._data.tools.fake_px4_telemetry import (
     imu_frd, peer_sensors, send_altitude, send_distance_sensor, send_estimator_status)
 
@@ -67,7 +61,7 @@ STREAMS = {   # message id -> default rate (Hz), about PX4's onboard profile
 NAN21 = [float("nan")] + [0.0] * 20
 
 
-class FakePx4:
+class FakePx4(LockstepPeer):
     """The peer. `run()` in the caller's thread, or `start()` / `stop()` in a thread of its own.
     Attributes the tests read: `commander` (mode, armed, log), `commands` (t, command,
     confirmation, result), `truth` (t, 13-state), `odometry_in`, `ev_in` (external vision as EKF2
@@ -147,12 +141,6 @@ class FakePx4:
             self._thread.join(timeout=5.0)
         self.conn.close()
 
-    def clock(self) -> float:
-        """PX4's clock: simulated time in lockstep, else continuous wall time since start."""
-        if self.lockstep and not self.free_running or self._anchor is None:
-            return self.t
-        return time.monotonic() - self._anchor
-
     def say(self, text):
         if self.verbose:
             print(f"[fake_px4 {self.t:8.3f}] {text}", file=sys.stderr, flush=True)
@@ -199,55 +187,6 @@ class FakePx4:
                          f"{s['setpoint_rate_min_1s_hz'] or 0:.0f} in the fewest 1 s, "
                          f"largest gap {s['setpoint_gap_max_s']:.3f} s")
             self._armed_at = None
-
-    def _pace(self):
-        if self.lockstep and not self.free_running:
-            return
-        ahead = self._anchor + self.t - time.monotonic()
-        if ahead > 0:
-            self._receive(ahead)
-        elif ahead < -0.5:                 # far behind (a slow machine): do not sprint
-            self._anchor = time.monotonic() - self.t
-
-    def _await_first_contact(self):
-        next_beat = 0.0
-        while self._running and self.onboard_time is None:
-            if time.monotonic() >= next_beat:
-                self._send_heartbeat()
-                self._send_msg(self.conn.mav.system_time_send, int(time.time() * 1e6), 0)
-                next_beat = time.monotonic() + 0.5
-            self._receive(0.05)
-
-    def _await_sync(self):
-        """Wait for the interface to catch up. A slow interface (rendering, VIO) is waited for
-        as long as it is alive (its heartbeats, sent by its receive thread, keep coming); after
-        `lockstep_timeout` s without any message from it the peer runs free."""
-        target_ms = int(round(self.t * 1e3))
-        next_beat = time.monotonic() + 1.0
-        while self._running:
-            if self.onboard_time is not None and self.onboard_time >= target_ms:
-                if self.free_running:
-                    self.say("lockstep resumed")
-                self.free_running = False
-                return
-            if self.free_running:
-                if self.onboard_rx_wall <= self._free_since:
-                    self._pace()
-                    return
-                # It speaks again (it was starved, not gone): wait for it to catch up.
-                self.say("lockstep: the interface is back, waiting for it")
-                self.free_running = False
-            if time.monotonic() - self.onboard_rx_wall > self.lockstep_timeout:
-                self.say(f"lockstep: nothing from the interface for {self.lockstep_timeout:g} s,"
-                         " running free")
-                self.free_running = True
-                self._free_since = time.monotonic()
-                self._anchor = time.monotonic() - self.t
-                return
-            if time.monotonic() >= next_beat:      # we are alive too, while we wait
-                self._send_heartbeat()
-                next_beat = time.monotonic() + 1.0
-            self._receive(0.01)
 
     # ---- receiving -----------------------------------------------------------------------------
     def _receive(self, timeout: float):

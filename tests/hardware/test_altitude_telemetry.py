@@ -8,7 +8,8 @@ import collections
 import numpy as np
 import pytest
 
-from vioquad_drake.hardware.mavlink_link import LinkTelemetry, distance_reading, mavlink
+from vioquad_drake.hardware.mavlink_common import mavlink
+from vioquad_drake.hardware.px4_telemetry import LinkTelemetry, distance_reading
 from vioquad_drake.hardware.mavlink_vehicle import (ALTITUDE_SENSOR_MAX_AGE_S, LatchConfig,
                                                     latch_altitude_sensors)
 

@@ -6,8 +6,9 @@ PX4-semantics peer it follows the peer's estimate."""
 import pytest
 
 from vioquad_drake.core.port_types import VehicleStatus
-from vioquad_drake.hardware.mavlink_link import (ESTIMATE_LAND_FLAGS, LinkTelemetry, MavlinkLink,
-                                                 estimate_healthy, mavlink)
+from vioquad_drake.hardware.mavlink_link import MavlinkLink, mavlink
+from vioquad_drake.hardware.px4_telemetry import (ESTIMATE_LAND_FLAGS, LinkTelemetry,
+                                                   estimate_healthy)
 from vioquad_drake.hardware.mavlink_vehicle import (ESTIMATOR_STATUS_MAX_AGE_S, LatchConfig,
                                                     latch_estimate_ok)
 
