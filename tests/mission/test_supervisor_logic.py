@@ -11,10 +11,11 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from vioquad_drake.config.scenario import Scenario
 from vioquad_drake.core.port_types import GRAVITY, PadEstimate, PlanStatus, VehicleStatus
 from vioquad_drake.mission.landing_supervisor import vehicle_command
-from vioquad_drake.mission.supervisor_logic import (SOURCE_INERTIAL, SOURCE_NOT_READY,
-                                                    SOURCE_PAD_RELATIVE, SOURCE_PRIMARY,
-                                                    SupervisorConfig, SupervisorInputs,
-                                                    SupervisorMemory, supervisor_step)
+from vioquad_drake.mission.supervisor_logic import (SLOW_DOWN_DECEL, SOURCE_INERTIAL,
+                                                    SOURCE_NOT_READY, SOURCE_PAD_RELATIVE,
+                                                    SOURCE_PRIMARY, SupervisorConfig,
+                                                    SupervisorInputs, SupervisorMemory,
+                                                    supervisor_step)
 
 DT = 0.02
 
@@ -385,12 +386,15 @@ def test_failed_regeneration_with_the_plan_no_longer_valid_recentres(regeneratio
     assert f.mem.mode == "recenter" and f.request.kind == "goto" and f.mem.recoveries == 1
 
 
+STOP_X = 3.5 + 1.7 ** 2 / (2 * SLOW_DOWN_DECEL)     # where braking ends
+
+
 @pytest.fixture(scope="module")
 def fast_approach():
     """Real planner answers: 1.0 m above the ground, 0.5 m short of the pad and flying at it at
-    1.5 m/s, the certified plan is refused (its deceleration tilts the camera off the pad);
-    stopped where braking at SLOW_DOWN_DECEL ends (0.75 m on, 0.25 m past the pad), from rest
-    it is certified."""
+    1.7 m/s, the certified plan is refused (its deceleration tilts the camera off the pad: the
+    plan that keeps it in view climbs more than max_climb); stopped where braking at
+    SLOW_DOWN_DECEL ends (0.963 m on, 0.463 m past the pad), from rest it is certified."""
     from vioquad_drake.config.planner_config import flight_envelope
     from vioquad_drake.core.camera_model import CameraModel
     from vioquad_drake.core.port_types import PlanRequest
@@ -400,9 +404,9 @@ def fast_approach():
                                 CameraModel.from_camera_config(sc.sensors.down_camera), 0.1,
                                 envelope=flight_envelope(sc.controller.pampc, 18.67))
     request = PlanRequest(seq=1, kind="landing", time=0.0)
-    _, fast = planner.plan(0.0, request, state([3.5, 4.0, 1.0], [1.5, 0, 0]), pad(0.0), None)
+    _, fast = planner.plan(0.0, request, state([3.5, 4.0, 1.0], [1.7, 0, 0]), pad(0.0), None)
     assert not fast.success and fast.refused_family, fast.message
-    _, stopped = planner.plan(0.0, request, state([4.25, 4.0, 1.0]), pad(0.0), None)
+    _, stopped = planner.plan(0.0, request, state([STOP_X, 4.0, 1.0]), pad(0.0), None)
     assert stopped.success, stopped.message
     return fast, stopped
 
@@ -410,14 +414,14 @@ def fast_approach():
 def test_a_plan_refused_at_speed_brakes_then_lands_from_rest(fast_approach):
     refused, accepted = fast_approach
     f = regenerating()
-    f.x = state([3.5, 4.0, 1.0], [1.5, 0, 0])
+    f.x = state([3.5, 4.0, 1.0], [1.7, 0, 0])
     f.pad = pad(t_last=f.t)
     f.answer_with(dataclasses.replace(refused, current_plan_valid=False))
     f.step()
     assert f.mem.mode == "slow_down" and f.request.kind == "goto" and f.mem.recoveries == 1
-    assert f.request.target[:3] == pytest.approx((4.25, 4.0, 1.0), abs=1e-6)
+    assert f.request.target[:3] == pytest.approx((STOP_X, 4.0, 1.0), abs=1e-6)
     f.answer(duration=2.0)
-    f.x = state([4.25, 4.0, 1.0])
+    f.x = state([STOP_X, 4.0, 1.0])
     for _ in range(int(2.6 / DT)):
         f.pad = pad(t_last=f.t)
         f.step()

@@ -218,18 +218,28 @@ def test_refused_start_names_its_family(scenario):
     assert "line of sight" in p.message
 
 
-def test_unconverged_solve_is_refused(scenario, monkeypatch):
-    """OSQP stopped at its iteration limit: the iterate is not flown."""
+@pytest.mark.parametrize("solver", ["osqp", "nnls"])
+def test_unconverged_solve_is_refused(scenario, monkeypatch, solver):
+    """The QP solver stops short (OSQP at its iteration limit; the exact solver's NNLS at its
+    own, with no answer): no iterate is flown."""
     from vioquad_drake.planning import min_snap
-    monkeypatch.setitem(min_snap.OSQP_OPTIONS, "max_iter", 5)
-    monkeypatch.setitem(min_snap.OSQP_OPTIONS, "check_termination", 1)
-    monkeypatch.setitem(min_snap.OSQP_OPTIONS, "polishing", 0)
+    if solver == "osqp":
+        monkeypatch.setitem(min_snap.OSQP_OPTIONS, "max_iter", 5)
+        monkeypatch.setitem(min_snap.OSQP_OPTIONS, "check_termination", 1)
+        monkeypatch.setitem(min_snap.OSQP_OPTIONS, "polishing", 0)
+    else:
+        import scipy.optimize
+
+        def stopped(*args, **kwargs):
+            raise RuntimeError("Maximum number of iterations reached")
+        monkeypatch.setattr(scipy.optimize, "nnls", stopped)
     cam = camera_for(scenario, "centred")
     r0, v0 = STARTS["away -x"]
-    p = plan_landing(0.0, r0, v0, np.zeros(3), 0.0, PAD, 1.2, np.zeros(3), scenario.planner,
+    config = dataclasses.replace(scenario.planner, qp_solver=solver)
+    p = plan_landing(0.0, r0, v0, np.zeros(3), 0.0, PAD, 1.2, np.zeros(3), config,
                      cam, 0.1, envelope=envelope(scenario))
     assert not p.success and p.reference is None and p.solves >= 1
-    assert "converge" in p.message, p.message
+    assert ("converge" if solver == "osqp" else "inaccurate") in p.message, p.message
 
 
 def test_explicit_alpha_wider_than_the_camera_is_refused(scenario):

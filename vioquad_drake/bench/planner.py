@@ -22,7 +22,15 @@ from vioquad_drake.bench import timing_stats
 PAD = np.array([4.0, 4.0, 0.0])
 GRID_STARTS, QUICK_STARTS = 500, 60
 GRID_SEED = 15
-METHODS = ("certified", "sampled", "thesis", "none")
+METHODS = ("certified", "certified_image", "sampled", "thesis", "none")
+# Also measured: the certified methods on Drake's OSQP instead of the exact solver, and the image
+# certificate with no assumed tracking / pad-estimate error and no kept disc (the claim the
+# sampled method's 10 kHz check makes: the nominal pad centre).
+VARIANTS = {"certified (osqp)": ("certified", {"qp_solver": "osqp"}),
+            "certified_image (osqp)": ("certified_image", {"qp_solver": "osqp"}),
+            "certified_image (no assumed error)": ("certified_image",
+                                                   {"fov_position_margin": 0.0,
+                                                    "fov_keep_radius": 0.0})}
 CHECK_HZ, ENVELOPE_HZ = 10000.0, 1000.0
 
 
@@ -75,10 +83,10 @@ def within_envelope(plan, envelope) -> bool:
                 and np.all(np.abs(s.omega[:, 2]) <= envelope.omega_z_max + 1e-9))
 
 
-def grid(config, camera, envelope, rest_height, starts, method) -> dict:
+def grid(config, camera, envelope, rest_height, starts, method, overrides=None) -> dict:
     from vioquad_drake.planning.landing_planner import plan_landing
     cfg = (dataclasses.replace(config, fov=False) if method == "none"
-           else dataclasses.replace(config, fov=True, fov_method=method))
+           else dataclasses.replace(config, fov=True, fov_method=method, **(overrides or {})))
     rows = []
     for r0, v0, yaw0, pad_yaw in starts:
         wall, cpu = time.perf_counter(), time.process_time()
@@ -135,8 +143,10 @@ def run(results: dict, args):
     out = {"starts": len(starts), "seed": GRID_SEED, "order": scenario.planner.order,
            "segments": scenario.planner.segments}
     rows = {}
-    for method in METHODS:
-        rows[method] = grid(scenario.planner, camera, envelope, rest_height, starts, method)
+    runs = {**{m: (m, None) for m in METHODS}, **VARIANTS}
+    for method, (fov_method, overrides) in runs.items():
+        rows[method] = grid(scenario.planner, camera, envelope, rest_height, starts, fov_method,
+                            overrides)
         s = out[method] = summarise(rows[method])
         print(f"planner {method:9s} feasible {s['feasible_fraction']:6.1%}  worst "
               f"{s['worst_px'] if s['worst_px'] is not None else float('nan'):7.1f} px "
@@ -148,10 +158,13 @@ def run(results: dict, args):
               f"{s['refused_by_family']}")
     # Certified on the starts where the sampled plan passes the 10 kHz check.
     passing = [i for i, r in enumerate(rows["sampled"]) if r["success"] and r["px"] == 0]
-    cert_ok = sum(rows["certified"][i]["success"] for i in passing)
-    out["certified_where_sampled_passes"] = cert_ok / len(passing) if passing else None
-    print(f"planner certified feasible on {cert_ok}/{len(passing)} of the starts where the "
-          "sampled plan passes the 10 kHz check")
+    out["where_sampled_passes"] = {}
+    for method in runs:
+        if method.startswith("certified"):
+            ok = sum(rows[method][i]["success"] for i in passing)
+            out["where_sampled_passes"][method] = ok / len(passing) if passing else None
+            print(f"planner {method} feasible on {ok}/{len(passing)} of the starts where the "
+                  "sampled plan passes the 10 kHz check")
     walls = []
     for _ in range(5 if args.quick else 10):
         t = time.perf_counter()

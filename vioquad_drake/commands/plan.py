@@ -22,7 +22,8 @@ def add_arguments(parser: argparse.ArgumentParser):
     parser.add_argument("--duration", type=float, help="plan duration, s (default: time allocation)")
     parser.add_argument("--fov", action=argparse.BooleanOptionalAction, default=None,
                         help="FOV constraints on or off (default: the scenario's, on)")
-    parser.add_argument("--fov-method", choices=("certified", "sampled", "thesis"),
+    parser.add_argument("--fov-method",
+                        choices=("certified", "certified_image", "sampled", "thesis"),
                         help="FOV constraint method (default: the scenario's, certified)")
     parser.add_argument("--out", default="plan.csv", help="CSV to write (default plan.csv)")
     parser.add_argument("--scenario", default=str(DEFAULT_SCENARIO),

@@ -13,10 +13,13 @@ class PlannerConfig:
     order: int = field(7, min=5, max=12, doc="polynomial order n of each segment")
     segments: int = field(8, min=1, max=40, doc="segments m of a landing plan")
     fov: bool = field(True, doc="FOV constraints in the landing plan")
-    fov_method: str = field("certified", choices=("certified", "sampled", "thesis"),
-                            doc="certified: Bernstein rows, the pad centre in the image for "
-                                "every t of the certified interval; sampled: cones at sample "
-                                "times; thesis: (4.15)-(4.16) at the knots")
+    fov_method: str = field("certified", choices=("certified", "certified_image", "sampled",
+                                                  "thesis"),
+                            doc="certified: Bernstein rows, the pad centre in the image's "
+                                "inscribed cone for every t of the certified interval; "
+                                "certified_image: the same for the image rectangle at the "
+                                "planned yaw (opt-in); sampled: cones at sample times; thesis: "
+                                "(4.15)-(4.16) at the knots")
     alpha_x: float = field(0.0, min=0.0, max=1.5,
                            doc="FOV half-angle across the image height, rad; 0: the down "
                                "camera's own less fov_margin (an explicit value may not be wider)")
@@ -34,6 +37,9 @@ class PlannerConfig:
                              doc="certified: world-fixed horizontal normals K (4: the 1-norm)")
     fov_subdivisions: int = field(2, min=1, max=8,
                                   doc="certified: de Casteljau pieces per segment")
+    qp_solver: str = field("nnls", choices=("nnls", "osqp"),
+                           doc="the landing QP's solver: nnls, exact (Lawson-Hanson least "
+                               "distance); osqp, Drake's OSQP (ADMM, eps 2e-3)")
     fov_samples: int = field(40, min=4, max=400, doc="sampled: FOV sample times per plan")
     fov_calibrate: bool = field(True, doc="sampled: per-sample budgets from the exact "
                                 "projection of the previous iterate (false: the strict 1-norm "

@@ -1,4 +1,4 @@
-"""The certified FOV method of the landing QP: budgets, rows of `fov_certificate`, OSQP, and the
+"""The certified FOV method of the landing QP: budgets, rows of `fov_certificate`, the QP, and the
 acceptance of a plan only when its rows hold in float64 with a margin beyond the solver's
 tolerance (docs/FOV_CERTIFICATE.md).
 
@@ -20,13 +20,14 @@ import numpy as np
 
 from vioquad_drake.planning import fov_certificate as fc
 
-TIGHTEN = 6e-3         # rows are imposed this much inside (unit rows in whitened coordinates)
-ACCEPT_MARGIN = 2.5e-3  # and must hold by this much in float64: more than OSQP's eps_abs 2e-3
+# Per unit of the solver's tolerance (its `tolerance`: OSQP's eps_abs 2e-3, nnls 1e-5), in unit
+# rows of the whitened coordinates: rows are imposed TIGHTEN inside and must hold in float64 by
+# ACCEPT_MARGIN, more than the solver may be off by.
+TIGHTEN, ACCEPT_MARGIN = 3.0, 1.25
 BETA_FLOOR = 0.04      # rad: smallest tilt budget of a segment
 START_ROOM = 0.01      # rad: budget left above the start's own tilt / line of sight
 SPLITS = (0.3, 0.55)
 GENERATION_SLACK = 0.05  # rows the unconstrained plan meets by less than this start in the QP
-GENERATION_TOL = 1e-3    # a row a solution breaks by more than this joins the QP
 MAX_GENERATION_ROUNDS = 6   # further tilt shares of the budget tried after the usage-based split
 
 
@@ -142,38 +143,77 @@ def certified_plan(prob, C0, solve, geometry: fc.CertificateGeometry, thrust, en
         gamma[0] = total - beta[0]
         rows = fc.certificate_rows(L, certified, beta, gamma, geometry, pads_at_break,
                                    prob.pad_velocity, thrust, g, K=K, pieces=pieces)
-        G, h, scale = prob.basis.reduce(rows.rows, return_scale=True)
-        # Rows on the start's own values (fixed by the boundary conditions, no free
-        # coefficient in them) are exact: they must hold, with no margin for a solver.
-        fixed = np.linalg.norm(G * scale[:, None], axis=1) < 1e-9 * np.max(scale)
-        if np.any(rows.residual(C0)[fixed] > 1e-9):
-            worst = rows.family[fixed][int(np.argmax(rows.residual(C0)[fixed]))]
-            return CertifiedResult(None, f"certified: infeasible start ({worst}): the start "
-                                   f"state breaks its own {worst} row", family=worst)
-        G, h, scale_q = G[~fixed], h[~fixed], scale[~fixed]
-        if i == 0:
-            margin0 = np.min(-rows.residual(C0)[~fixed] / scale_q)
-            if margin0 >= ACCEPT_MARGIN:
-                return CertifiedResult(C0, f"certified {where}: the unconstrained plan meets every "
-                                       f"row (margin {margin0:.4f})", t_switch, margin=margin0,
-                                       certificate=cert(C0, beta, gamma))
-        C, status, converged = _generate(solve, G, h - TIGHTEN, rows.residual(C0)[~fixed] / scale_q)
-        if C is None:
-            last_fail = f"QP {status}"
-            continue
-        if not converged:
-            last_fail = f"OSQP did not converge ({status})"
-            continue
-        res = rows.residual(C) / scale
-        res[fixed] = np.where(rows.residual(C)[fixed] <= 1e-9, -np.inf, np.inf)
-        margin = float(np.min(-res))
-        if margin >= ACCEPT_MARGIN:
-            return CertifiedResult(C, f"certified {where}: every row holds by >= {margin:.4f} "
-                                   f"(split {i + 1})", t_switch, margin=margin,
-                                   certificate=cert(C, beta, gamma))
-        worst = rows.family[int(np.argmax(res))]
-        last_fail = f"a {worst} row holds only by {margin:.4f} < {ACCEPT_MARGIN}"
-    # Which family binds: the rows the unconstrained plan breaks most, scaled like the QP's.
+        tried = attempt(prob, C0, solve, rows, shortcut=i == 0)
+        if tried.start_family:
+            fam = tried.start_family
+            return CertifiedResult(None, f"certified: infeasible start ({fam}): the start "
+                                   f"state breaks its own {fam} row", family=fam)
+        if tried.C is not None:
+            how = tried.message + ("" if tried.unconstrained else f" (split {i + 1})")
+            return CertifiedResult(tried.C, f"certified {where}: {how}", t_switch,
+                                   margin=tried.margin, certificate=cert(tried.C, beta, gamma))
+        last_fail = tried.message
+    return refusal(rows, C0, prob, last_fail)
+
+
+@dataclasses.dataclass
+class Attempt:
+    """One set of certificate rows tried: the accepted coefficients, or why not."""
+    C: np.ndarray | None
+    message: str = ""
+    margin: float = float("nan")
+    unconstrained: bool = False   # C is the unconstrained optimum (no QP)
+    start_family: str = ""        # a row on the start's own values broken: its family
+
+
+def attempt(prob, C0, solve, rows, shortcut: bool = True) -> Attempt:
+    """The QP over `rows` (fc.CertificateRows), accepted only if its rows hold in float64 by
+    ACCEPT_MARGIN. Rows on the start's own values (fixed by the boundary conditions, no free
+    coefficient in them) are exact: they must hold, with no margin for a solver. With
+    `shortcut`, the unconstrained optimum C0 is the answer when it meets every row."""
+    G, h, scale = prob.basis.reduce(rows.rows, return_scale=True)
+    fixed = np.linalg.norm(G * scale[:, None], axis=1) < 1e-9 * np.max(scale)
+    res0 = rows.residual(C0)
+    if np.any(res0[fixed] > 1e-9):
+        return Attempt(None, start_family=rows.family[fixed][int(np.argmax(res0[fixed]))])
+    G, h, scale_q = G[~fixed], h[~fixed], scale[~fixed]
+    accept = ACCEPT_MARGIN * solve.tolerance
+    if shortcut:
+        margin0 = float(np.min(-res0[~fixed] / scale_q))
+        if margin0 >= accept:
+            return Attempt(C0, f"the unconstrained plan meets every row (margin {margin0:.4f})",
+                           margin0, unconstrained=True)
+    C, status, converged, rows_in = _generate(solve, G, h - TIGHTEN * solve.tolerance,
+                                              res0[~fixed] / scale_q)
+    if C is None:
+        return Attempt(None, f"QP {status}{farkas_families(solve, rows.family[~fixed][rows_in])}")
+    if not converged:
+        return Attempt(None, f"the QP solver ({solve.name}) did not converge ({status})")
+    res = rows.residual(C) / scale
+    res[fixed] = np.where(rows.residual(C)[fixed] <= 1e-9, -np.inf, np.inf)
+    margin = float(np.min(-res))
+    if margin >= accept:
+        return Attempt(C, f"every row holds by >= {margin:.2e}", margin)
+    worst = rows.family[int(np.argmax(res))]
+    return Attempt(None, f"a {worst} row holds only by {margin:.2e} < {accept:.2e}")
+
+
+def farkas_families(solve, families) -> str:
+    """': infeasible together: <families>' from the solver's infeasibility certificate (the
+    rows with a positive Farkas multiplier cannot hold together), '' without one."""
+    from vioquad_drake.planning.least_distance import INFEASIBLE
+    last = solve.last
+    if last is None or last.status != INFEASIBLE or not len(last.multipliers):
+        return ""
+    u = last.multipliers
+    named = sorted(set(families[u > 1e-9 * float(np.max(u))]))
+    return f": infeasible together, the {' and '.join(named)} rows"
+
+
+def refusal(rows, C0, prob, last_fail: str) -> CertifiedResult:
+    """The refusal after every attempt failed, naming the family that binds: the rows the
+    unconstrained plan breaks most, scaled like the QP's."""
+    _, _, scale = prob.basis.reduce(rows.rows, return_scale=True)
     res0 = rows.residual(C0) / scale
     fams = sorted({f for f, r in zip(rows.family, res0) if r > 0})
     fam = rows.family[int(np.argmax(res0))] if len(res0) else ""
@@ -183,9 +223,10 @@ def certified_plan(prob, C0, solve, geometry: fc.CertificateGeometry, thrust, en
 
 
 def _generate(solve, G, h, res_guide):
-    """min |z|^2 s.t. G z <= h by constraint generation: OSQP gets the rows the guide breaks or
-    nearly meets, then every row a solution breaks, until none does; the solution is then the
-    optimum over all rows. (C or None, status, converged)."""
+    """min |z|^2 s.t. G z <= h by constraint generation: the solver gets the rows the guide
+    breaks or nearly meets, then every row a solution breaks (beyond the solver's tolerance),
+    until none does; the solution is then the optimum over all rows. (C or None, status,
+    converged, the rows in the last QP (mask))."""
     mask = res_guide > -GENERATION_SLACK
     status, converged, C = "", False, None
     for _ in range(MAX_GENERATION_ROUNDS):
@@ -193,10 +234,10 @@ def _generate(solve, G, h, res_guide):
             mask[np.argmax(res_guide)] = True
         C, status, converged = solve.reduced(G[mask], h[mask])
         if C is None or not converged:
-            return C, status, converged
+            return C, status, converged, mask
         z = solve.last_z
-        violated = (G @ z - h > GENERATION_TOL) & ~mask
+        violated = (G @ z - h > solve.tolerance) & ~mask
         if not np.any(violated):
-            return C, status, converged
+            return C, status, converged, mask
         mask |= violated
-    return C, status + " (rows still being added at the round limit)", False
+    return C, status + " (rows still being added at the round limit)", False, mask

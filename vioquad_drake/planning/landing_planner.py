@@ -12,6 +12,9 @@ is the QP on a Drake MathematicalProgram solved by OSQP, with the FOV rows of th
   for the pad in view at every t of [t0, t_switch] (`certified_fov`, docs/FOV_CERTIFICATE.md).
   A plan is accepted only if OSQP converged and its rows hold in float64 with a margin beyond
   the solver's tolerance; the exact projection is then checked as a verification.
+- "certified_image": the image rectangle itself, at the planned yaw, sufficient for the pad
+  in the image under the assumed attitude and position errors (`certified_image`,
+  `pyramid_certificate`; docs/FOV_CERTIFICATE.md, section 12). Opt-in: see its limits there.
 - "sampled": cones at sample times, calibrated by the exact check (`sampled_fov`).
 
 The half-angles come from the down camera's intrinsics less `fov_margin`
@@ -39,16 +42,19 @@ from vioquad_drake.core.flatness import attitude_from_thrust, flat_to_state
 from vioquad_drake.core.port_types import GRAVITY, KIND_LANDING
 from vioquad_drake.core.references import PolynomialReference
 from vioquad_drake.planning import fov_certificate as fc
+from vioquad_drake.planning import pyramid_certificate as pc
 from vioquad_drake.planning import fov_constraints as fov
 from vioquad_drake.planning import sampled_fov
 from vioquad_drake.planning.certified_fov import certified_plan
+from vioquad_drake.planning.certified_image import certified_image_plan
 from vioquad_drake.planning.flyability import (dense_times, envelope_check, nearest_heading,
                                                yaw_duration)
-from vioquad_drake.planning.min_snap import Boundary, PiecewiseLayout, ReducedBasis, ReducedQp
+from vioquad_drake.planning.min_snap import QP_SOLVERS, Boundary, PiecewiseLayout, ReducedBasis
 from vioquad_drake.planning.time_allocation import landing_duration
 
 K_R, K_PSI = 4, 2
 CHECK_RATE_HZ = 100.0
+CERTIFIED = ("certified", "certified_image")
 MAX_LENGTHEN = 3           # certified: re-plans with a longer duration when (4.21) fails
 LENGTHEN = 1.35
 NO_ENVELOPE_THRUST = (0.5 * GRAVITY, 1.5 * GRAVITY)  # rows of a plan asked without an envelope
@@ -64,7 +70,7 @@ class LandingPlan:
     solve_ms: float              # OSQP Solve calls (Drake re-runs setup in each)
     duration: float
     max_fov_violation_px: float  # pad centre outside the image border along the plan, 0 inside
-    method: str                  # "certified", "sampled", "thesis" or "none"
+    method: str                  # "certified", "certified_image", "sampled", "thesis", "none"
     t0: float = 0.0
     t_dur: float = 0.0           # the thesis's unfloored time allocation (regeneration rule)
     solves: int = 0
@@ -146,7 +152,7 @@ def plan_landing(t0, r0, v0, a0, yaw0, pad_position, pad_yaw, pad_velocity, conf
                          gravity, method, envelope, int(heading_symmetry))
             for key in spent:
                 spent[key] += getattr(plan, key)
-            if not (method == "certified" and plan.success and plan.envelope is not None
+            if not (method in CERTIFIED and plan.success and plan.envelope is not None
                     and not plan.envelope.ok):
                 break
             if attempt == MAX_LENGTHEN or duration is not None:
@@ -165,13 +171,20 @@ def plan_landing(t0, r0, v0, a0, yaw0, pad_position, pad_yaw, pad_velocity, conf
 
 
 class _Solver:
-    """OSQP over the reduced coordinates, with the time it takes."""
+    """The landing QP's solver (`planner.qp_solver`) over the reduced coordinates, with the
+    time it takes; `tolerance` what its solutions' unit rows may be off by, `last` its newest
+    answer's multipliers or infeasibility certificate (nnls; None for osqp)."""
 
-    def __init__(self, basis: ReducedBasis):
-        self.basis, self.qp = basis, None
+    def __init__(self, basis: ReducedBasis, name: str = "nnls"):
+        self.basis, self.name, self.qp = basis, name, None
+        self.tolerance = QP_SOLVERS[name].tolerance
         self.build_ms = self.solve_ms = 0.0
         self.solves = 0
         self.unconverged = 0
+
+    @property
+    def last(self):
+        return None if self.qp is None else self.qp.last
 
     def __call__(self, rows):
         """(C or None, status) over LocalRows."""
@@ -185,8 +198,9 @@ class _Solver:
 
     def reduced(self, G, h):
         """(C or None, status, converged) over rows already in reduced coordinates."""
-        if self.qp is None:
-            self.qp = ReducedQp(self.basis.reduced_size)
+        if self.qp is None:       # built at the first QP: most plans need none
+            self.qp = QP_SOLVERS[self.name](self.basis.reduced_size)
+            self.build_ms += self.qp.build_ms
         res = self.qp.solve(G, h)
         self.build_ms += res.build_ms
         self.solve_ms += res.solve_ms
@@ -202,6 +216,18 @@ def certificate_geometry(config, camera) -> fc.CertificateGeometry:
     return fc.CertificateGeometry(
         p_BC=np.asarray(camera.p_BC, dtype=float), kappa=fc.kappa_of(camera.R_BC),
         alpha=min(config.alpha_x, config.alpha_y), error=config.fov_position_margin,
+        keep_radius=config.fov_keep_radius)
+
+
+def image_geometry(config, camera) -> pc.PyramidGeometry:
+    """The image certificate's camera and assumptions for a config whose alphas are resolved:
+    the rectangle the alphas give back with `fov_margin` (the camera's own by default, an
+    explicit alpha's narrower one), the tracked attitude within `fov_margin` of the plan's."""
+    return pc.PyramidGeometry(
+        R_BC=np.asarray(camera.R_BC, dtype=float), p_BC=np.asarray(camera.p_BC, dtype=float),
+        half_width=float(np.tan(config.alpha_y + config.fov_margin)),
+        half_height=float(np.tan(config.alpha_x + config.fov_margin)),
+        attitude_margin=config.fov_margin, error=config.fov_position_margin,
         keep_radius=config.fov_keep_radius)
 
 
@@ -244,7 +270,7 @@ def _plan(t0, r0, v0, a0, yaw0, pad_position, pad_yaw, pad_velocity, config, cam
             return _fail(method, "infeasible start (4.8)-(4.9): |theta(t0)| = "
                          f"({abs(theta0[0]):.3f}, {abs(theta0[1]):.3f}) rad >= alpha", t0,
                          family="line of sight", **fail)
-    elif method in ("sampled", "certified"):
+    elif method in ("sampled",) + CERTIFIED:
         if not fov.is_down_looking(camera.R_BC) and method == "sampled":
             return _fail(method, "the sampled FOV method needs a down-looking camera", t0, **fail)
         if method == "sampled" and config.fov_calibrate:
@@ -275,7 +301,7 @@ def _plan(t0, r0, v0, a0, yaw0, pad_position, pad_yaw, pad_velocity, config, cam
     basis = ReducedBasis(layout, K_R, start, end, dims=3)
     prob = _Problem(layout=layout, basis=basis, yaw_coeffs=yaw_c, t0=t0, T=T, pad0=pad0,
                     pad_velocity=v_pad, camera=camera, config=config, gravity=gravity)
-    solve = _Solver(basis)
+    solve = _Solver(basis, config.qp_solver)
     build_ms = (time.perf_counter() - build) * 1e3
 
     def timing():
@@ -307,18 +333,20 @@ def _plan(t0, r0, v0, a0, yaw0, pad_position, pad_yaw, pad_velocity, config, cam
                                               thrust)
         if C is None:
             return _fail(method, message, t0, **fail, **timing())
-    elif method == "certified":
-        res = certified_plan(prob, C, solve, certificate_geometry(config, camera), thrust,
-                             end_height)
+    elif method in CERTIFIED:
+        res = (certified_plan(prob, C, solve, certificate_geometry(config, camera), thrust,
+                              end_height) if method == "certified" else
+               certified_image_plan(prob, C, solve, image_geometry(config, camera), thrust,
+                                    end_height))
         if res.C is None:
             return _fail(method, res.message, t0, family=res.family, **fail, **timing())
         C, message, certified_until = res.C, res.message, res.certified_until
         certificate = res.certificate
     if solve.unconverged:
         if method != "thesis" and method != "none":
-            return _fail(method, f"OSQP stopped at the iteration limit: not flown ({message})",
-                         t0, family="solver", **fail, **timing())
-        message += f" ({solve.unconverged} OSQP solve(s) stopped at the iteration limit)"
+            return _fail(method, f"the QP solver ({solve.name}) did not converge: not flown "
+                         f"({message})", t0, family="solver", **fail, **timing())
+        message += f" ({solve.unconverged} {solve.name} solve(s) did not converge)"
 
     check = prob.check(C, check_times)
     checked, pos, _ = check

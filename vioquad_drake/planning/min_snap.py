@@ -1,4 +1,5 @@
-"""Piecewise-polynomial minimum-derivative QPs (2.4)-(2.12), pure numpy plus Drake's OSQP.
+"""Piecewise-polynomial minimum-derivative QPs (2.4)-(2.12), pure numpy; the inequality-
+constrained ones solved exactly (`least_distance`) or by Drake's OSQP (`ReducedQp`).
 
 Each of the m segments is a polynomial of order n in *normalised local time* s = (t - t_j-1) / T_j
 in [0, 1]: p_j(s) = sum_i c_ij s^i. Coefficients then all carry the units of the flat output and
@@ -338,6 +339,9 @@ class ReducedQp:
     the boundary conditions and continuity exactly, so it is a valid trajectory, and the
     caller checks the FOV on it. Infeasibility (primal or dual) returns z = None."""
 
+    tolerance = OSQP_OPTIONS["eps_abs"]
+    last = None           # no multipliers kept
+
     def __init__(self, size: int, options=None):
         from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
         start = time.perf_counter()
@@ -374,6 +378,28 @@ class ReducedQp:
                         build_ms=build_ms, solve_ms=solve_ms, iterations=int(details.iter),
                         osqp_ms=1e3 * (details.setup_time + details.solve_time
                                        + details.polish_time))
+
+
+class LeastDistanceQp:
+    """min |z|^2 s.t. G z <= h solved exactly (`least_distance`, Lawson-Hanson NNLS): the
+    landing QP's default solver (`planner.qp_solver: nnls`). Same interface as `ReducedQp`;
+    `last` keeps the newest answer (multipliers, or Farkas's certificate when infeasible)."""
+
+    tolerance = 1e-5      # a solution's unit rows hold to ~1e-9; accepted ones by 1.25x this
+
+    def __init__(self, size: int, options=None):
+        self.size, self.build_ms, self.last = size, 0.0, None
+
+    def solve(self, G, h) -> QpResult:
+        from vioquad_drake.planning.least_distance import SOLVED, least_distance
+        start = time.perf_counter()
+        self.last = least_distance(G, h)
+        return QpResult(z=self.last.z, converged=self.last.status == SOLVED,
+                        status=self.last.status, build_ms=0.0,
+                        solve_ms=(time.perf_counter() - start) * 1e3)
+
+
+QP_SOLVERS = {"nnls": LeastDistanceQp, "osqp": ReducedQp}
 
 
 def min_snap_through(breaks: Sequence[float], start: Boundary, end: Boundary,

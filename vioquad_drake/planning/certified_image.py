@@ -1,0 +1,161 @@
+"""The `certified_image` FOV method: the image rectangle itself certified in continuous time
+(`pyramid_certificate`), where `certified` certifies the cone inscribed in it
+(docs/FOV_CERTIFICATE.md, section 12). Per plan: the certified segments (all, or all but the
+last when the body-over-pad end is below `pyramid_certificate.switch_height`); per piece of each
+segment a reference thrust direction z_ref, the unconstrained plan's mean one there, and a tilt
+budget beta around it: the largest angle the unconstrained plan's thrust takes from z_ref there
+plus a slack (BETA_SLACKS, tried in turn, within [BETA_FLOOR, BETA_MAX]; the short first pieces
+of segment 0 get START_SLACK only: the start fixes the thrust there); each set of rows goes
+through `certified_fov.attempt` (the QP, the float64 acceptance). A start outside its own rows
+at the smallest budget is refused at once.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from vioquad_drake.planning import fov_certificate as fc
+from vioquad_drake.planning import pyramid_certificate as pc
+from vioquad_drake.planning.certified_fov import CertifiedResult, attempt, refusal
+
+BETA_FLOOR = 0.04      # rad: smallest tilt budget of a piece
+BETA_MAX = 0.45        # rad: the image shrinks by the budget: more is hardly ever certified
+BETA_SLACKS = (0.03, 0.08, 0.16)   # budget above the unconstrained plan's own tilt, per try
+FIRST_PIECE_S = 0.1    # s: pieces of segment 0 shorter than this get START_SLACK only
+START_SLACK = 0.01
+REFINE_ROUNDS = 3      # the references re-taken from the accepted plan at most this often
+REFINE_GAIN = 0.02     # while the cost falls by this fraction
+
+
+@dataclasses.dataclass(frozen=True)
+class ImageCertificate:
+    """What an accepted plan's rows were built from, to re-check them against a new pad
+    estimate (the rows are affine in the pad position) while the plan is flown."""
+    layout: object
+    C: np.ndarray
+    segments: tuple
+    beta: tuple                 # per segment: the tilt budget of each piece
+    z_ref: tuple                # per segment: each piece's reference thrust direction (P, 3)
+    yaw_coeffs: np.ndarray
+    geometry: pc.PyramidGeometry
+    pad_velocity: np.ndarray
+    thrust: tuple
+    gravity: float
+    K: int
+    pieces: int
+    t0: float
+
+    def rows(self, pad_at_break, segments=None) -> fc.CertificateRows:
+        return pc.pyramid_rows(self.layout, self.segments if segments is None else segments,
+                               self.beta, self.yaw_coeffs, self.geometry, pad_at_break,
+                               self.pad_velocity, self.thrust, self.gravity, K=self.K,
+                               pieces=self.pieces, z_ref=self.z_ref)
+
+    def margin(self, pad_position, t: float) -> float:
+        """Smallest margin (rows' value below their bound, scaled by their length) of the rows
+        of the segments not yet over at time t, with the pad centre at `pad_position` at time
+        t: > 0 the plan still certifies."""
+        L = self.layout
+        pad_t0 = np.asarray(pad_position, dtype=float) - self.pad_velocity * (t - self.t0)
+        rest = tuple(k for k in self.segments if L.breaks[k + 1] > t)
+        if not rest:
+            return float("inf")
+        pads = pad_t0 + np.outer(L.breaks[:-1] - self.t0, self.pad_velocity)
+        rows = self.rows(pads, rest)
+        norm = np.linalg.norm(rows.rows.coef.reshape(len(rows.rows.ub), -1), axis=1)
+        return float(np.min(-rows.residual(self.C) / np.maximum(norm, 1e-12)))
+
+
+def tilt_budgets(prob, C0, segments, slack: float) -> tuple:
+    """(beta, z_ref) per segment, per piece: the unconstrained plan's mean thrust direction
+    there, and the largest angle of its thrust from it plus `slack`, within [BETA_FLOOR,
+    BETA_MAX]; the short first pieces START_SLACK only (the thrust can hardly change there, and
+    every radian of budget shrinks the image the start sees)."""
+    pieces = int(prob.config.fov_subdivisions)
+    betas, zs = [], []
+    for k in range(prob.layout.segments):
+        ends = fc.piece_breaks(pieces, k == 0)
+        z, spread = pc.thrust_directions(prob.layout, C0, k, ends, prob.gravity)
+        if k not in segments:
+            betas.append(np.full(len(ends) - 1, BETA_FLOOR))
+            zs.append(z)
+            continue
+        beta = np.clip(spread + slack, BETA_FLOOR, BETA_MAX)
+        if k == 0:
+            first = np.diff(ends) * prob.layout.durations[0] < FIRST_PIECE_S
+            beta[first] = np.clip(spread[first] + START_SLACK, START_SLACK, BETA_MAX)
+        betas.append(beta)
+        zs.append(z)
+    return tuple(betas), tuple(zs)
+
+
+def refine(prob, C0, solve, tried, cert, certified, slack, pads_at_break):
+    """The references (z_ref, beta) taken again from the accepted plan, which tilts where the
+    unconstrained one did not, and the QP solved again, while its cost (|z|^2 of the reduced
+    coordinates: the snap cost above the unconstrained one's) falls by REFINE_GAIN; every
+    plan kept is itself certified. -> (attempt, certificate, rounds kept)."""
+    cost, rounds = float(solve.last_z @ solve.last_z), 0
+    for _ in range(REFINE_ROUNDS):
+        beta, z_ref = tilt_budgets(prob, tried.C, certified, slack)
+        cand = dataclasses.replace(cert, beta=beta, z_ref=z_ref)
+        again = attempt(prob, C0, solve, cand.rows(pads_at_break), shortcut=False)
+        if again.C is None:
+            break
+        new_cost = float(solve.last_z @ solve.last_z)
+        if new_cost > (1.0 - REFINE_GAIN) * cost:
+            if new_cost < cost:
+                tried, cert, rounds = again, cand, rounds + 1
+            break
+        tried, cert, cost, rounds = again, cand, new_cost, rounds + 1
+    return tried, cert, rounds
+
+
+def certified_image_plan(prob, C0, solve, geometry: pc.PyramidGeometry, thrust,
+                         end_height) -> CertifiedResult:
+    """-> CertifiedResult. `prob` the landing planner's problem, `C0` the unconstrained optimum,
+    `solve` its solver, `thrust` (tau_min, tau_max), `end_height` the body's end height above
+    the pad."""
+    cfg, L, g = prob.config, prob.layout, prob.gravity
+    K, pieces = int(cfg.fov_normals), int(cfg.fov_subdivisions)
+    m = L.segments
+    h_switch = pc.switch_height(geometry, BETA_FLOOR)
+    end_ok = end_height >= h_switch
+    certified = tuple(range(m if end_ok else m - 1))
+    if not certified:
+        return CertifiedResult(None, "certified_image: one segment ends over the pad below the "
+                               f"switch height {h_switch:.2f} m, nothing left to certify",
+                               family=fc.SIGHT)
+    t_switch = float(L.breaks[len(certified)])
+    where = "to the end" if end_ok else f"to t_switch = t0 + {t_switch - prob.t0:.2f} s"
+    a0 = L.evaluate(C0, [prob.t0], 2)[0]
+    if a0[2] + g < thrust[0] or np.linalg.norm(a0 + [0, 0, g]) > thrust[1]:
+        return CertifiedResult(None, "certified_image: infeasible start (thrust): |a0 + g| "
+                               f"outside [{thrust[0]:.2f}, {thrust[1]:.2f}] m/s^2",
+                               family=fc.THRUST)
+    pads_at_break = prob.pads(L.breaks[:-1])
+    last_fail, rows = "", None
+    for i, slack in enumerate(BETA_SLACKS):
+        beta, z_ref = tilt_budgets(prob, C0, certified, slack)
+        cert = ImageCertificate(L, C0, certified, beta, z_ref, prob.yaw_coeffs, geometry,
+                                prob.pad_velocity, tuple(thrust), g, K, pieces, prob.t0)
+        rows = cert.rows(pads_at_break)
+        tried = attempt(prob, C0, solve, rows)
+        if tried.start_family:
+            if i > 0:     # a larger budget shrinks the image at the start too: no use trying
+                break
+            fam = tried.start_family
+            return CertifiedResult(None, f"certified_image: infeasible start ({fam}): the "
+                                   f"start state breaks its own {fam} rows", family=fam)
+        if tried.C is not None:
+            how = tried.message + ("" if tried.unconstrained else f" (tilt slack {slack})")
+            if not tried.unconstrained:
+                tried, cert, rounds = refine(prob, C0, solve, tried, cert, certified, slack,
+                                             pads_at_break)
+                how += f", references refined {rounds}x" if rounds else ""
+            return CertifiedResult(tried.C, f"certified_image {where}: {how}", t_switch,
+                                   margin=tried.margin,
+                                   certificate=dataclasses.replace(cert, C=tried.C))
+        last_fail = tried.message
+    return refusal(rows, C0, prob, last_fail)

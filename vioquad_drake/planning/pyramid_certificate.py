@@ -1,0 +1,234 @@
+"""The image rectangle certified in continuous time: rows linear in the position coefficients
+whose satisfaction proves that the pad centre (and a horizontal disc of `keep_radius` around it)
+projects inside the down camera's image rectangle at every t of the certified pieces, for any
+attitude within `attitude_margin` of the flatness attitude and any position within `error` per
+axis of the plan. The argument is in docs/FOV_CERTIFICATE.md, section 12; in short, per piece p
+(a subinterval of a segment) with a reference thrust direction z_ref (tilt tau_ref from
+vertical), a tilt budget beta_p around it and the planned yaw inside
+[psi_ref - delta_p, psi_ref + delta_p] (the yaw polynomial's Bernstein enclosure there):
+
+- the reference camera is the mount on the body of flatness attitude R(z_ref, psi_ref): fixed
+  on the piece. The actual camera differs from it by a rotation of at most
+  eps_p = delta_p / cos(tau_ref) + beta_p / cos(tau_ref + beta_p) + attitude_margin
+  (`rotation_budget`: the yaw, then the thrust direction, then tracking), so each image
+  face's plane moves by at most eps_p;
+- (P) a line of sight w whose angle from each face plane of the reference image pyramid is at
+  least eps_p is inside the actual image. With w = (a, b, d) in reference camera axes and
+  (a/d, b/d) in the image box [-U, U] x [-V, V], |w| <= d + A |a| + B |b| (a convex function
+  below a linear one at the box's vertices), so the face-angle condition n_s . w >= sin(eps) |w|
+  follows from the linear rows (n_s - sin(eps) (o +- A c1 +- B c2)) . w >= 0 (two signs per
+  face: the other two are implied by the opposite face's rows), with margins for the disc, the
+  position error and the camera offset's rotation;
+- (D) the camera at least `min_depth` above the pad along the reference optical axis;
+- (T) the thrust a + g e3 inside the cone of half-angle beta_p around z_ref (its K-gon inner
+  polygon, homogeneous: linear), (F) its magnitude within the thrust bounds.
+Every row is imposed on all Bernstein coefficients of its piece (the convex-hull property).
+Choosing z_ref where the plan will tilt (decelerating, turning toward the pad) is what makes
+the certificate direction-aware: the reference camera already looks where the tilted one
+will, and only the deviation beta_p costs image.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from math import cos, pi, sqrt
+
+import numpy as np
+
+from vioquad_drake.core.flatness import attitude_from_thrust
+from vioquad_drake.planning import fov_certificate as fc
+from vioquad_drake.planning.min_snap import LocalRows, PiecewiseLayout
+
+DEPTH = "depth"
+
+
+VERTICAL = np.array([0.0, 0.0, 1.0])
+
+
+def reference_attitude(z_ref, psi_ref: float) -> np.ndarray:
+    """R(z_ref, psi_ref): the flatness attitude with body z along z_ref at yaw psi_ref."""
+    z = np.asarray(z_ref, dtype=float)
+    return attitude_from_thrust((z / np.linalg.norm(z))[None], np.array([float(psi_ref)]))[0][0]
+
+
+def cone_normals(z_ref, K: int) -> np.ndarray:
+    """K unit vectors perpendicular to z_ref, evenly around it (K, 3)."""
+    z = np.asarray(z_ref, dtype=float) / np.linalg.norm(z_ref)
+    e1 = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(z, e1)
+    ang = 2.0 * pi * np.arange(K) / K
+    return np.cos(ang)[:, None] * e1 + np.sin(ang)[:, None] * e2
+
+
+def tilt_of(z_ref) -> float:
+    z = np.asarray(z_ref, dtype=float)
+    return float(np.arctan2(np.hypot(z[0], z[1]), z[2]))
+
+
+@dataclasses.dataclass(frozen=True)
+class PyramidGeometry:
+    """The camera and the assumptions the (P) rows need."""
+    R_BC: np.ndarray          # camera axes in the body (x: image u, y: image v, z: optical)
+    p_BC: np.ndarray          # camera position on the body, m
+    half_width: float         # U = tan: the image's half-width in normalised coordinates (u)
+    half_height: float        # V (v)
+    attitude_margin: float    # tracked attitude within this angle of the flatness one, rad
+    error: float              # position error per axis (tracking + pad estimate), m
+    keep_radius: float        # horizontal disc around the pad centre kept in view, m
+    min_depth: float = 0.02   # the camera this far above the pad along the optical axis, m
+
+    def slopes(self):
+        """(A, B): |w| <= d + A |a| + B |b| for a/d in [-U, U], b/d in [-V, V]."""
+        U, V = self.half_width, self.half_height
+        return (sqrt(1 + U * U) - 1) / U, (sqrt(1 + V * V) - 1) / V
+
+    def rotation_budget(self, beta, delta, tau_ref=0.0) -> np.ndarray:
+        """eps: the largest rotation of the actual camera from the reference one, for a yaw
+        within delta of psi_ref and a thrust direction within beta of z_ref (tilt tau_ref):
+        along the flatness map the body turns by at most |d psi| / cos(tilt) for a yaw change
+        and |d z| / cos(tilt) for a change of thrust direction (docs, section 12), so a path
+        through (z_ref, psi) gives this bound; then the tracking error."""
+        beta, tau = np.asarray(beta, dtype=float), np.asarray(tau_ref, dtype=float)
+        if np.any(tau + beta >= pi / 2):
+            raise ValueError("tilt budget reaches the horizontal")
+        return (np.asarray(delta) / np.cos(tau) + beta / np.cos(tau + beta)
+                + self.attitude_margin)
+
+    def face_rows(self, psi_ref: float, eps: float, z_ref=VERTICAL):
+        """(L (8, 3), margin (8,)): rows L w >= margin on the nominal line of sight
+        w = l - r - R_ref p_BC, and (o (3,), depth margin) of the (D) row, for the reference
+        attitude R_ref = R(z_ref, psi_ref)."""
+        Rz = reference_attitude(z_ref, psi_ref)
+        C = Rz @ np.asarray(self.R_BC, dtype=float)
+        c1, c2, o = C[:, 0], C[:, 1], C[:, 2]
+        U, V = self.half_width, self.half_height
+        A, B = self.slopes()
+        faces = [(U * o - c1) / sqrt(1 + U * U), (U * o + c1) / sqrt(1 + U * U),
+                 (V * o - c2) / sqrt(1 + V * V), (V * o + c2) / sqrt(1 + V * V)]
+        se = np.sin(eps)
+        # Per face, |w| <= d + A |a| + B |b| with the sign of its own axis toward it only: on
+        # the other side of the centre the opposite face's row is the stronger (for a < 0,
+        # n_right . w >= n_left . w), so two rows (+- the other axis) per face suffice.
+        L = np.array([n - se * (o + own + other)
+                      for n, own, others in (
+                          (faces[0], A * c1, (B * c2, -B * c2)),
+                          (faces[1], -A * c1, (B * c2, -B * c2)),
+                          (faces[2], B * c2, (A * c1, -A * c1)),
+                          (faces[3], -B * c2, (A * c1, -A * c1)))
+                      for other in others])
+        chord = 2.0 * np.sin(eps / 2.0) * float(np.linalg.norm(self.p_BC))
+        # What the nominal line of sight may be off by: a point of the disc, the position
+        # error (a box), the offset p_BC rotated by the camera's rotation from the reference.
+        margin = (np.hypot(L[:, 0], L[:, 1]) * self.keep_radius
+                  + np.abs(L).sum(axis=1) * self.error + np.linalg.norm(L, axis=1) * chord)
+        depth_margin = (self.min_depth + float(np.hypot(o[0], o[1])) * self.keep_radius
+                        + float(np.abs(o).sum()) * self.error + chord)
+        return L, margin, o, Rz @ np.asarray(self.p_BC, dtype=float), depth_margin
+
+
+def yaw_enclosure(layout: PiecewiseLayout, yaw_coeffs, k: int, ends) -> tuple:
+    """(psi_ref (P,), delta (P,)) on the pieces of segment k between `ends`: the middle and the
+    half-width of the yaw polynomial's Bernstein enclosure on each piece."""
+    n = layout.order
+    Bm = fc.bernstein_matrix(n, ends).reshape(len(ends) - 1, n + 1, n + 1)
+    b = np.einsum("pij,j->pi", Bm, np.asarray(yaw_coeffs)[0, k])
+    lo, hi = b.min(axis=1), b.max(axis=1)
+    return (lo + hi) / 2.0, (hi - lo) / 2.0
+
+
+def pyramid_rows(layout: PiecewiseLayout, segments, beta, yaw_coeffs, geometry: PyramidGeometry,
+                 pad_at_break, pad_velocity, thrust, gravity: float, K: int = 8,
+                 pieces: int = 2, z_ref=None) -> fc.CertificateRows:
+    """(T), (F), (P), (D) rows on the listed segments; beta[k] (P_k,) the tilt budget of each
+    piece of segment k (fc.piece_breaks(pieces, k == 0)) around z_ref[k] (P_k, 3) (None:
+    vertical), yaw_coeffs (1, m, n+1) the planned yaw, pad_at_break (m, 3) the pad centre at
+    each segment's start, thrust (tau_min, tau_max)."""
+    n = layout.order
+    cK = cos(pi / K)
+    D2 = fc.derivative_matrix(n, 2)
+    tau_min, tau_max = thrust
+    segs, coefs, ubs, fams = [], [], [], []
+
+    def add(seg, coef, ub, fam):
+        segs.append(np.full(len(ub), seg))
+        coefs.append(coef)
+        ubs.append(ub)
+        fams.extend([fam] * len(ub))
+
+    for k in segments:
+        ends = fc.piece_breaks(pieces, k == 0)
+        P = len(ends) - 1
+        Tk = layout.durations[k]
+        Ba = (fc.bernstein_matrix(n - 2, ends) @ D2 / Tk ** 2).reshape(P, n - 1, n + 1)
+        Bp = fc.bernstein_matrix(n, ends).reshape(P, n + 1, n + 1)
+        psi_ref, delta = yaw_enclosure(layout, yaw_coeffs, k, ends)
+        b_k = np.broadcast_to(np.asarray(beta[k], dtype=float), (P,))
+        zr = (np.tile(VERTICAL, (P, 1)) if z_ref is None
+              else np.broadcast_to(np.asarray(z_ref[k], dtype=float).reshape(-1, 3), (P, 3)))
+        zr = zr / np.linalg.norm(zr, axis=1, keepdims=True)
+        eps = geometry.rotation_budget(b_k, delta, [tilt_of(z) for z in zr])
+        l0 = np.asarray(pad_at_break[k], dtype=float)
+        lv = np.asarray(pad_velocity, dtype=float) * Tk
+        for p in range(P):
+            A_p, B_p = Ba[p], Bp[p]
+            ra = len(A_p)
+            tb, z = np.tan(b_k[p]), zr[p]
+            # (T): m_j . (a + g e3) <= cK tan(beta) z_ref . (a + g e3), m_j around z_ref
+            W = cone_normals(z, K) - cK * tb * z[None, :]                    # (K, 3)
+            coef = W[:, None, :, None] * A_p[None, :, None, :]               # (K, ra, 3, n+1)
+            add(k, coef.reshape(-1, 3, n + 1), np.repeat(-gravity * W[:, 2], ra), fc.TILT)
+            # (F): tau_min <= z_ref . (a + g e3) <= tau_max cos(beta)
+            coef = np.stack([z[None, :, None] * A_p[:, None, :],
+                             -z[None, :, None] * A_p[:, None, :]])            # (2, ra, 3, n+1)
+            add(k, coef.reshape(-1, 3, n + 1),
+                np.concatenate([np.full(ra, tau_max * np.cos(b_k[p]) - gravity * z[2]),
+                                np.full(ra, gravity * z[2] - tau_min)]), fc.THRUST)
+            # (P): L (l - r - q) >= margin  <=>  L r <= L l - L q - margin, per Bernstein
+            # coefficient of the piece (l is linear in s: its coefficients are l0 + b_s lv).
+            L, margin, o, q, depth_margin = geometry.face_rows(float(psi_ref[p]), float(eps[p]),
+                                                               z)
+            lin = B_p[:, 1]
+            pads = l0[None, :] + lin[:, None] * lv[None, :]                  # (rp, 3)
+            coef = L[:, None, :, None] * B_p[None, :, None, :]               # (8, rp, 3, n+1)
+            ub = (pads @ L.T).T - (L @ q)[:, None] - margin[:, None]         # (8, rp)
+            add(k, coef.reshape(-1, 3, n + 1), ub.reshape(-1), fc.SIGHT)
+            # (D): o . (l - r - q) >= depth_margin
+            coef = o[None, :, None] * B_p[:, None, :]
+            add(k, coef, pads @ o - o @ q - depth_margin, DEPTH)
+    if not segs:
+        return fc.CertificateRows(LocalRows.stack([]), np.zeros(0, dtype=object))
+    return fc.CertificateRows(LocalRows(np.concatenate(segs), np.concatenate(coefs),
+                                        np.concatenate(ubs)), np.array(fams, dtype=object))
+
+
+def thrust_directions(layout: PiecewiseLayout, C, k: int, ends, gravity: float,
+                      samples: int = 12) -> tuple:
+    """(z_ref (P, 3), spread (P,)) of the plan C on each piece of segment k: the mean unit
+    thrust direction and the largest angle of the sampled ones from it."""
+    zs, spread = [], []
+    for a, b in zip(ends[:-1], ends[1:]):
+        t = layout.breaks[k] + layout.durations[k] * np.linspace(a, b, samples)
+        A = layout.evaluate(C, t, 2) + [0.0, 0.0, gravity]
+        u = A / np.maximum(np.linalg.norm(A, axis=1, keepdims=True), 1e-9)
+        z = u.mean(axis=0)
+        z /= np.linalg.norm(z)
+        zs.append(z)
+        spread.append(float(np.max(np.arccos(np.clip(u @ z, -1.0, 1.0)))))
+    return np.array(zs), np.array(spread)
+
+
+def switch_height(geometry: PyramidGeometry, beta_floor: float) -> float:
+    """Body height above the pad below which the end pose (level, right above the pad centre)
+    cannot be certified: with the body h above the pad, w = -(h e3) - R_z p_BC, and every
+    (P) and (D) row L . w >= margin is linear in h, so
+    h_switch = max over rows of (margin + L . R_z p_BC) / (-L_z) (the yaw turns L and R_z p_BC
+    together: it does not matter), at tilt beta_floor, no yaw change, the geometry's margins."""
+    eps = float(geometry.rotation_budget(beta_floor, 0.0))
+    L, margin, o, q, depth_margin = geometry.face_rows(0.0, eps)
+    rows = np.vstack([L, o[None]])
+    margins = np.concatenate([margin, [depth_margin]])
+    down = -rows[:, 2]
+    if np.any(down <= 1e-9):
+        return float("inf")
+    return float(np.max((margins + rows @ q) / down))
