@@ -172,3 +172,41 @@ def test_an_alpha_wider_than_the_camera_is_refused_at_construction():
     with pytest.raises(ValueError, match="planner.alpha_y"):
         FovMinSnapPlanner(wide, sc.search, CameraModel.from_camera_config(sc.sensors.down_camera),
                           0.1)
+
+
+def test_a_regeneration_rising_back_up_is_not_flown_while_the_current_plan_holds():
+    """Near the pad a narrow down camera (fx = fy = 554) makes the certified rows ask a
+    regeneration from 0.45 m, descending at 0.4 m/s 7 cm off the pad, to climb 0.6 m to keep
+    the pad in view; regenerated at every 0.6 of a plan, the landing would never end (seen in
+    a campaign: 65 s of bobbing at 0.4-0.6 m). While the plan being flown still certifies
+    with the newest pad estimate, it is kept; once it does not, the rising plan is flown."""
+    import dataclasses
+    from vioquad_drake.config.planner_config import flight_envelope
+    from vioquad_drake.core.camera_model import down_camera_mount
+    from vioquad_drake.planning.fov_min_snap_planner import REGEN_MAX_RISE, _rise
+    sc = Scenario()
+    base = CameraModel.from_camera_config(sc.sensors.down_camera)
+    cam = CameraModel(dataclasses.replace(base.intrinsics, fx=554.0, fy=554.0),
+                      down_camera_mount())
+    system = FovMinSnapPlanner(sc.planner, sc.search, cam, 0.1,
+                               envelope=flight_envelope(sc.controller.pampc, 18.67))
+    pad = PadEstimate(X_WA=RigidTransform(RollPitchYaw(0, 0, 1.2), PAD), t_last=0.0,
+                      visible=True, valid=True)
+    low = state(PAD + [-0.059, 0.041, 0.45], [0.0, 0.0, -0.4])
+    rising, first = system.plan(0.0, PlanRequest(seq=1, kind="landing", time=0.0), low, pad,
+                                None)
+    assert first.success and _rise(rising, 0.45) > 0.3, first.message
+    current, status = system.plan(0.0, PlanRequest(seq=2, kind="landing", time=0.0),
+                                  state(PAD + [-0.059, 0.041, 1.5]), pad, None)
+    assert status.success and current.kind == "landing"
+    ref, kept = system.plan(2.0, PlanRequest(seq=3, kind="landing", time=2.0), low, pad, current)
+    assert ref is None and not kept.success and kept.current_plan_valid, kept.message
+    assert kept.refused_family == "climb" and f"> {REGEN_MAX_RISE} m" in kept.message
+    assert "kept the plan being flown, which still certifies" in kept.message
+    moved = PadEstimate(X_WA=RigidTransform(RollPitchYaw(0, 0, 1.2), PAD + [0.4, 0.0, 0.0]),
+                        t_last=2.0, visible=True, valid=True)
+    low_moved = state(PAD + [0.341, 0.041, 0.45], [0.0, 0.0, -0.4])
+    ref, flown = system.plan(2.0, PlanRequest(seq=4, kind="landing", time=2.0), low_moved,
+                             moved, current)
+    assert flown.success and ref is not None, flown.message
+    assert _rise(ref, 0.45) > REGEN_MAX_RISE      # it rises, and is flown: the old plan fails

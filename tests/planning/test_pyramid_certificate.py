@@ -24,7 +24,8 @@ from vioquad_drake.planning.min_snap import basis
 
 PAD = np.array([4.0, 4.0, 0.0])
 G = 9.81
-MOUNTS = {"centred": (0.0, 0.0, -0.05), "offset": (0.108, 0.0, 0.0)}
+MOUNTS = {"centred": (0.0, 0.0, -0.05), "offset": (0.108, 0.0, 0.0),
+          "tilted": ((0.05, 0.0, -0.05), 0.12)}   # pitched 0.12 rad: the yaw goes into eps
 # Starts whose rows bind (moving away from the pad, the pad near the image's corner, a yaw
 # change) and one where they do not.
 STARTS = {
@@ -98,8 +99,14 @@ def scenario():
 
 
 def camera_for(scenario, mount):
+    from pydrake.math import RigidTransform, RotationMatrix
     base = CameraModel.from_camera_config(scenario.sensors.down_camera)
-    return CameraModel(base.intrinsics, down_camera_mount(MOUNTS[mount]))
+    spec = MOUNTS[mount]
+    if len(spec) == 2:
+        X = down_camera_mount(spec[0])
+        X = RigidTransform(RotationMatrix.MakeYRotation(spec[1]) @ X.rotation(), X.translation())
+        return CameraModel(base.intrinsics, X)
+    return CameraModel(base.intrinsics, down_camera_mount(spec))
 
 
 @pytest.fixture(scope="module")
@@ -255,6 +262,27 @@ def test_the_tilt_rows_keep_the_thrust_in_the_cone_around_the_reference():
     assert inside >= 100 and outside >= 100
 
 
+def test_the_turned_region_stays_in_the_image_under_turns_about_the_optical_axis():
+    """Points meeting the spin rows (eps = 0, no margins), turned about the optical axis by
+    up to spin, stay in the image box; with spin = 0 the rows are the box itself."""
+    rng = np.random.default_rng(8)
+    geom = pc.PyramidGeometry(np.eye(3), np.zeros(3), 1.0094, 0.757, 0.0, 0.0, 0.0)
+    U, V = geom.half_width, geom.half_height
+    for spin in (0.0, 0.1, 0.4):
+        L, margin, o, q, _ = geom.face_rows(0.0, 0.0, spin=spin)
+        kept = 0
+        for _ in range(3000):
+            w = np.array([rng.uniform(-U, U), rng.uniform(-V, V), 1.0]) * rng.uniform(0.2, 3)
+            if np.any(L @ w < margin):
+                continue
+            kept += 1
+            for g in np.linspace(-spin, spin, 9):
+                c, s_ = np.cos(g), np.sin(g)
+                a, b = c * w[0] - s_ * w[1], s_ * w[0] + c * w[1]
+                assert abs(a) <= U * w[2] + 1e-12 and abs(b) <= V * w[2] + 1e-12
+        assert kept > (2900 if spin == 0 else 300)
+
+
 def test_the_length_of_a_ray_in_the_image_box_is_below_its_linear_bound():
     """|w| <= d + A |a| + B |b| for (a/d, b/d) in [-U, U] x [-V, V], equal at the corners."""
     geom = pc.PyramidGeometry(np.eye(3), np.zeros(3), 1.0094, 0.757, 0.05, 0.03, 0.015)
@@ -283,3 +311,22 @@ def test_offset_mount_certifies_up_to_the_switch(scenario, plans):
     assert "t_switch" in p.message
     h_centred = pc.switch_height(plans["centred", "hover"].certificate.geometry, 0.04)
     assert h_centred < h_offset
+
+
+def test_an_infeasible_refusal_names_the_families_of_its_farkas_certificate(scenario):
+    """A start 2.85 m up with the pad 33 deg off the axis, near the image's edge: the image
+    rows cannot hold together. The refusal says so from the exact solver's Farkas certificate
+    (no extra solve), naming the families whose rows it combines, and a refusal is never a
+    plan."""
+    envelope = flight_envelope(scenario.controller.pampc, 18.67)
+    config = dataclasses.replace(scenario.planner, fov_method="certified_image")
+    cam = camera_for(scenario, "centred")
+    r0 = np.array([5.79417849, 3.49842493, 2.85102086])
+    v0 = np.array([-0.17716416, 0.19394269, 0.00329623])
+    p = plan_landing(0.0, r0, v0, np.zeros(3), 2.527263167878549, PAD, 5.341522505712471,
+                     np.zeros(3), config, cam, 0.1, envelope=envelope, heading_symmetry=1)
+    assert not p.success and p.reference is None
+    assert "QP infeasible: infeasible together, the " in p.message, p.message
+    named = p.message.split("infeasible together, the ")[1].split(" rows")[0].split(" and ")
+    assert set(named) <= {"line of sight", "tilt", "thrust", "depth"} and "line of sight" in named
+    assert p.refused_family == "line of sight"

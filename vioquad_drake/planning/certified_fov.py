@@ -210,14 +210,14 @@ def farkas_families(solve, families) -> str:
     return f": infeasible together, the {' and '.join(named)} rows"
 
 
-def refusal(rows, C0, prob, last_fail: str) -> CertifiedResult:
+def refusal(rows, C0, prob, last_fail: str, method: str = "certified") -> CertifiedResult:
     """The refusal after every attempt failed, naming the family that binds: the rows the
     unconstrained plan breaks most, scaled like the QP's."""
     _, _, scale = prob.basis.reduce(rows.rows, return_scale=True)
     res0 = rows.residual(C0) / scale
     fams = sorted({f for f, r in zip(rows.family, res0) if r > 0})
     fam = rows.family[int(np.argmax(res0))] if len(res0) else ""
-    return CertifiedResult(None, f"certified: no plan ({last_fail}); the unconstrained plan "
+    return CertifiedResult(None, f"{method}: no plan ({last_fail}); the unconstrained plan "
                            f"breaks the {', '.join(fams) or 'no'} rows, most the {fam} rows",
                            family=fam)
 

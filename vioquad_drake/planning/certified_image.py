@@ -20,9 +20,9 @@ from vioquad_drake.planning import fov_certificate as fc
 from vioquad_drake.planning import pyramid_certificate as pc
 from vioquad_drake.planning.certified_fov import CertifiedResult, attempt, refusal
 
-BETA_FLOOR = 0.04      # rad: smallest tilt budget of a piece
+BETA_FLOOR = 0.02      # rad: smallest tilt budget of a piece
 BETA_MAX = 0.45        # rad: the image shrinks by the budget: more is hardly ever certified
-BETA_SLACKS = (0.03, 0.08, 0.16)   # budget above the unconstrained plan's own tilt, per try
+BETA_SLACKS = (0.01, 0.03, 0.08)   # budget above the reference plan's own spread, per try
 FIRST_PIECE_S = 0.1    # s: pieces of segment 0 shorter than this get START_SLACK only
 START_SLACK = 0.01
 REFINE_ROUNDS = 3      # the references re-taken from the accepted plan at most this often
@@ -112,11 +112,16 @@ def refine(prob, C0, solve, tried, cert, certified, slack, pads_at_break):
     return tried, cert, rounds
 
 
-def certified_image_plan(prob, C0, solve, geometry: pc.PyramidGeometry, thrust,
-                         end_height) -> CertifiedResult:
+def certified_image_plan(prob, C0, solve, geometry: pc.PyramidGeometry, thrust, end_height,
+                         more_references=None, acceptable=None) -> CertifiedResult:
     """-> CertifiedResult. `prob` the landing planner's problem, `C0` the unconstrained optimum,
     `solve` its solver, `thrust` (tau_min, tau_max), `end_height` the body's end height above
-    the pad."""
+    the pad. The references (z_ref, beta) come from C0 first, then from each plan
+    `more_references()` yields (tried only when C0's fail: e.g. the sampled method's plan,
+    which tilts the camera toward the pad where the unconstrained one tilts it away); a
+    certified plan for which `acceptable(C)` is False (e.g. one climbing more than allowed)
+    is passed over for the next reference. The rows, not the reference, decide: every plan
+    returned is certified."""
     cfg, L, g = prob.config, prob.layout, prob.gravity
     K, pieces = int(cfg.fov_normals), int(cfg.fov_subdivisions)
     m = L.segments
@@ -135,27 +140,42 @@ def certified_image_plan(prob, C0, solve, geometry: pc.PyramidGeometry, thrust,
                                f"outside [{thrust[0]:.2f}, {thrust[1]:.2f}] m/s^2",
                                family=fc.THRUST)
     pads_at_break = prob.pads(L.breaks[:-1])
+    acceptable = acceptable or (lambda C: (True, ""))
     last_fail, rows = "", None
-    for i, slack in enumerate(BETA_SLACKS):
-        beta, z_ref = tilt_budgets(prob, C0, certified, slack)
-        cert = ImageCertificate(L, C0, certified, beta, z_ref, prob.yaw_coeffs, geometry,
-                                prob.pad_velocity, tuple(thrust), g, K, pieces, prob.t0)
-        rows = cert.rows(pads_at_break)
-        tried = attempt(prob, C0, solve, rows)
-        if tried.start_family:
-            if i > 0:     # a larger budget shrinks the image at the start too: no use trying
-                break
-            fam = tried.start_family
-            return CertifiedResult(None, f"certified_image: infeasible start ({fam}): the "
-                                   f"start state breaks its own {fam} rows", family=fam)
-        if tried.C is not None:
-            how = tried.message + ("" if tried.unconstrained else f" (tilt slack {slack})")
+
+    def references():
+        yield "the unconstrained plan", C0
+        for name, C in (more_references() if more_references else ()):
+            yield name, C
+
+    for r, (ref_name, ref) in enumerate(references()):
+        for i, slack in enumerate(BETA_SLACKS):
+            beta, z_ref = tilt_budgets(prob, ref, certified, slack)
+            cert = ImageCertificate(L, C0, certified, beta, z_ref, prob.yaw_coeffs, geometry,
+                                    prob.pad_velocity, tuple(thrust), g, K, pieces, prob.t0)
+            rows = cert.rows(pads_at_break)
+            tried = attempt(prob, C0, solve, rows, shortcut=r == 0 and i == 0)
+            if tried.start_family:
+                if r == 0 and i == 0:
+                    fam = tried.start_family
+                    return CertifiedResult(None, f"certified_image: infeasible start ({fam}): "
+                                           f"the start state breaks its own {fam} rows",
+                                           family=fam)
+                break     # a larger budget shrinks the image at the start too: no use trying
+            if tried.C is None:
+                last_fail = tried.message
+                continue
+            how = tried.message + ("" if tried.unconstrained else
+                                   f" (references from {ref_name}, tilt slack {slack})")
             if not tried.unconstrained:
                 tried, cert, rounds = refine(prob, C0, solve, tried, cert, certified, slack,
                                              pads_at_break)
-                how += f", references refined {rounds}x" if rounds else ""
+                how += f", refined {rounds}x" if rounds else ""
+            ok, why = acceptable(tried.C)
+            if not ok:    # a larger budget leaves more room to tilt instead of climbing
+                last_fail = f"{how}: {why}"
+                continue
             return CertifiedResult(tried.C, f"certified_image {where}: {how}", t_switch,
                                    margin=tried.margin,
                                    certificate=dataclasses.replace(cert, C=tried.C))
-        last_fail = tried.message
-    return refusal(rows, C0, prob, last_fail)
+    return refusal(rows, C0, prob, last_fail, "certified_image")

@@ -19,6 +19,7 @@ offset R_WB p_BC for any yaw and any tilt <= beta_k, e the assumed tracking and 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from math import comb, cos, pi
 
 import numpy as np
@@ -42,9 +43,14 @@ def piece_breaks(pieces: int, first: bool = False) -> tuple:
 def bernstein_matrix(degree: int, pieces=1) -> np.ndarray:
     """(P (degree+1), degree+1): monomial coefficients of a polynomial in s on [0, 1] to
     its Bernstein coefficients on each of P subintervals: `pieces` equal ones, or between the
-    given ends (de Casteljau subdivision, done exactly as a change of variable)."""
-    n = degree
-    ends = piece_breaks(pieces) if isinstance(pieces, int) else tuple(pieces)
+    given ends (de Casteljau subdivision, done exactly as a change of variable). Read-only:
+    cached, every plan asks for the same few."""
+    ends = piece_breaks(pieces) if isinstance(pieces, int) else tuple(float(e) for e in pieces)
+    return _bernstein(int(degree), ends)
+
+
+@functools.lru_cache(maxsize=64)
+def _bernstein(n: int, ends: tuple) -> np.ndarray:
     to_bern = np.array([[comb(k, i) / comb(n, i) if i <= k else 0.0 for i in range(n + 1)]
                         for k in range(n + 1)])
     blocks = []
@@ -54,7 +60,9 @@ def bernstein_matrix(degree: int, pieces=1) -> np.ndarray:
         S = np.array([[comb(i, j) * a ** (i - j) * w ** j if j <= i else 0.0
                        for i in range(n + 1)] for j in range(n + 1)])
         blocks.append(to_bern @ S)
-    return np.vstack(blocks)
+    out = np.vstack(blocks)
+    out.flags.writeable = False
+    return out
 
 
 def derivative_matrix(order: int, p: int) -> np.ndarray:

@@ -168,6 +168,22 @@ class FovMinSnapPlanner(LeafSystem):
         return reference, PlanStatus(success=True, feasible=True, message=request.kind,
                                      duration=T, **base)
 
+    def _keep_descending(self, t, plan, r, current, pad_position, pad_velocity, config):
+        """The message for keeping the landing plan being flown instead of a regeneration that
+        rises more than REGEN_MAX_RISE above the vehicle (near the pad a narrow camera's rows
+        can ask to climb back up at every regeneration, and the landing then never ends);
+        None to fly the regeneration. Kept only while the current plan still holds with the
+        newest pad estimate."""
+        rise = _rise(plan.reference, float(r[2]))
+        if rise <= REGEN_MAX_RISE:
+            return None
+        valid, why = current_plan_still_valid(current, t, pad_position, pad_velocity,
+                                              self._camera, config)
+        if not valid:
+            return None
+        return (f"regeneration rises {rise:.2f} m above the vehicle (> {REGEN_MAX_RISE} m): "
+                f"kept the plan being flown, which {why}")
+
     def _plan(self, t, request, x, pad, current, solves: list):
         x = np.asarray(x, dtype=float)
         base = dict(seq=request.seq, t=float(t), kind=request.kind)
@@ -211,6 +227,14 @@ class FovMinSnapPlanner(LeafSystem):
         onto_pad = request.target is None and plan.success   # not an abort in place
         solves.append(_Solve(ms, float(plan.t0) if onto_pad else None))
         valid, message = False, plan.message
+        if plan.success and request.target is None and getattr(current, "kind", None) == KIND_LANDING:
+            kept = self._keep_descending(t, plan, r, current, pad_position, pad_velocity, config)
+            if kept is not None:
+                return None, PlanStatus(success=False, feasible=True, message=kept,
+                                        solve_ms=plan.build_ms + plan.solve_ms,
+                                        duration=plan.duration, t_dur=plan.t_dur,
+                                        refused_family="climb", current_plan_valid=True,
+                                        **base)
         if plan.success:
             # The certificate rides with the reference (state in the Context), for re-checks.
             plan.reference.certificate = plan.certificate
@@ -223,6 +247,15 @@ class FovMinSnapPlanner(LeafSystem):
             solve_ms=plan.build_ms + plan.solve_ms, max_fov_violation_px=plan.max_fov_violation_px,
             duration=plan.duration, t_dur=plan.t_dur, refused_family=plan.refused_family,
             current_plan_valid=valid, **base)
+
+
+REGEN_MAX_RISE = 0.05   # m: a regeneration rising more above its start is not flown while
+                        # the landing plan being flown still keeps the pad in view
+
+
+def _rise(reference, z0: float) -> float:
+    times = reference.t0 + np.linspace(0.0, reference.duration, 101)
+    return float(np.max(reference.sample_many(times)[0][:, 2]) - z0)
 
 
 def current_plan_still_valid(reference, t: float, pad_position, pad_velocity, camera,

@@ -211,6 +211,20 @@ class _Solver:
         return self.basis.coefficients(res.z), res.status, bool(res.converged)
 
 
+def _sampled_reference(prob, C0, check_times, solve, alpha_min, yaw_end, thrust, camera):
+    """The sampled method's plan as a reference for the image certificate (yields (name, C))."""
+    if not fov.is_down_looking(camera.R_BC):
+        return
+    C, _ = sampled_fov.sampled_plan(prob, C0, check_times, solve, alpha_min, yaw_end, thrust)
+    if C is not None:
+        yield "the sampled plan", C
+
+
+def _climb_ok(layout, C, times, r0, end_pad, end_height, max_climb):
+    climb = float(np.max(layout.evaluate(C, times, 0)[:, 2]) - max(r0[2], end_pad[2] + end_height))
+    return climb <= max_climb, f"it climbs {climb:.2f} m (> planner.max_climb {max_climb} m)"
+
+
 def certificate_geometry(config, camera) -> fc.CertificateGeometry:
     """The certificate's camera and assumptions for a config whose alphas are resolved."""
     return fc.CertificateGeometry(
@@ -334,10 +348,16 @@ def _plan(t0, r0, v0, a0, yaw0, pad_position, pad_yaw, pad_velocity, config, cam
         if C is None:
             return _fail(method, message, t0, **fail, **timing())
     elif method in CERTIFIED:
-        res = (certified_plan(prob, C, solve, certificate_geometry(config, camera), thrust,
-                              end_height) if method == "certified" else
-               certified_image_plan(prob, C, solve, image_geometry(config, camera), thrust,
-                                    end_height))
+        if method == "certified":
+            res = certified_plan(prob, C, solve, certificate_geometry(config, camera), thrust,
+                                 end_height)
+        else:
+            res = certified_image_plan(
+                prob, C, solve, image_geometry(config, camera), thrust, end_height,
+                more_references=lambda: _sampled_reference(prob, C, check_times, solve,
+                                                           alpha_min, yaw_end, thrust, camera),
+                acceptable=lambda Cc: _climb_ok(layout, Cc, check_times, r0, end_pad,
+                                                end_height, config.max_climb))
         if res.C is None:
             return _fail(method, res.message, t0, family=res.family, **fail, **timing())
         C, message, certified_until = res.C, res.message, res.certified_until

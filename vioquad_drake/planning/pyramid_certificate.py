@@ -36,6 +36,7 @@ from math import cos, pi, sqrt
 import numpy as np
 
 from vioquad_drake.core.flatness import attitude_from_thrust
+from vioquad_drake.core.rotations import cross
 from vioquad_drake.planning import fov_certificate as fc
 from vioquad_drake.planning.min_snap import LocalRows, PiecewiseLayout
 
@@ -54,9 +55,9 @@ def reference_attitude(z_ref, psi_ref: float) -> np.ndarray:
 def cone_normals(z_ref, K: int) -> np.ndarray:
     """K unit vectors perpendicular to z_ref, evenly around it (K, 3)."""
     z = np.asarray(z_ref, dtype=float) / np.linalg.norm(z_ref)
-    e1 = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 = cross(z, np.array([1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0]))
     e1 /= np.linalg.norm(e1)
-    e2 = np.cross(z, e1)
+    e2 = cross(z, e1)
     ang = 2.0 * pi * np.arange(K) / K
     return np.cos(ang)[:, None] * e1 + np.sin(ang)[:, None] * e2
 
@@ -95,35 +96,61 @@ class PyramidGeometry:
         return (np.asarray(delta) / np.cos(tau) + beta / np.cos(tau + beta)
                 + self.attitude_margin)
 
-    def face_rows(self, psi_ref: float, eps: float, z_ref=VERTICAL):
-        """(L (8, 3), margin (8,)): rows L w >= margin on the nominal line of sight
+    @property
+    def axial(self) -> bool:
+        """The optical axis along the body's z axis (no mount tilt): a turn about body z is
+        then a turn about the optical axis, which `face_rows` can take exactly."""
+        return abs(abs(float(np.asarray(self.R_BC)[2, 2])) - 1.0) < 1e-9
+
+    def face_rows(self, psi_ref: float, eps: float, z_ref=VERTICAL, spin: float = 0.0):
+        """(L (R, 3), margin (R,)): rows L w >= margin on the nominal line of sight
         w = l - r - R_ref p_BC, and (o (3,), depth margin) of the (D) row, for the reference
-        attitude R_ref = R(z_ref, psi_ref)."""
-        Rz = reference_attitude(z_ref, psi_ref)
+        attitude R_ref = R(z_ref, psi_ref), a rotation of the camera by at most eps and, with
+        an axial mount, a turn about the optical axis by at most `spin` on top (the yaw).
+
+        The region kept: with w = (a, b, d) in reference camera axes and s = sin(spin), the
+        cone a +- s b <= U d, -a +- s b <= U d, b +- s a <= V d, -b +- s a <= V d; every turn of
+        a point of it about the optical axis by |gamma| <= spin stays in the image box
+        (a cos(gamma) - b sin(gamma) <= a + s |b| for a >= 0, and <= s |b| <= U d for a < 0).
+        With spin = 0 it is the image's own pyramid (4 faces)."""
+        L, margin, o, q, depth = self.face_rows_many(
+            np.array([psi_ref], dtype=float), np.array([eps], dtype=float),
+            np.asarray(z_ref, dtype=float).reshape(1, 3), np.array([spin], dtype=float),
+            turns=spin > 0)
+        return L[0], margin[0], o[0], q[0], float(depth[0])
+
+    def face_rows_many(self, psi_ref, eps, z_ref, spin, turns: bool):
+        """`face_rows` for P pieces at once: psi_ref, eps, spin (P,), z_ref (P, 3) ->
+        L (P, R, 3), margin (P, R), o (P, 3), q (P, 3), depth margin (P,); R = 16 with
+        `turns` (the 8 faces of the turned region), else 8 (spin must then be 0)."""
+        Rz = attitude_from_thrust(z_ref / np.linalg.norm(z_ref, axis=1, keepdims=True),
+                                  psi_ref)[0]                                # (P, 3, 3)
         C = Rz @ np.asarray(self.R_BC, dtype=float)
-        c1, c2, o = C[:, 0], C[:, 1], C[:, 2]
+        c1, c2, o = C[:, :, 0], C[:, :, 1], C[:, :, 2]                       # (P, 3)
         U, V = self.half_width, self.half_height
         A, B = self.slopes()
-        faces = [(U * o - c1) / sqrt(1 + U * U), (U * o + c1) / sqrt(1 + U * U),
-                 (V * o - c2) / sqrt(1 + V * V), (V * o + c2) / sqrt(1 + V * V)]
-        se = np.sin(eps)
+        sp = np.sin(spin)[:, None]
+        faces = []      # (inward unit normal, its own axis's term of the |w| bound, the other's)
+        for t in ((sp, -sp) if turns else (0.0 * sp,)):
+            nu, nv = np.sqrt(1 + U * U + t * t), np.sqrt(1 + V * V + t * t)
+            faces += [((U * o - c1 - t * c2) / nu, A * c1, B * c2),
+                      ((U * o + c1 - t * c2) / nu, -A * c1, B * c2),
+                      ((V * o - c2 - t * c1) / nv, B * c2, A * c1),
+                      ((V * o + c2 - t * c1) / nv, -B * c2, A * c1)]
+        se = np.sin(eps)[:, None]
         # Per face, |w| <= d + A |a| + B |b| with the sign of its own axis toward it only: on
         # the other side of the centre the opposite face's row is the stronger (for a < 0,
         # n_right . w >= n_left . w), so two rows (+- the other axis) per face suffice.
-        L = np.array([n - se * (o + own + other)
-                      for n, own, others in (
-                          (faces[0], A * c1, (B * c2, -B * c2)),
-                          (faces[1], -A * c1, (B * c2, -B * c2)),
-                          (faces[2], B * c2, (A * c1, -A * c1)),
-                          (faces[3], -B * c2, (A * c1, -A * c1)))
-                      for other in others])
-        chord = 2.0 * np.sin(eps / 2.0) * float(np.linalg.norm(self.p_BC))
+        L = np.stack([n - se * (o + own + sign * other)
+                      for n, own, other in faces for sign in (1.0, -1.0)], axis=1)
+        chord = 2.0 * np.sin((eps + spin) / 2.0) * float(np.linalg.norm(self.p_BC))  # (P,)
         # What the nominal line of sight may be off by: a point of the disc, the position
         # error (a box), the offset p_BC rotated by the camera's rotation from the reference.
-        margin = (np.hypot(L[:, 0], L[:, 1]) * self.keep_radius
-                  + np.abs(L).sum(axis=1) * self.error + np.linalg.norm(L, axis=1) * chord)
-        depth_margin = (self.min_depth + float(np.hypot(o[0], o[1])) * self.keep_radius
-                        + float(np.abs(o).sum()) * self.error + chord)
+        margin = (np.hypot(L[..., 0], L[..., 1]) * self.keep_radius
+                  + np.abs(L).sum(axis=2) * self.error
+                  + np.linalg.norm(L, axis=2) * chord[:, None])
+        depth_margin = (self.min_depth + np.hypot(o[:, 0], o[:, 1]) * self.keep_radius
+                        + np.abs(o).sum(axis=1) * self.error + chord)
         return L, margin, o, Rz @ np.asarray(self.p_BC, dtype=float), depth_margin
 
 
@@ -167,9 +194,17 @@ def pyramid_rows(layout: PiecewiseLayout, segments, beta, yaw_coeffs, geometry: 
         zr = (np.tile(VERTICAL, (P, 1)) if z_ref is None
               else np.broadcast_to(np.asarray(z_ref[k], dtype=float).reshape(-1, 3), (P, 3)))
         zr = zr / np.linalg.norm(zr, axis=1, keepdims=True)
-        eps = geometry.rotation_budget(b_k, delta, [tilt_of(z) for z in zr])
+        tau = np.array([tilt_of(z) for z in zr])
+        if geometry.axial:      # the yaw as a turn about the optical axis, exactly
+            eps = geometry.rotation_budget(b_k, 0.0, tau)
+            spin = np.asarray(delta) / np.cos(tau)
+        else:
+            eps, spin = geometry.rotation_budget(b_k, delta, tau), np.zeros(P)
         l0 = np.asarray(pad_at_break[k], dtype=float)
         lv = np.asarray(pad_velocity, dtype=float) * Tk
+        L_all, margin_all, o_all, q_all, depth_all = geometry.face_rows_many(
+            np.asarray(psi_ref, dtype=float), np.asarray(eps, dtype=float), zr, spin,
+            turns=bool(np.any(spin > 0)))
         for p in range(P):
             A_p, B_p = Ba[p], Bp[p]
             ra = len(A_p)
@@ -186,12 +221,12 @@ def pyramid_rows(layout: PiecewiseLayout, segments, beta, yaw_coeffs, geometry: 
                                 np.full(ra, gravity * z[2] - tau_min)]), fc.THRUST)
             # (P): L (l - r - q) >= margin  <=>  L r <= L l - L q - margin, per Bernstein
             # coefficient of the piece (l is linear in s: its coefficients are l0 + b_s lv).
-            L, margin, o, q, depth_margin = geometry.face_rows(float(psi_ref[p]), float(eps[p]),
-                                                               z)
+            L, margin, o, q = L_all[p], margin_all[p], o_all[p], q_all[p]
+            depth_margin = depth_all[p]
             lin = B_p[:, 1]
             pads = l0[None, :] + lin[:, None] * lv[None, :]                  # (rp, 3)
-            coef = L[:, None, :, None] * B_p[None, :, None, :]               # (8, rp, 3, n+1)
-            ub = (pads @ L.T).T - (L @ q)[:, None] - margin[:, None]         # (8, rp)
+            coef = L[:, None, :, None] * B_p[None, :, None, :]               # (R, rp, 3, n+1)
+            ub = (pads @ L.T).T - (L @ q)[:, None] - margin[:, None]         # (R, rp)
             add(k, coef.reshape(-1, 3, n + 1), ub.reshape(-1), fc.SIGHT)
             # (D): o . (l - r - q) >= depth_margin
             coef = o[None, :, None] * B_p[:, None, :]
@@ -206,16 +241,15 @@ def thrust_directions(layout: PiecewiseLayout, C, k: int, ends, gravity: float,
                       samples: int = 12) -> tuple:
     """(z_ref (P, 3), spread (P,)) of the plan C on each piece of segment k: the mean unit
     thrust direction and the largest angle of the sampled ones from it."""
-    zs, spread = [], []
-    for a, b in zip(ends[:-1], ends[1:]):
-        t = layout.breaks[k] + layout.durations[k] * np.linspace(a, b, samples)
-        A = layout.evaluate(C, t, 2) + [0.0, 0.0, gravity]
-        u = A / np.maximum(np.linalg.norm(A, axis=1, keepdims=True), 1e-9)
-        z = u.mean(axis=0)
-        z /= np.linalg.norm(z)
-        zs.append(z)
-        spread.append(float(np.max(np.arccos(np.clip(u @ z, -1.0, 1.0)))))
-    return np.array(zs), np.array(spread)
+    ends = np.asarray(ends, dtype=float)
+    s = ends[:-1, None] + np.diff(ends)[:, None] * np.linspace(0.0, 1.0, samples)[None, :]
+    t = layout.breaks[k] + layout.durations[k] * s.reshape(-1)
+    A = layout.evaluate(C, t, 2) + [0.0, 0.0, gravity]
+    u = (A / np.maximum(np.linalg.norm(A, axis=1, keepdims=True), 1e-9)).reshape(-1, samples, 3)
+    z = u.mean(axis=1)
+    z /= np.linalg.norm(z, axis=1, keepdims=True)
+    spread = np.arccos(np.clip(np.einsum("psi,pi->ps", u, z), -1.0, 1.0)).max(axis=1)
+    return z, spread
 
 
 def switch_height(geometry: PyramidGeometry, beta_floor: float) -> float:
