@@ -21,6 +21,7 @@ from vioquad_drake.core.flatness import attitude_from_thrust
 from vioquad_drake.planning import fov_certificate as fc
 from vioquad_drake.planning.landing_planner import plan_landing
 from vioquad_drake.planning.min_snap import basis
+from tests.planning.hit_and_run import inside_samples
 
 PAD = np.array([4.0, 4.0, 0.0])
 G = 9.81
@@ -99,22 +100,6 @@ def segment_rows(cert, k):
                                cert.pad_velocity, cert.thrust, cert.gravity, K=cert.K,
                                pieces=cert.pieces)
     return rows.rows.coef.reshape(len(rows.rows.ub), -1), rows.rows.ub
-
-
-def inside_samples(A, b, c0, rng, count):
-    """Hit-and-run points of {c : A c <= b} from the interior point c0."""
-    out, c = [], c0.copy()
-    for _ in range(count * 3):
-        d = rng.normal(size=c.size)
-        d /= np.linalg.norm(d)
-        Ad, slack = A @ d, b - A @ c
-        with np.errstate(divide="ignore"):
-            steps = slack / Ad
-        hi = np.min(steps[Ad > 0]) if np.any(Ad > 0) else 1.0
-        lo = np.max(steps[Ad < 0]) if np.any(Ad < 0) else -1.0
-        c = c + rng.uniform(lo, hi) * d
-        out.append(c.copy())
-    return out[::3]
 
 
 @pytest.mark.parametrize("mount", list(MOUNTS))

@@ -60,6 +60,18 @@ class Harness:
 @pytest.fixture(scope="module")
 def run():
     """One harness through a sequence of requests; each step's (reference, status) kept."""
+    import vioquad_drake.planning.fov_min_snap_planner as planner_module
+    # This start (moving away at 1 m/s) climbs to keep the pad in view, and the replan from
+    # 0.5 s on climbs 0.8 m more than the plan's rest: the rising-regeneration rule would keep
+    # the plan. Off here: this checks what an accepted replan is (its own test checks the rule).
+    rule, planner_module.REGEN_MAX_RISE = planner_module.REGEN_MAX_RISE, np.inf
+    try:
+        return _run()
+    finally:
+        planner_module.REGEN_MAX_RISE = rule
+
+
+def _run():
     h = Harness()
     steps = {"initial": (h.reference(), h.status())}
     steps["landing"] = h.request("landing")
@@ -178,8 +190,10 @@ def test_a_regeneration_rising_back_up_is_not_flown_while_the_current_plan_holds
     """Near the pad a narrow down camera (fx = fy = 554) makes the certified rows ask a
     regeneration from 0.45 m, descending at 0.4 m/s 7 cm off the pad, to climb 0.6 m to keep
     the pad in view; regenerated at every 0.6 of a plan, the landing would never end (seen in
-    a campaign: 65 s of bobbing at 0.4-0.6 m). While the plan being flown still certifies
-    with the newest pad estimate, it is kept; once it does not, the rising plan is flown."""
+    a campaign: 65 s of bobbing at 0.4-0.6 m). While the plan being flown (from 1.5 m, whose
+    rest at t = 2 s stays below 0.45 m) still certifies with the newest pad estimate, it is
+    kept; once it does not, the rising plan is flown. (A replan that only continues the
+    current plan's own climb is flown: test_replan_starts_with_the_current_acceleration.)"""
     import dataclasses
     from vioquad_drake.config.planner_config import flight_envelope
     from vioquad_drake.core.camera_model import down_camera_mount
@@ -199,6 +213,8 @@ def test_a_regeneration_rising_back_up_is_not_flown_while_the_current_plan_holds
     current, status = system.plan(0.0, PlanRequest(seq=2, kind="landing", time=0.0),
                                   state(PAD + [-0.059, 0.041, 1.5]), pad, None)
     assert status.success and current.kind == "landing"
+    # The rest of the plan being flown stays below where the regeneration would climb.
+    assert _rise(rising, 0.45) > _rise(current, 0.45, 2.0) + 0.3
     ref, kept = system.plan(2.0, PlanRequest(seq=3, kind="landing", time=2.0), low, pad, current)
     assert ref is None and not kept.success and kept.current_plan_valid, kept.message
     assert kept.refused_family == "climb" and f"> {REGEN_MAX_RISE} m" in kept.message

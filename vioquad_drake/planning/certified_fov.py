@@ -48,21 +48,28 @@ class Certificate:
     pieces: int
     t0: float
 
-    def margin(self, pad_position, t: float, scale_rows=None) -> float:
-        """Smallest margin (rows' value below their bound, in the pad-row units m and
-        m/s^2 scaled by their length) of the rows of the segments not yet over at time t,
-        with the pad centre at `pad_position` at time t: > 0 the plan still certifies."""
-        L = self.layout
-        pad_t0 = np.asarray(pad_position, dtype=float) - self.pad_velocity * (t - self.t0)
-        rest = tuple(k for k in self.segments if L.breaks[k + 1] > t)
-        if not rest:
-            return float("inf")
-        pads = pad_t0 + np.outer(L.breaks[:-1] - self.t0, self.pad_velocity)
-        rows = fc.certificate_rows(L, rest, self.beta, self.gamma, self.geometry, pads,
-                                   self.pad_velocity, self.thrust, self.gravity, K=self.K,
-                                   pieces=self.pieces)
-        norm = np.linalg.norm(rows.rows.coef.reshape(len(rows.rows.ub), -1), axis=1)
-        return float(np.min(-rows.residual(self.C) / np.maximum(norm, 1e-12)))
+    def rows(self, pad_at_break, segments) -> fc.CertificateRows:
+        return fc.certificate_rows(self.layout, segments, self.beta, self.gamma, self.geometry,
+                                   pad_at_break, self.pad_velocity, self.thrust, self.gravity,
+                                   K=self.K, pieces=self.pieces)
+
+    def margin(self, pad_position, t: float) -> float:
+        return remaining_margin(self, pad_position, t)
+
+
+def remaining_margin(cert, pad_position, t: float) -> float:
+    """Smallest margin (rows' value below their bound, scaled by their length) of a
+    certificate's rows (`cert.rows(pads, segments)`) on the segments not yet over at time t,
+    with the pad centre at `pad_position` at time t: > 0 the plan still certifies."""
+    L = cert.layout
+    pad_t0 = np.asarray(pad_position, dtype=float) - cert.pad_velocity * (t - cert.t0)
+    rest = tuple(k for k in cert.segments if L.breaks[k + 1] > t)
+    if not rest:
+        return float("inf")
+    pads = pad_t0 + np.outer(L.breaks[:-1] - cert.t0, cert.pad_velocity)
+    rows = cert.rows(pads, rest)
+    norm = np.linalg.norm(rows.rows.coef.reshape(len(rows.rows.ub), -1), axis=1)
+    return float(np.min(-rows.residual(cert.C) / np.maximum(norm, 1e-12)))
 
 
 @dataclasses.dataclass

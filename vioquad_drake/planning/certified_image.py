@@ -18,7 +18,8 @@ import numpy as np
 
 from vioquad_drake.planning import fov_certificate as fc
 from vioquad_drake.planning import pyramid_certificate as pc
-from vioquad_drake.planning.certified_fov import CertifiedResult, attempt, refusal
+from vioquad_drake.planning.certified_fov import (CertifiedResult, attempt, refusal,
+                                                 remaining_margin)
 
 BETA_FLOOR = 0.02      # rad: smallest tilt budget of a piece
 BETA_MAX = 0.45        # rad: the image shrinks by the budget: more is hardly ever certified
@@ -54,18 +55,8 @@ class ImageCertificate:
                                pieces=self.pieces, z_ref=self.z_ref)
 
     def margin(self, pad_position, t: float) -> float:
-        """Smallest margin (rows' value below their bound, scaled by their length) of the rows
-        of the segments not yet over at time t, with the pad centre at `pad_position` at time
-        t: > 0 the plan still certifies."""
-        L = self.layout
-        pad_t0 = np.asarray(pad_position, dtype=float) - self.pad_velocity * (t - self.t0)
-        rest = tuple(k for k in self.segments if L.breaks[k + 1] > t)
-        if not rest:
-            return float("inf")
-        pads = pad_t0 + np.outer(L.breaks[:-1] - self.t0, self.pad_velocity)
-        rows = self.rows(pads, rest)
-        norm = np.linalg.norm(rows.rows.coef.reshape(len(rows.rows.ub), -1), axis=1)
-        return float(np.min(-rows.residual(self.C) / np.maximum(norm, 1e-12)))
+        """> 0 while the plan still certifies with the pad centre at `pad_position` at t."""
+        return remaining_margin(self, pad_position, t)
 
 
 def tilt_budgets(prob, C0, segments, slack: float) -> tuple:

@@ -116,6 +116,27 @@ class CertificateRows:
         return self.rows.residual(C)
 
 
+class RowCollector:
+    """Rows added block by block (segment, coefficients (R, 3, n+1), bounds (R,), family),
+    joined into one CertificateRows at the end."""
+
+    def __init__(self):
+        self._segs, self._coefs, self._ubs, self._fams = [], [], [], []
+
+    def add(self, seg: int, coef, ub, family: str):
+        self._segs.append(np.full(len(ub), seg))
+        self._coefs.append(coef)
+        self._ubs.append(ub)
+        self._fams.extend([family] * len(ub))
+
+    def rows(self) -> "CertificateRows":
+        if not self._segs:
+            return CertificateRows(LocalRows.stack([]), np.zeros(0, dtype=object))
+        return CertificateRows(LocalRows(np.concatenate(self._segs), np.concatenate(self._coefs),
+                                         np.concatenate(self._ubs)),
+                               np.array(self._fams, dtype=object))
+
+
 def certificate_rows(layout: PiecewiseLayout, segments, beta, gamma, geometry: CertificateGeometry,
                      pad_at_break, pad_velocity, thrust, gravity: float, K: int = 8,
                      pieces: int = 2) -> CertificateRows:
@@ -128,13 +149,8 @@ def certificate_rows(layout: PiecewiseLayout, segments, beta, gamma, geometry: C
     mats = {first: (bernstein_matrix(n - 2, piece_breaks(pieces, first)) @ D2,
                     bernstein_matrix(n, piece_breaks(pieces, first))) for first in (False, True)}
     tau_min, tau_max = thrust
-    segs, coefs, ubs, fams = [], [], [], []
-
-    def add(seg, coef, ub, fam):
-        segs.append(np.full(len(ub), seg))
-        coefs.append(coef)
-        ubs.append(ub)
-        fams.extend([fam] * len(ub))
+    out = RowCollector()
+    add = out.add
 
     for k in segments:
         Ba, Bp = mats[k == 0]           # acceleration (per T^2) and position
@@ -169,10 +185,7 @@ def certificate_rows(layout: PiecewiseLayout, segments, beta, gamma, geometry: C
         const = N @ lb[:, :2].T                                        # (K, rp)
         const = const + cK * tg * lb[None, :, 2] + cK * M - cK * tg * geometry.depth_offset(d)
         add(k, coef.reshape(-1, 3, n + 1), -const.reshape(-1), SIGHT)
-    if not segs:
-        return CertificateRows(LocalRows.stack([]), np.zeros(0, dtype=object))
-    return CertificateRows(LocalRows(np.concatenate(segs), np.concatenate(coefs),
-                                     np.concatenate(ubs)), np.array(fams, dtype=object))
+    return out.rows()
 
 
 def usage(layout: PiecewiseLayout, C, pads_fn, geometry: CertificateGeometry, gravity: float,

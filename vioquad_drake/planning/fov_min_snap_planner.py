@@ -170,19 +170,21 @@ class FovMinSnapPlanner(LeafSystem):
 
     def _keep_descending(self, t, plan, r, current, pad_position, pad_velocity, config):
         """The message for keeping the landing plan being flown instead of a regeneration that
-        rises more than REGEN_MAX_RISE above the vehicle (near the pad a narrow camera's rows
-        can ask to climb back up at every regeneration, and the landing then never ends);
-        None to fly the regeneration. Kept only while the current plan still holds with the
-        newest pad estimate."""
-        rise = _rise(plan.reference, float(r[2]))
+        rises more than REGEN_MAX_RISE above both the vehicle and the rest of the plan being
+        flown (near the pad a narrow camera's rows can ask to climb back up at every
+        regeneration, and the landing then never ends); None to fly the regeneration. Kept
+        only while the current plan still holds with the newest pad estimate."""
+        z = float(r[2])
+        ceiling = max(z, z + _rise(current, z, t))
+        rise = _rise(plan.reference, ceiling)
         if rise <= REGEN_MAX_RISE:
             return None
         valid, why = current_plan_still_valid(current, t, pad_position, pad_velocity,
                                               self._camera, config)
         if not valid:
             return None
-        return (f"regeneration rises {rise:.2f} m above the vehicle (> {REGEN_MAX_RISE} m): "
-                f"kept the plan being flown, which {why}")
+        return (f"regeneration rises {rise:.2f} m above the vehicle and the plan being flown "
+                f"(> {REGEN_MAX_RISE} m): kept the plan being flown, which {why}")
 
     def _plan(self, t, request, x, pad, current, solves: list):
         x = np.asarray(x, dtype=float)
@@ -249,12 +251,17 @@ class FovMinSnapPlanner(LeafSystem):
             current_plan_valid=valid, **base)
 
 
-REGEN_MAX_RISE = 0.05   # m: a regeneration rising more above its start is not flown while
-                        # the landing plan being flown still keeps the pad in view
+REGEN_MAX_RISE = 0.05   # m: a regeneration rising more above the plan being flown is not
+                        # flown while that plan still keeps the pad in view
 
 
-def _rise(reference, z0: float) -> float:
-    times = reference.t0 + np.linspace(0.0, reference.duration, 101)
+def _rise(reference, z0: float, t_from: float | None = None) -> float:
+    """Highest point of `reference` from `t_from` (its start) on, above z0."""
+    t_from = reference.t0 if t_from is None else max(t_from, reference.t0)
+    end = reference.t0 + reference.duration
+    if end <= t_from:
+        return -np.inf
+    times = np.linspace(t_from, end, 101)
     return float(np.max(reference.sample_many(times)[0][:, 2]) - z0)
 
 

@@ -38,7 +38,7 @@ import numpy as np
 from vioquad_drake.core.flatness import attitude_from_thrust
 from vioquad_drake.core.rotations import cross
 from vioquad_drake.planning import fov_certificate as fc
-from vioquad_drake.planning.min_snap import LocalRows, PiecewiseLayout
+from vioquad_drake.planning.min_snap import PiecewiseLayout
 
 DEPTH = "depth"
 
@@ -175,13 +175,8 @@ def pyramid_rows(layout: PiecewiseLayout, segments, beta, yaw_coeffs, geometry: 
     cK = cos(pi / K)
     D2 = fc.derivative_matrix(n, 2)
     tau_min, tau_max = thrust
-    segs, coefs, ubs, fams = [], [], [], []
-
-    def add(seg, coef, ub, fam):
-        segs.append(np.full(len(ub), seg))
-        coefs.append(coef)
-        ubs.append(ub)
-        fams.extend([fam] * len(ub))
+    out = fc.RowCollector()
+    add = out.add
 
     for k in segments:
         ends = fc.piece_breaks(pieces, k == 0)
@@ -231,10 +226,7 @@ def pyramid_rows(layout: PiecewiseLayout, segments, beta, yaw_coeffs, geometry: 
             # (D): o . (l - r - q) >= depth_margin
             coef = o[None, :, None] * B_p[:, None, :]
             add(k, coef, pads @ o - o @ q - depth_margin, DEPTH)
-    if not segs:
-        return fc.CertificateRows(LocalRows.stack([]), np.zeros(0, dtype=object))
-    return fc.CertificateRows(LocalRows(np.concatenate(segs), np.concatenate(coefs),
-                                        np.concatenate(ubs)), np.array(fams, dtype=object))
+    return out.rows()
 
 
 def thrust_directions(layout: PiecewiseLayout, C, k: int, ends, gravity: float,
