@@ -23,11 +23,12 @@ PAD = np.array([4.0, 4.0, 0.0])
 GRID_STARTS, QUICK_STARTS = 500, 60
 GRID_SEED = 15
 METHODS = ("certified", "certified_image", "sampled", "thesis", "none")
-# Also measured: the certified methods on Drake's OSQP instead of the exact solver, and the image
-# certificate with no assumed tracking / pad-estimate error and no kept disc (the claim the
-# sampled method's 10 kHz check makes: the nominal pad centre).
+# Also measured: the cone on Drake's OSQP instead of the exact solver (not the image
+# certificate: its QPs have ten times the rows, and OSQP stopped at its iteration limit or
+# broke the rows on about half of them when it was tried), and the image certificate with no
+# assumed tracking / pad-estimate error and no kept disc (the claim the sampled method's
+# 10 kHz check makes: the nominal pad centre).
 VARIANTS = {"certified (osqp)": ("certified", {"qp_solver": "osqp"}),
-            "certified_image (osqp)": ("certified_image", {"qp_solver": "osqp"}),
             "certified_image (no assumed error)": ("certified_image",
                                                    {"fov_position_margin": 0.0,
                                                     "fov_keep_radius": 0.0})}

@@ -2,12 +2,14 @@
 (`pyramid_certificate`), where `certified` certifies the cone inscribed in it
 (docs/FOV_CERTIFICATE.md, section 12). Per plan: the certified segments (all, or all but the
 last when the body-over-pad end is below `pyramid_certificate.switch_height`); per piece of each
-segment a reference thrust direction z_ref, the unconstrained plan's mean one there, and a tilt
-budget beta around it: the largest angle the unconstrained plan's thrust takes from z_ref there
-plus a slack (BETA_SLACKS, tried in turn, within [BETA_FLOOR, BETA_MAX]; the short first pieces
-of segment 0 get START_SLACK only: the start fixes the thrust there); each set of rows goes
-through `certified_fov.attempt` (the QP, the float64 acceptance). A start outside its own rows
-at the smallest budget is refused at once.
+segment a reference thrust direction z_ref, a reference plan's mean one there, and a tilt budget
+beta around it: the largest angle the reference plan's thrust takes from z_ref there plus a
+slack (BETA_SLACKS, tried in turn, within [BETA_FLOOR, BETA_MAX]; the short first pieces of
+segment 0 get START_SLACK only: the start fixes the thrust there). The reference plan is the
+unconstrained optimum, then (if that gives no acceptable plan) the sampled method's. Each set of
+rows goes through `certified_fov.attempt` (the QP, the float64 acceptance); an accepted plan's
+references are refined from it (`refine`). A start outside its own rows at the smallest budget
+is refused at once.
 """
 
 from __future__ import annotations

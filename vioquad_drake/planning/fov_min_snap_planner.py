@@ -229,7 +229,8 @@ class FovMinSnapPlanner(LeafSystem):
         onto_pad = request.target is None and plan.success   # not an abort in place
         solves.append(_Solve(ms, float(plan.t0) if onto_pad else None))
         valid, message = False, plan.message
-        if plan.success and request.target is None and getattr(current, "kind", None) == KIND_LANDING:
+        regeneration = getattr(current, "kind", None) == KIND_LANDING
+        if plan.success and request.target is None and regeneration:
             kept = self._keep_descending(t, plan, r, current, pad_position, pad_velocity, config)
             if kept is not None:
                 return None, PlanStatus(success=False, feasible=True, message=kept,
