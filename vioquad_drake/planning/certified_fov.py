@@ -19,6 +19,7 @@ from math import cos, pi
 import numpy as np
 
 from vioquad_drake.planning import fov_certificate as fc
+from vioquad_drake.planning.least_distance import INFEASIBLE
 
 # Per unit of the solver's tolerance (its `tolerance`: OSQP's eps_abs 2e-3, nnls 1e-5), in unit
 # rows of the whitened coordinates: rows are imposed TIGHTEN inside and must hold in float64 by
@@ -32,15 +33,13 @@ MAX_GENERATION_ROUNDS = 6   # further tilt shares of the budget tried after the 
 
 
 @dataclasses.dataclass(frozen=True)
-class Certificate:
-    """What an accepted certified plan's rows were built from, to re-check them against a new
-    pad estimate (the rows are affine in the pad position) while the plan is flown."""
+class RecheckedRows:
+    """What both certificate methods keep of an accepted plan, to re-check its rows against a
+    new pad estimate (they are affine in the pad position) while it is flown: the plan, its
+    certified segments and the rows' common inputs; subclasses add their own and `rows`."""
     layout: object
     C: np.ndarray
     segments: tuple
-    beta: np.ndarray
-    gamma: np.ndarray
-    geometry: fc.CertificateGeometry
     pad_velocity: np.ndarray
     thrust: tuple
     gravity: float
@@ -49,27 +48,35 @@ class Certificate:
     t0: float
 
     def rows(self, pad_at_break, segments) -> fc.CertificateRows:
+        raise NotImplementedError
+
+    def margin(self, pad_position, t: float) -> float:
+        """Smallest margin (rows' value below their bound, scaled by their length) of the rows
+        on the segments not yet over at time t, with the pad centre at `pad_position` at time
+        t: > 0 the plan still certifies."""
+        L = self.layout
+        pad_t0 = np.asarray(pad_position, dtype=float) - self.pad_velocity * (t - self.t0)
+        rest = tuple(k for k in self.segments if L.breaks[k + 1] > t)
+        if not rest:
+            return float("inf")
+        pads = pad_t0 + np.outer(L.breaks[:-1] - self.t0, self.pad_velocity)
+        rows = self.rows(pads, rest)
+        norm = np.linalg.norm(rows.rows.coef.reshape(len(rows.rows.ub), -1), axis=1)
+        return float(np.min(-rows.residual(self.C) / np.maximum(norm, 1e-12)))
+
+
+@dataclasses.dataclass(frozen=True)
+class Certificate(RecheckedRows):
+    """The cone certificate's budgets and geometry (see RecheckedRows)."""
+    beta: np.ndarray
+    gamma: np.ndarray
+    geometry: fc.CertificateGeometry
+
+    def rows(self, pad_at_break, segments) -> fc.CertificateRows:
         return fc.certificate_rows(self.layout, segments, self.beta, self.gamma, self.geometry,
                                    pad_at_break, self.pad_velocity, self.thrust, self.gravity,
                                    K=self.K, pieces=self.pieces)
 
-    def margin(self, pad_position, t: float) -> float:
-        return remaining_margin(self, pad_position, t)
-
-
-def remaining_margin(cert, pad_position, t: float) -> float:
-    """Smallest margin (rows' value below their bound, scaled by their length) of a
-    certificate's rows (`cert.rows(pads, segments)`) on the segments not yet over at time t,
-    with the pad centre at `pad_position` at time t: > 0 the plan still certifies."""
-    L = cert.layout
-    pad_t0 = np.asarray(pad_position, dtype=float) - cert.pad_velocity * (t - cert.t0)
-    rest = tuple(k for k in cert.segments if L.breaks[k + 1] > t)
-    if not rest:
-        return float("inf")
-    pads = pad_t0 + np.outer(L.breaks[:-1] - cert.t0, cert.pad_velocity)
-    rows = cert.rows(pads, rest)
-    norm = np.linalg.norm(rows.rows.coef.reshape(len(rows.rows.ub), -1), axis=1)
-    return float(np.min(-rows.residual(cert.C) / np.maximum(norm, 1e-12)))
 
 
 @dataclasses.dataclass
@@ -137,8 +144,10 @@ def certified_plan(prob, C0, solve, geometry: fc.CertificateGeometry, thrust, en
     last_fail = ""
 
     def cert(C, beta, gamma):
-        return Certificate(L, C, tuple(certified), beta, gamma, geometry, prob.pad_velocity,
-                           tuple(thrust), g, K, pieces, prob.t0)
+        return Certificate(layout=L, C=C, segments=tuple(certified),
+                           pad_velocity=prob.pad_velocity, thrust=tuple(thrust), gravity=g, K=K,
+                           pieces=pieces, t0=prob.t0, beta=beta, gamma=gamma,
+                           geometry=geometry)
 
     for i, (beta, gamma) in enumerate(splits):
         beta, gamma = beta.copy(), gamma.copy()
@@ -208,7 +217,6 @@ def attempt(prob, C0, solve, rows, shortcut: bool = True) -> Attempt:
 def farkas_families(solve, families) -> str:
     """': infeasible together: <families>' from the solver's infeasibility certificate (the
     rows with a positive Farkas multiplier cannot hold together), '' without one."""
-    from vioquad_drake.planning.least_distance import INFEASIBLE
     last = solve.last
     if last is None or last.status != INFEASIBLE or not len(last.multipliers):
         return ""

@@ -20,8 +20,8 @@ import numpy as np
 
 from vioquad_drake.planning import fov_certificate as fc
 from vioquad_drake.planning import pyramid_certificate as pc
-from vioquad_drake.planning.certified_fov import (CertifiedResult, attempt, refusal,
-                                                 remaining_margin)
+from vioquad_drake.planning.certified_fov import (CertifiedResult, RecheckedRows, attempt,
+                                                 refusal)
 
 BETA_FLOOR = 0.02      # rad: smallest tilt budget of a piece
 BETA_MAX = 0.45        # rad: the image shrinks by the budget: more is hardly ever certified
@@ -33,32 +33,18 @@ REFINE_GAIN = 0.02     # while the cost falls by this fraction
 
 
 @dataclasses.dataclass(frozen=True)
-class ImageCertificate:
-    """What an accepted plan's rows were built from, to re-check them against a new pad
-    estimate (the rows are affine in the pad position) while the plan is flown."""
-    layout: object
-    C: np.ndarray
-    segments: tuple
+class ImageCertificate(RecheckedRows):
+    """The image certificate's budgets, references and geometry (see RecheckedRows)."""
     beta: tuple                 # per segment: the tilt budget of each piece
     z_ref: tuple                # per segment: each piece's reference thrust direction (P, 3)
     yaw_coeffs: np.ndarray
     geometry: pc.PyramidGeometry
-    pad_velocity: np.ndarray
-    thrust: tuple
-    gravity: float
-    K: int
-    pieces: int
-    t0: float
 
     def rows(self, pad_at_break, segments=None) -> fc.CertificateRows:
         return pc.pyramid_rows(self.layout, self.segments if segments is None else segments,
                                self.beta, self.yaw_coeffs, self.geometry, pad_at_break,
                                self.pad_velocity, self.thrust, self.gravity, K=self.K,
                                pieces=self.pieces, z_ref=self.z_ref)
-
-    def margin(self, pad_position, t: float) -> float:
-        """> 0 while the plan still certifies with the pad centre at `pad_position` at t."""
-        return remaining_margin(self, pad_position, t)
 
 
 def tilt_budgets(prob, C0, segments, slack: float) -> tuple:
@@ -70,11 +56,11 @@ def tilt_budgets(prob, C0, segments, slack: float) -> tuple:
     betas, zs = [], []
     for k in range(prob.layout.segments):
         ends = fc.piece_breaks(pieces, k == 0)
-        z, spread = pc.thrust_directions(prob.layout, C0, k, ends, prob.gravity)
-        if k not in segments:
+        if k not in segments:     # no rows: placeholders only
             betas.append(np.full(len(ends) - 1, BETA_FLOOR))
-            zs.append(z)
+            zs.append(np.tile(pc.VERTICAL, (len(ends) - 1, 1)))
             continue
+        z, spread = pc.thrust_directions(prob.layout, C0, k, ends, prob.gravity)
         beta = np.clip(spread + slack, BETA_FLOOR, BETA_MAX)
         if k == 0:
             first = np.diff(ends) * prob.layout.durations[0] < FIRST_PIECE_S
@@ -144,8 +130,10 @@ def certified_image_plan(prob, C0, solve, geometry: pc.PyramidGeometry, thrust, 
     for r, (ref_name, ref) in enumerate(references()):
         for i, slack in enumerate(BETA_SLACKS):
             beta, z_ref = tilt_budgets(prob, ref, certified, slack)
-            cert = ImageCertificate(L, C0, certified, beta, z_ref, prob.yaw_coeffs, geometry,
-                                    prob.pad_velocity, tuple(thrust), g, K, pieces, prob.t0)
+            cert = ImageCertificate(layout=L, C=C0, segments=certified,
+                                    pad_velocity=prob.pad_velocity, thrust=tuple(thrust),
+                                    gravity=g, K=K, pieces=pieces, t0=prob.t0, beta=beta,
+                                    z_ref=z_ref, yaw_coeffs=prob.yaw_coeffs, geometry=geometry)
             rows = cert.rows(pads_at_break)
             tried = attempt(prob, C0, solve, rows, shortcut=r == 0 and i == 0)
             if tried.start_family:

@@ -4,14 +4,15 @@ From the current state (r0, v0, a0, yaw0) to the landing end (body above the pad
 pad z + h_r + margin, descending at v_land plus the pad's velocity, level, at the pad heading
 nearest the current yaw under the pad's symmetry), n = 7, m = 8 by default, k_r = 4, k_psi = 2.
 Yaw is planned first (only equality constraints: the KKT solve is its exact optimum); position
-is the QP on a Drake MathematicalProgram solved by OSQP, with the FOV rows of the method:
+is a QP solved exactly as a least-distance problem (`planner.qp_solver: nnls`; or OSQP on a Drake
+MathematicalProgram), with the FOV rows of the method:
 
 - "none" (config.fov false): no FOV rows.
 - "thesis": (4.15)-(4.16) at the knots, after the (4.8)-(4.9) check; solved once, checked.
 - "certified" (the default): the rows of `fov_certificate` on Bernstein coefficients, sufficient
   for the pad in view at every t of [t0, t_switch] (`certified_fov`, docs/FOV_CERTIFICATE.md).
-  A plan is accepted only if OSQP converged and its rows hold in float64 with a margin beyond
-  the solver's tolerance; the exact projection is then checked as a verification.
+  A plan is accepted only if the solver converged and its rows hold in float64 with a margin
+  beyond the solver's tolerance; the exact projection is then checked as a verification.
 - "certified_image": the image rectangle itself, at the planned yaw, sufficient for the pad
   in the image under the assumed attitude and position errors (`certified_image`,
   `pyramid_certificate`; docs/FOV_CERTIFICATE.md, section 12). Opt-in: see its limits there.
@@ -67,7 +68,7 @@ class LandingPlan:
     feasible: bool               # the start passed the feasibility check and the QP was feasible
     message: str
     build_ms: float              # matrices and MathematicalProgram
-    solve_ms: float              # OSQP Solve calls (Drake re-runs setup in each)
+    solve_ms: float              # the QP solver's calls
     duration: float
     max_fov_violation_px: float  # pad centre outside the image border along the plan, 0 inside
     method: str                  # "certified", "certified_image", "sampled", "thesis", "none"
@@ -212,16 +213,25 @@ class _Solver:
 
 
 def _sampled_reference(prob, C0, check_times, solve, alpha_min, yaw_end, thrust, camera):
-    """The sampled method's plan as a reference for the image certificate (yields (name, C))."""
+    """The sampled method's plan as a reference for the image certificate (yields (name, C)).
+    Only a reference: its solves' convergence is not the plan's (the rows decide), so an
+    unconverged one of them does not count against the certified plan."""
     if not fov.is_down_looking(camera.R_BC):
         return
+    unconverged = solve.unconverged
     C, _ = sampled_fov.sampled_plan(prob, C0, check_times, solve, alpha_min, yaw_end, thrust)
+    solve.unconverged = unconverged
     if C is not None:
         yield "the sampled plan", C
 
 
+def _climb(pos, r0, end_pad, end_height) -> float:
+    """How far positions `pos` (N, 3) rise above the higher of the start and the end."""
+    return float(np.max(pos[:, 2]) - max(r0[2], end_pad[2] + end_height))
+
+
 def _climb_ok(layout, C, times, r0, end_pad, end_height, max_climb):
-    climb = float(np.max(layout.evaluate(C, times, 0)[:, 2]) - max(r0[2], end_pad[2] + end_height))
+    climb = _climb(layout.evaluate(C, times, 0), r0, end_pad, end_height)
     return climb <= max_climb, f"it climbs {climb:.2f} m (> planner.max_climb {max_climb} m)"
 
 
@@ -376,7 +386,7 @@ def _plan(t0, r0, v0, a0, yaw0, pad_position, pad_yaw, pad_velocity, config, cam
         # not a plan.
         return _fail(method, f"no plan keeps the pad in view ({message})", t0,
                      family="line of sight", **fail, **timing())
-    climb = float(np.max(pos[:, 2]) - max(r0[2], end_pad[2] + end_height))
+    climb = _climb(pos, r0, end_pad, end_height)
     if climb > config.max_climb:
         return _fail(method, f"the plan climbs {climb:.2f} m (> planner.max_climb "
                      f"{config.max_climb} m): recentre instead ({message})", t0,

@@ -25,6 +25,8 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from vioquad_drake.planning.least_distance import SOLVED, least_distance
+
 # A falling-factorial table i! / (i - p)! for the orders used (n <= 12).
 _MAX_ORDER = 16
 _FALLING = np.array([[factorial(i) / factorial(i - p) if i >= p else 0.0
@@ -391,7 +393,6 @@ class LeastDistanceQp:
         self.size, self.build_ms, self.last = size, 0.0, None
 
     def solve(self, G, h) -> QpResult:
-        from vioquad_drake.planning.least_distance import SOLVED, least_distance
         start = time.perf_counter()
         self.last = least_distance(G, h)
         return QpResult(z=self.last.z, converged=self.last.status == SOLVED,

@@ -41,8 +41,6 @@ from vioquad_drake.planning import fov_certificate as fc
 from vioquad_drake.planning.min_snap import PiecewiseLayout
 
 DEPTH = "depth"
-
-
 VERTICAL = np.array([0.0, 0.0, 1.0])
 
 
@@ -60,11 +58,6 @@ def cone_normals(z_ref, K: int) -> np.ndarray:
     e2 = cross(z, e1)
     ang = 2.0 * pi * np.arange(K) / K
     return np.cos(ang)[:, None] * e1 + np.sin(ang)[:, None] * e2
-
-
-def tilt_of(z_ref) -> float:
-    z = np.asarray(z_ref, dtype=float)
-    return float(np.arctan2(np.hypot(z[0], z[1]), z[2]))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -189,7 +182,7 @@ def pyramid_rows(layout: PiecewiseLayout, segments, beta, yaw_coeffs, geometry: 
         zr = (np.tile(VERTICAL, (P, 1)) if z_ref is None
               else np.broadcast_to(np.asarray(z_ref[k], dtype=float).reshape(-1, 3), (P, 3)))
         zr = zr / np.linalg.norm(zr, axis=1, keepdims=True)
-        tau = np.array([tilt_of(z) for z in zr])
+        tau = np.arctan2(np.hypot(zr[:, 0], zr[:, 1]), zr[:, 2])     # tilt of each z_ref
         if geometry.axial:      # the yaw as a turn about the optical axis, exactly
             eps = geometry.rotation_budget(b_k, 0.0, tau)
             spin = np.asarray(delta) / np.cos(tau)
