@@ -15,7 +15,23 @@ $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install -e ".[test]"
 	touch $(STAMP)
 
-demo: $(STAMP)
+# RenderEngineGl needs an X display, which an Xvfb gives (docs/DESIGN.md, "Rendering"): it
+# renders in about 0.6 of VTK's time. Where Xvfb is missing and apt-get can install it (as
+# root), it is installed; elsewhere, or with XVFB=no, the cameras render with VTK.
+XVFB ?= yes
+$(VENV)/.display: $(BIN)/python
+	@if [ "$(XVFB)" = yes ] && ! command -v Xvfb >/dev/null 2>&1; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    echo "installing Xvfb (apt-get) for RenderEngineGl"; \
+	    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq xvfb >/dev/null 2>&1 || \
+	    { apt-get update -qq >/dev/null 2>&1 && \
+	      DEBIAN_FRONTEND=noninteractive apt-get install -y -qq xvfb >/dev/null 2>&1; } || \
+	    echo "Xvfb could not be installed: the cameras render with VTK"; \
+	  else echo "no Xvfb (and no root apt-get to install it): the cameras render with VTK"; fi; \
+	fi
+	touch $@
+
+demo: $(STAMP) $(VENV)/.display
 	$(BIN)/vioquad sim diagrams/sim_landing.yaml --out out --html out/replay.html --mcap out/run.mcap
 
 # Two workers; the groups that share a fixture stay on one worker (tests/conftest.py).
@@ -23,15 +39,15 @@ XDIST := -n 2 --dist loadgroup --no-loadscope-reorder
 
 # The wall-clock tests against the PX4 peer (marker realtime) run after the others, alone on
 # the machine: beside a busy worker their peer falls behind real time.
-test: $(STAMP)
+test: $(STAMP) $(VENV)/.display
 	$(BIN)/python -m pytest -q $(XDIST) -m "not realtime"
 	$(BIN)/python -m pytest -q -m realtime
 
-test-fast: $(STAMP)
+test-fast: $(STAMP) $(VENV)/.display
 	$(BIN)/python -m pytest -q $(XDIST) -m "not slow and not realtime"
 	$(BIN)/python -m pytest -q -m "realtime and not slow"
 
-bench: $(STAMP)
+bench: $(STAMP) $(VENV)/.display
 	$(BIN)/vioquad bench --out out/bench.json
 
 clean:

@@ -77,6 +77,24 @@ def test_estimate_error_is_reported_for_vio():
     arrays["state_estimate"] = (t, E)
     s = summary_on_vio(arrays)
     assert s["vio_ate_rmse_m"] == pytest.approx(0.05, abs=1e-9)
+    assert s["vio_ate_flight_rmse_m"] == pytest.approx(0.05, abs=1e-9)
+
+
+def test_flight_ate_stops_at_the_touchdown():
+    """An estimate 2 cm off in flight that drifts upward at 0.2 m/s from the touchdown on: the
+    run's ATE sees the drift, the flight's does not."""
+    arrays, touch = synthetic_flight()
+    t, X = arrays["true_state"]
+    E = X.copy()
+    E[:, 0] += 0.02
+    E[:, 2] += np.where(t >= touch, 0.2 * (t - touch), 0.0)
+    arrays["state_estimate"] = (t, E)
+    s = summary_on_vio(arrays)
+    assert s["vio_ate_flight_rmse_m"] == pytest.approx(0.02, abs=1e-3)
+    after = t >= touch
+    err = np.hypot(0.02, np.where(after, 0.2 * (t - touch), 0.0))
+    assert s["vio_ate_rmse_m"] == pytest.approx(np.sqrt(np.mean(err ** 2)), rel=1e-6)
+    assert s["vio_ate_rmse_m"] > 0.1
 
 
 def summary_on_vio(arrays):

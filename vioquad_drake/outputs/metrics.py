@@ -11,7 +11,7 @@ SUMMARY_KEYS = (
     "landing_error_m", "touchdown_speed_mps", "touchdown_lateral_speed_mps", "touchdown_tilt_deg",
     "time_to_land_s", "pad_in_view_fraction",
     "pad_pixel_dist_mean_px", "pad_pixel_dist_max_px", "pad_out_of_image_frames",
-    "pad_estimate_error_m", "vio_ate_rmse_m",
+    "pad_estimate_error_m", "vio_ate_rmse_m", "vio_ate_flight_rmse_m",
     "vio_ate_se3_rmse_m", "vio_ate_posyaw_rmse_m", "planner_solves", "planner_solve_ms_median",
     "controller_solve_ms_median", "controller_solve_ms_p99", "render_engine", "render_display",
     "vio_bias_jumps", "vio_unhealthy_t_s", "vio_unhealthy_error_m", "vio_max_error_m",
@@ -183,6 +183,12 @@ def compute_summary(arrays, scenario, camera_model, wall_time_s: float, extra: d
         err = np.linalg.norm(E[:, 0:3] - truth, axis=1)
         finite = err[np.isfinite(err)]
         summary["vio_ate_rmse_m"] = float(np.sqrt(np.mean(finite ** 2))) if len(finite) else None
+        # the same up to the touchdown: what the landing flew on (the impact can throw the
+        # estimate off afterwards, when it no longer steers anything)
+        if t_touch is not None:
+            flight = err[(t_e < t_touch) & np.isfinite(err)]
+            summary["vio_ate_flight_rmse_m"] = (float(np.sqrt(np.mean(flight ** 2)))
+                                                if len(flight) else None)
         if "vio_health" in arrays:
             summary.update(vio_health_summary(t_e, err, *arrays["vio_health"], t_touch))
     if "state_source" in arrays and takeoff_time is not None:
