@@ -187,7 +187,8 @@ def test_the_reader_puts_the_export_on_the_simulation_clock(dataset):
 
 @pytest.mark.slow      # by CPU time: make test-fast leaves it out
 def test_command_line_records_a_run(tmp_path):
-    code = cli.main(["sim", "diagrams/sim_landing.yaml", "--duration", "0.1", "--quiet",
+    # 0.12 s: the stereo pair's 20 Hz frames at 0, 0.05 and 0.1 s, the IMU's 25 samples
+    code = cli.main(["sim", "diagrams/sim_landing.yaml", "--duration", "0.12", "--quiet",
                      "--out", str(tmp_path / "out"), "--set", "sensors.down_camera_enabled=false",
                      "--set", "mission.kind=scripted",
                      "--record-euroc", str(tmp_path / "euroc")])

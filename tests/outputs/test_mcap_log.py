@@ -14,6 +14,7 @@ from vioquad_drake.core.camera_model import CameraModel
 from vioquad_drake.core.pad_layout import load_pad_layout
 from vioquad_drake.core.paths import resolve
 from vioquad_drake.core.port_types import MODES
+from vioquad_drake.core.sample_times import sample_period
 from vioquad_drake.core.rotations import quat_to_rotation
 from vioquad_drake.estimation.pad.tag_detection import TagDetection, gate_border
 from vioquad_drake.outputs.sim_clock import SIM_EPOCH_NS
@@ -120,16 +121,22 @@ def test_poses_are_the_logged_truth_and_estimate(landing_start):
 
 def test_images_are_every_nth_capture_with_the_cameras_calibration(landing_start):
     run = landing_start
-    vis = run.scenario.visualization
-    t_frames = run.log["true_state_at_frames_t"]
+    vis, sensors = run.scenario.visualization, run.scenario.sensors
     end = run.summary["sim_time_s"]
-    captures = t_frames[t_frames < end - 1e-9]           # the last capture is at the end
-    for topic, decimation, size, channels in (
-            ("/down_camera", vis.mcap_image_decimation, (480, 640), 3),
-            ("/stereo_left", vis.mcap_stereo_decimation, (480, 752), 1),
-            ("/stereo_right", vis.mcap_stereo_decimation, (480, 752), 1)):
+    # each camera's captures, k periods from 0, that the simulation reached (a capture
+    # scheduled at the end itself is processed by a next AdvanceTo only)
+    t_down = run.log["true_state_at_frames_t"]
+    np.testing.assert_allclose(t_down, np.arange(len(t_down)) / sensors.down_camera.fps,
+                               atol=1e-12)
+    for topic, fps, decimation, size, channels in (
+            ("/down_camera", sensors.down_camera.fps, vis.mcap_image_decimation, (480, 640), 3),
+            ("/stereo_left", sensors.stereo.camera.fps, vis.mcap_stereo_decimation, (480, 752), 1),
+            ("/stereo_right", sensors.stereo.camera.fps, vis.mcap_stereo_decimation, (480, 752),
+             1)):
         images = run.mcap.messages[f"{topic}/image"]
-        kept = captures[::decimation]
+        period = sample_period(fps)
+        captures = period * np.arange(int(end * fps) + 2)
+        kept = captures[captures < end][::decimation]
         np.testing.assert_array_equal([m.log_time for m in images], sim_ns(kept))
         for m in images[:3]:
             assert m.value.format == "jpeg" and m.value.frame_id == topic[1:]

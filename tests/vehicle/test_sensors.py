@@ -237,10 +237,12 @@ def test_with_gl_every_camera_may_render_asynchronously():
     X_WB = vehicle.plant.EvalBodyPoseInWorld(
         vehicle.plant.GetMyContextFromRoot(simulator.get_context()), vehicle.body)
     rig = RenderRig(scenario.vehicle, scenario.world, scenario.pad, scenario.sensors)
+    fps = {"down": scenario.sensors.down_camera.fps, "stereo_left": scenario.sensors.stereo.camera.fps,
+           "stereo_right": scenario.sensors.stereo.camera.fps}
     for camera in ("down", "stereo_left", "stereo_right"):
-        # the last capture at k / 30 s whose output (0.02 s later) is before 0.3 s
-        assert port_value(vehicle, simulator, f"{camera}_image_time")[0] == pytest.approx(
-            8 / 30.0)
+        # the last capture at k / fps whose output (0.02 s later) is before 0.3 s
+        last = math.floor((0.3 - 0.02) * fps[camera]) / fps[camera]
+        assert port_value(vehicle, simulator, f"{camera}_image_time")[0] == pytest.approx(last)
         held = port_value(vehicle, simulator, f"{camera}_image").data.astype(int)
         assert np.abs(held - rig.render(camera, X_WB).astype(int)).mean() < 1.0
         assert held[..., :3].std() > 20

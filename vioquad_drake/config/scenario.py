@@ -104,7 +104,7 @@ def default_stereo_camera() -> CameraConfig:
     # The left camera; the right one is `baseline` along the left camera's +x.
     fx = 376.0 / math.tan(math.radians(40.0))
     return CameraConfig(name="stereo_left", width=752, height=480,
-                        focal=CameraConfig.FocalLength(x=fx, y=fx), fps=30.0,
+                        focal=CameraConfig.FocalLength(x=fx, y=fx), fps=20.0,
                         clipping_near=0.05, clipping_far=100.0,
                         X_PB=_transform([-90.0, 0.0, -90.0], [0.1, 0.055, 0.0]),
                         rgb=True, depth=False, label=False)

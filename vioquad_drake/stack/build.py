@@ -22,6 +22,7 @@ from vioquad_drake.config.loader import ScenarioError
 from vioquad_drake.config.planner_config import flight_envelope
 from vioquad_drake.core.camera_model import CameraModel
 from vioquad_drake.core.diagnostics import RunDiagnostics
+from vioquad_drake.core.sample_times import sample_period
 from vioquad_drake.outputs.flight_log import FlightLog, PadEstimateSampler, ReferenceSampler
 from vioquad_drake.stack.missions import (MissionPorts, add_descent_override,
                                           add_scripted_mission, add_search_and_land)
@@ -152,7 +153,7 @@ def add_flight_log(builder, visualization, frame_fps: float, vehicle: VehiclePor
         pad_sampler = builder.AddNamedSystem("pad_estimate_sampler", PadEstimateSampler())
         builder.Connect(mission.pad_estimate, pad_sampler.get_input_port())
         ports["pad_estimate"] = pad_sampler.get_output_port()
-    log = FlightLog.add_to(builder, ports, 1.0 / visualization.log_hz, 1.0 / frame_fps,
+    log = FlightLog.add_to(builder, ports, 1.0 / visualization.log_hz, sample_period(frame_fps),
                            vehicle.true_state)
     return log, sampler.get_output_port()
 

@@ -36,6 +36,7 @@ from pydrake.systems.framework import LeafSystem
 from vioquad_drake.core.camera_model import CameraModel
 from vioquad_drake.core.measurements import StereoFeatures, TagCorners
 from vioquad_drake.core.pad_layout import CELLS
+from vioquad_drake.core.sample_times import sample_period
 from vioquad_drake.vehicle.camera_configs import enabled_cameras
 from vioquad_drake.vehicle.image_faults import frame_dropped
 from vioquad_drake.vehicle.world import WALLS
@@ -257,7 +258,7 @@ class StereoFeatureSensor(_Sampled):
     def __init__(self, body_index, left: CameraModel, right: CameraModel, config, landmarks,
                  boxes, near: float, far: float, fps: float, offset: float, faults=None,
                  seed: int = 0):
-        super().__init__(body_index, 1.0 / fps, offset, seed)
+        super().__init__(body_index, sample_period(fps), offset, seed)
         self.left, self.right, self.config = left, right, config
         self.landmarks, self.boxes, self.near, self.far = landmarks, BoxSet.of(boxes), near, far
         self._drop = float(faults.dropped_frame_fraction) if faults is not None else 0.0
@@ -323,7 +324,7 @@ class TagCornerSensor(_Sampled):
 
     def __init__(self, body_index, camera: CameraModel, config, layout, pad_pose, boxes,
                  near: float, fps: float, offset: float, faults=None, seed: int = 0):
-        super().__init__(body_index, 1.0 / fps, offset, seed)
+        super().__init__(body_index, sample_period(fps), offset, seed)
         self.camera, self.config, self.layout = camera, config, layout
         self._corners_A = np.concatenate([tag.corners_A for tag in layout.tags])   # (4T, 3)
         self.boxes = BoxSet.of(boxes)

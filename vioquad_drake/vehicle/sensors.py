@@ -40,6 +40,7 @@ from pydrake.systems.sensors import (Accelerometer, Gyroscope, ImageRgba8U, Rgbd
 
 from vioquad_drake.config.loader import ScenarioError
 from vioquad_drake.core.camera_model import CameraModel
+from vioquad_drake.core.sample_times import sample_period
 from vioquad_drake.vehicle import barometer, rangefinder
 from vioquad_drake.vehicle.camera_configs import enabled_cameras, right_camera_config
 from vioquad_drake.vehicle.image_faults import FaultyFrameSampler, faults_active
@@ -117,7 +118,7 @@ def _add_camera(builder, vehicle, prefix: str, config, async_renderer: str | Non
         return
     sensor = builder.AddNamedSystem(f"{prefix}_camera", RgbdSensor(frame_id, X_PB, color, depth))
     builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
-    period = 1.0 / config.fps
+    period = sample_period(config.fps)      # core/sample_times.py: never just after a step
     if faults is not None and (faults_active(faults) or occlusions):
         sampler = builder.AddNamedSystem(f"{prefix}_frames", FaultyFrameSampler(
             period, config.capture_offset, faults, seed, CAMERA_INDEX[prefix], occlusions))
