@@ -54,7 +54,11 @@ def test_aligned_ates_are_the_files_errors_after_alignment(landing_start):
         Rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
         moved = p_est @ Rz.T
         return rms(moved + (p_gt - moved).mean(0) - p_gt)
-    posyaw = minimize_scalar(posyaw_error, bounds=(-0.5, 0.5), method="bounded",
+    # over every heading (on a short, nearly vertical climb the best yaw can be far from 0):
+    # a grid, then Brent's method around its best point
+    grid = np.linspace(-np.pi, np.pi, 721)
+    best = grid[np.argmin([posyaw_error(y) for y in grid])]
+    posyaw = minimize_scalar(posyaw_error, bounds=(best - 0.01, best + 0.01), method="bounded",
                              options={"xatol": 1e-10}).fun
     s = run.summary
     assert abs(s["vio_ate_se3_rmse_m"] - se3) < 1e-7      # the files keep 9 decimals

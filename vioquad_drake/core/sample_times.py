@@ -17,3 +17,10 @@ import math
 def sample_period(rate_hz: float) -> float:
     """The event period for a sensor sampling at `rate_hz`: 1 / rate rounded down by one ulp."""
     return math.nextafter(1.0 / float(rate_hz), 0.0)
+
+
+def capture_stamp(t: float) -> float:
+    """A sample's time as its stamp: the event time to the whole nanosecond (as EuRoC stamps
+    it), so that the frame one ulp before 1.0 s is stamped 1.0 and compares equal to the
+    times a scenario names (occlusions, faults) and to the IMU's k / rate."""
+    return round(float(t) * 1e9) / 1e9

@@ -18,6 +18,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
+from vioquad_drake.core.sample_times import capture_stamp
+
 
 def motion_blur_kernel(length_px: float, angle: float) -> np.ndarray:
     """A normalised line kernel of the given length (pixels) and direction."""
@@ -98,7 +100,7 @@ class FaultyFrameSampler(LeafSystem):
         self.dropped = 0
 
     def _update(self, context, state):
-        t = context.get_time()
+        t = capture_stamp(context.get_time())
         k = int(round((t - self._offset) / self._period))
         if frame_dropped(self._seed, self._camera, k, self._drop):
             self.dropped += 1

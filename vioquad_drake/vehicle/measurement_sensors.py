@@ -36,7 +36,7 @@ from pydrake.systems.framework import LeafSystem
 from vioquad_drake.core.camera_model import CameraModel
 from vioquad_drake.core.measurements import StereoFeatures, TagCorners
 from vioquad_drake.core.pad_layout import CELLS
-from vioquad_drake.core.sample_times import sample_period
+from vioquad_drake.core.sample_times import capture_stamp, sample_period
 from vioquad_drake.vehicle.camera_configs import enabled_cameras
 from vioquad_drake.vehicle.image_faults import frame_dropped
 from vioquad_drake.vehicle.world import WALLS
@@ -277,7 +277,7 @@ class StereoFeatureSensor(_Sampled):
                 [held(c).capture_time]), prerequisites_of_calc=ticket)
 
     def _update(self, context, state):
-        t = context.get_time()
+        t = capture_stamp(context.get_time())
         k = frame_index(t, self._offset, self._period)
         if any(frame_dropped(self._seed, cam, k, self._drop) for cam in self.CAMERAS):
             return
@@ -345,7 +345,7 @@ class TagCornerSensor(_Sampled):
             [held(c).capture_time]), prerequisites_of_calc=ticket)
 
     def _update(self, context, state):
-        t = context.get_time()
+        t = capture_stamp(context.get_time())
         k = frame_index(t, self._offset, self._period)
         if frame_dropped(self._seed, self.CAMERA, k, self._drop):
             return

@@ -40,7 +40,7 @@ from pydrake.systems.sensors import (Accelerometer, Gyroscope, ImageRgba8U, Rgbd
 
 from vioquad_drake.config.loader import ScenarioError
 from vioquad_drake.core.camera_model import CameraModel
-from vioquad_drake.core.sample_times import sample_period
+from vioquad_drake.core.sample_times import capture_stamp, sample_period
 from vioquad_drake.vehicle import barometer, rangefinder
 from vioquad_drake.vehicle.camera_configs import enabled_cameras, right_camera_config
 from vioquad_drake.vehicle.image_faults import FaultyFrameSampler, faults_active
@@ -74,7 +74,7 @@ class FrameClock(LeafSystem):
         self.DeclareDiscreteState(BasicVector([-1.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=period, offset_sec=offset,
-            update=lambda context, state: state.set_value([context.get_time()]))
+            update=lambda context, state: state.set_value([capture_stamp(context.get_time())]))
         self.DeclareVectorOutputPort("image_time", 1, lambda context, out: out.SetFromVector(
             context.get_discrete_state_vector().value()), prerequisites_of_calc={self.xd_ticket()})
 

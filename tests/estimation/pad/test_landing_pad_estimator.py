@@ -67,10 +67,12 @@ def test_world_pose_by_4_7_from_a_tilted_yawed_vehicle():
 
 
 def test_world_pose_uses_the_body_pose_at_capture_time():
-    """A vehicle crossing the pad at 2 m/s while yawing at 1 rad/s, frames processed up to
-    50 ms after capture: each world measurement matches the pad (the pose at the output time
+    """A vehicle crossing the pad at 2 m/s while yawing at 1 rad/s, frames processed 13-30 ms
+    after capture: each world measurement matches the pad (the pose at the output time
     would miss it by several centimetres)."""
     scenario = make_scenario(filter="none", update_period=0.05)
+    # captures at 0.02 + k / 30, processed at 0.05 j: every frame waits 13 or 30 ms
+    scenario.sensors.down_camera.capture_offset = 0.02
     probe = PoseRenderer(scenario.vehicle, scenario.world, scenario.pad, scenario.sensors)
     X_WA, camera = probe.X_WA, probe.camera_model
 
@@ -98,7 +100,7 @@ def test_world_pose_uses_the_body_pose_at_capture_time():
         naive = camera.X_WC(X_WB(processed_at)) @ result.fit.X_CA
         naive_errors.append(np.linalg.norm(naive.translation() - X_WA.translation()))
         checked += 1
-    assert checked >= 10 and late >= 8
+    assert checked >= 10 and late >= checked // 2        # half of them 30 ms
     assert max(naive_errors) > 0.05
 
 
