@@ -47,3 +47,23 @@ def test_campaigns_pair_by_draw_and_skip_runs_either_failed(tmp_path):
     assert row["median_diff"] == pytest.approx(0.02) and row["ci95"] == pytest.approx([0.02] * 2)
     assert missing["n"] == 0
     assert "rendered median" in out["table"] and "| vio_ate_rmse_m | 0 |" in out["table"]
+
+
+def test_the_command_line_compares_two_campaigns_and_names_a_directory_that_is_not_one(
+        tmp_path, capsys):
+    from vioquad_drake.cli import main
+    a = np.linspace(0.01, 0.3, 10)
+    write(tmp_path / "a", a)
+    write(tmp_path / "b", a + 0.02)
+    out = tmp_path / "cmp"
+    assert main(["compare", "--campaigns", str(tmp_path / "a"), str(tmp_path / "b"),
+                 "--labels", "rendered", "measurement", "--out", str(out)]) == 0
+    table = (out / "campaigns.md").read_text()
+    assert "| landing_error_m | 10 |" in table and "+0.020 [+0.020, +0.020]" in table
+    rows = json.loads((out / "campaigns.json").read_text())["rows"]
+    assert rows[0]["median_diff"] == pytest.approx(0.02)
+    (tmp_path / "empty").mkdir()
+    assert main(["compare", "--campaigns", str(tmp_path / "a"), str(tmp_path / "empty"),
+                 "--out", str(tmp_path / "cmp2")]) != 0
+    assert "has no results.jsonl" in capsys.readouterr().err
+    assert not (tmp_path / "cmp2").exists()

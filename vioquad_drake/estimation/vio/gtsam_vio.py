@@ -13,8 +13,8 @@ Outputs: `state_estimate` (13: [r_W, v_W, q_WB, omega_B]) updated at the IMU rat
 log.npz).
 
 One periodic update at the IMU rate adds the newest IMU sample, then, when both cameras show
-a new capture of the same time, hands that stereo frame over; the estimator processes it as
-soon as the IMU sample at or after its capture time is in (at most one IMU period later).
+a new capture of the same time no later than that sample, hands that stereo frame over; the
+estimator processes it then (a capture after the newest sample waits one IMU period).
 The offline runner (`vioquad vio`) feeds the same sequence, so both compute the same estimate:
 times are taken in whole nanoseconds and IMU values at the EuRoC export's 9 significant
 digits, so that a flight recorded with `vioquad sim --record-euroc` replays bit-identically.
@@ -192,7 +192,12 @@ class GtsamVio(LeafSystem):
         if self._left_time.HasValue(context) and self._right_time.HasValue(context):
             t_left = float(self._left_time.Eval(context)[0])
             t_right = float(self._right_time.Eval(context)[0])
-            if t_left >= 0 and abs(t_left - t_right) < 1e-6 and t_left > est.last_frame_time:
+            # A frame is handed over once the IMU sample at or after its capture is in (a
+            # capture an ulp before this update's instant waits one IMU period): the order in
+            # which the offline replay feeds a recording, so both compute the same estimate.
+            imu_covers = t_imu < 0 or _ns_time(t_left) <= _ns_time(t_imu)
+            if (t_left >= 0 and abs(t_left - t_right) < 1e-6 and t_left > est.last_frame_time
+                    and imu_covers):
                 est.last_frame_time = t_left
                 if self.measurement:
                     est.add_features(_ns_time(t_left), self._features.Eval(context))
