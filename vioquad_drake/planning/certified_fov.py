@@ -13,6 +13,7 @@ with the margin (it is then the QP's optimum).
 
 from __future__ import annotations
 
+import abc
 import dataclasses
 from math import cos, pi
 
@@ -33,7 +34,7 @@ MAX_GENERATION_ROUNDS = 6   # further tilt shares of the budget tried after the 
 
 
 @dataclasses.dataclass(frozen=True)
-class RecheckedRows:
+class RecheckedRows(abc.ABC):
     """What both certificate methods keep of an accepted plan, to re-check its rows against a
     new pad estimate (they are affine in the pad position) while it is flown: the plan, its
     certified segments and the rows' common inputs; subclasses add their own and `rows`."""
@@ -47,8 +48,9 @@ class RecheckedRows:
     pieces: int
     t0: float
 
+    @abc.abstractmethod
     def rows(self, pad_at_break, segments) -> fc.CertificateRows:
-        raise NotImplementedError
+        """The method's rows on `segments`, with the pad centre at each break."""
 
     def margin(self, pad_position, t: float) -> float:
         """Smallest margin (rows' value below their bound, scaled by their length) of the rows
@@ -76,7 +78,6 @@ class Certificate(RecheckedRows):
         return fc.certificate_rows(self.layout, segments, self.beta, self.gamma, self.geometry,
                                    pad_at_break, self.pad_velocity, self.thrust, self.gravity,
                                    K=self.K, pieces=self.pieces)
-
 
 
 @dataclasses.dataclass

@@ -184,25 +184,25 @@ class GtsamVio(LeafSystem):
         est = handle.estimator
         frames_before = est.frames
         imu = self._imu.Eval(context)
-        t_imu = (self._imu_time.Eval(context)[0] if self._imu_time.HasValue(context)
-                 else context.get_time())
+        t_imu = _ns_time(self._imu_time.Eval(context)[0] if self._imu_time.HasValue(context)
+                         else context.get_time())
         if t_imu >= 0:
-            est.add_imu(_ns_time(t_imu), _export_precision(imu[0:3]),
-                        _export_precision(imu[3:6]))
+            est.add_imu(t_imu, _export_precision(imu[0:3]), _export_precision(imu[3:6]))
         if self._left_time.HasValue(context) and self._right_time.HasValue(context):
             t_left = float(self._left_time.Eval(context)[0])
             t_right = float(self._right_time.Eval(context)[0])
             # A frame is handed over once the IMU sample at or after its capture is in (a
             # capture an ulp before this update's instant waits one IMU period): the order in
             # which the offline replay feeds a recording, so both compute the same estimate.
-            imu_covers = t_imu < 0 or _ns_time(t_left) <= _ns_time(t_imu)
+            t_frame = _ns_time(t_left)
+            imu_covers = t_imu < 0 or t_frame <= t_imu
             if (t_left >= 0 and abs(t_left - t_right) < 1e-6 and t_left > est.last_frame_time
                     and imu_covers):
                 est.last_frame_time = t_left
                 if self.measurement:
-                    est.add_features(_ns_time(t_left), self._features.Eval(context))
+                    est.add_features(t_frame, self._features.Eval(context))
                 else:
-                    est.add_stereo(_ns_time(t_left), self._left.Eval(context).data,
+                    est.add_stereo(t_frame, self._left.Eval(context).data,
                                    self._right.Eval(context).data)
         state.get_mutable_discrete_state(self._xd).set_value(est.state_estimate())
         if est.frames != frames_before or not est.initialised:
