@@ -37,15 +37,28 @@ demo: $(STAMP) $(VENV)/.display
 # Two workers; the groups that share a fixture stay on one worker (tests/conftest.py).
 XDIST := -n 2 --dist loadgroup --no-loadscope-reorder
 
-# The wall-clock tests against the PX4 peer (marker realtime) run after the others, alone on
-# the machine: beside a busy worker their peer falls behind real time.
+# The wall-clock tests against the PX4 peer (marker realtime) are bound by latency, not CPU:
+# they need a core whenever they wake, and use about 0.6 of one (35 CPU-s in 62 s). They run
+# beside the others, which run at the lowest CPU priority (nice 19) so that the scheduler gives
+# the realtime ones a core at once (beside a worker of equal priority their peer falls behind
+# real time); their report is printed after the others'. $(1): the markers of the rest, $(2):
+# the realtime ones'.
+define run_tests
+	@rt_log=$$(mktemp); \
+	$(BIN)/python -m pytest -q -p no:cacheprovider -m "$(2)" >$$rt_log 2>&1 & rt=$$!; \
+	trap 'kill $$rt 2>/dev/null; rm -f $$rt_log' EXIT; trap 'exit 130' INT TERM; \
+	nice -n 19 $(BIN)/python -m pytest -q $(XDIST) -m "$(1)"; rc=$$?; \
+	wait $$rt; rt_rc=$$?; \
+	echo "---- the realtime tests (beside the others, at normal priority) ----"; \
+	cat $$rt_log; \
+	exit $$(( rc ? rc : rt_rc ))
+endef
+
 test: $(STAMP) $(VENV)/.display
-	$(BIN)/python -m pytest -q $(XDIST) -m "not realtime"
-	$(BIN)/python -m pytest -q -m realtime
+	$(call run_tests,not realtime,realtime)
 
 test-fast: $(STAMP) $(VENV)/.display
-	$(BIN)/python -m pytest -q $(XDIST) -m "not slow and not realtime"
-	$(BIN)/python -m pytest -q -m "realtime and not slow"
+	$(call run_tests,not slow and not realtime,realtime and not slow)
 
 bench: $(STAMP) $(VENV)/.display
 	$(BIN)/vioquad bench --out out/bench.json
