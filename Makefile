@@ -11,8 +11,10 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --upgrade pip
 
+# --no-compile: pip byte-compiles every installed module (half of the install's 41 s here);
+# Python compiles the ones a run imports, once, when it first imports them.
 $(STAMP): $(BIN)/python pyproject.toml
-	$(BIN)/python -m pip install -e ".[test]"
+	$(BIN)/python -m pip install --no-compile -e ".[test]"
 	touch $(STAMP)
 
 # RenderEngineGl needs an X display, which an Xvfb gives (docs/DESIGN.md, "Rendering"): it
