@@ -12,6 +12,11 @@ import pytest
 from vioquad_drake.outputs.metrics import SUMMARY_KEYS
 
 
+# Every test here reads one `vioquad sim` of hover.yaml in a subprocess (7 CPU-s): make
+# test-fast leaves them out.
+pytestmark = pytest.mark.slow
+
+
 @pytest.fixture(scope="module")
 def hover_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("hover")

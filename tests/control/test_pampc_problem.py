@@ -268,7 +268,7 @@ def test_disturbance_observer_converges_to_a_constant_acceleration():
     assert np.linalg.norm(big) == pytest.approx(3.0)
 
 
-@pytest.mark.slow      # by CPU time: make test-fast leaves it out
+@pytest.mark.slow      # by CPU time (> 4 s): make test-fast leaves it out
 def test_rti_cost_is_within_one_percent_of_the_converged_nlp(problem):
     """20 random initial states near the landing plan, perception on, and a random constant
     disturbance acceleration (|a| < 0.5 m/s^2, as the observer would supply): K = 3
@@ -315,6 +315,7 @@ def test_a_moving_pad_is_predicted_along_the_horizon(problem):
     assert np.all(off.w_perception == 0.0)
 
 
+@pytest.mark.slow      # by CPU time (> 4 s): make test-fast leaves it out
 def test_one_iteration_from_the_shifted_solution_reaches_the_converged_nlp(problem):
     """Pampc's warm step with iterations = 1: along a closed loop on the rate model (2.1) at 50 Hz on the
     landing plan, perception on, each step is one Gauss-Newton iteration from the previous

@@ -19,6 +19,9 @@ from vioquad_drake.core.rotations import quat_to_rotation
 from vioquad_drake.estimation.pad.tag_detection import TagDetection, gate_border
 from vioquad_drake.outputs.sim_clock import SIM_EPOCH_NS
 
+# Every test here reads the 2.6 s full-stack run (12 CPU-s): make test-fast leaves them out.
+pytestmark = pytest.mark.slow
+
 LAYOUT = Path(__file__).resolve().parents[2] / "docs" / "foxglove_layout.json"
 PROTOBUF = {"/tf": "foxglove.FrameTransforms", "/log": "foxglove.Log",
             "/down_camera/image": "foxglove.CompressedImage",
@@ -230,7 +233,6 @@ def test_plan_path_holds_the_logged_reference(landing_start):
         assert np.min(np.linalg.norm(near - [first.x, first.y, first.z], axis=1)) < 0.02
 
 
-@pytest.mark.slow
 def test_no_numbers_of_the_run_change_with_the_log(landing_start, tmp_path):
     """The same run without --mcap: summary.json equal but for the wall times."""
     from vioquad_drake.cli import main

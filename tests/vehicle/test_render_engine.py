@@ -196,6 +196,46 @@ def test_gl_renders_the_textured_walls_in_the_forward_cameras(rigs):
     assert blocks.min() > 2.0, f"a block of the GL image is flat: {blocks.round(1)}"
 
 
+@needs_gl
+def test_gl_engines_cloned_from_the_process_template_render_what_a_new_engine_renders(
+        monkeypatch):
+    """make_render_engine('gl') clones one engine made per process (textures loaded once): a
+    rig on an engine made for it alone, then one cloned from a new template (which loads the
+    textures), then, that one gone, one cloned again (which finds them loaded) render the same
+    pixels in the down and the forward cameras, at poses that see the pad and the walls."""
+    import gc
+
+    from pydrake.geometry import MakeRenderEngineGl
+    from vioquad_drake.vehicle import sensors as sensors_module
+    if not gl_available():
+        pytest.skip("no X display can be had here: VTK only")
+    scenario = Scenario()
+    scenario.sensors.imu.enabled = False
+    scenario.sensors.render_engine = "gl"
+    poses = [RigidTransform(RollPitchYaw(POSES["low_off_centre"][1]), POSES["low_off_centre"][0]),
+             RigidTransform(RollPitchYaw(0.0, 0.0, 0.3), [0.0, 0.0, 1.5])]
+
+    def images():
+        rig = RenderRig(scenario.vehicle, scenario.world, scenario.pad, scenario.sensors)
+        assert rig.vehicle.render_engine == "gl"
+        return [rig.render(camera, X_WB) for X_WB in poses
+                for camera in ("down", "stereo_left")]
+
+    with monkeypatch.context() as m:
+        m.setattr(sensors_module, "make_render_engine",
+                  lambda kind: MakeRenderEngineGl(render_engine.gl_params()))
+        alone = images()
+    monkeypatch.setattr(render_engine._process, "gl_template", None)
+    first = images()
+    gc.collect()
+    again = images()
+    assert render_engine._process.gl_template is not None
+    for a, b, c in zip(alone, first, again):
+        assert a[..., :3].std() > 10               # a textured view, not a blank frame
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(a, c)
+
+
 @pytest.mark.skipif(shutil.which("Xvfb") is None, reason="no Xvfb on PATH")
 def test_an_xvfb_started_from_a_worker_thread_outlives_that_thread():
     """The server dies with the thread that started it (PR_SET_PDEATHSIG): resolved on a

@@ -67,13 +67,15 @@ def gl_params() -> RenderEngineGlParams:
 @dataclass
 class _Process:
     """What this process decided: `display` (":N") once one is in use, whether Xvfb was
-    started for it, the resolution of `auto`, and whether an EGL VTK engine exists."""
+    started for it, the resolution of `auto`, whether an EGL VTK engine exists, and the GL
+    engine the others are cloned from."""
     display: str | None = None
     xvfb: subprocess.Popen | None = None
     tried: bool = False
     auto: str | None = None
     egl_vtk: bool = False
     announced: bool = False
+    gl_template: object = None     # the RenderEngineGl every GL engine is cloned from
 
 
 _process = _Process()
@@ -204,12 +206,19 @@ def describe(kind: str) -> str:
 
 
 def make_render_engine(kind: str):
-    """A new engine of `kind` ("gl" or "vtk") with the world's lights."""
+    """A new engine of `kind` ("gl" or "vtk") with the world's lights. A GL engine is a clone
+    of one made once per process: clones share its texture and mesh libraries (a clone is what
+    SceneGraph itself makes for every Context, each with its own GL state), so the pad's and
+    the world's textures are decoded and uploaded once per process, not once per diagram
+    (0.8 s of each rendered diagram's build here). VTK's clones share nothing: made anew."""
     if kind == "gl":
         if find_display() is None:
             raise MissingDependencyError("RenderEngineGl needs an X display (see "
                                          "sensors.render_engine)")
-        return MakeRenderEngineGl(gl_params())
+        with _lock:
+            if _process.gl_template is None:
+                _process.gl_template = MakeRenderEngineGl(gl_params())
+            return _process.gl_template.Clone()
     if kind != "vtk":
         raise ValueError(f"render engine kind: expected 'gl' or 'vtk', got {kind!r}")
     with _lock:

@@ -104,6 +104,7 @@ def test_world_pose_uses_the_body_pose_at_capture_time():
     assert max(naive_errors) > 0.05
 
 
+@pytest.mark.slow      # by CPU time (> 4 s): make test-fast leaves it out
 def test_kalman_follows_a_pad_moving_at_half_a_metre_per_second():
     """The pad moves at 0.5 m/s under a hovering vehicle (rendered as the same relative motion
     over the world's still pad): after 2 s the Kalman filter's position error is < 5 cm and its

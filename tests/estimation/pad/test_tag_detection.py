@@ -110,6 +110,7 @@ def test_pad_partly_out_of_view(renderer):
         assert math.degrees(abs(yaw_error(fit.X_CA.rotation(), X_CA.rotation()))) < 1.0
 
 
+@pytest.mark.slow      # by CPU time (> 4 s): make test-fast leaves it out
 def test_no_false_detection_without_the_pad():
     """200 rendered frames of the textured world with the pad removed, 0.3-3 m, tilted: no
     pad tag and no pad fit from either backend at the search or the altitude decimation."""
