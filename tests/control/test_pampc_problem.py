@@ -63,6 +63,26 @@ def test_jacobian_sparsity_masks_cover_every_nonzero():
     assert mask_A.sum() < NX * NX
 
 
+def test_the_nlps_defect_sparsity_covers_every_nonzero_of_its_jacobian(problem):
+    """The pattern the reference NLP hands its solver: the defects' autodiff Jacobian at random
+    states and inputs has no nonzero outside it (a missing entry would be taken as zero)."""
+    from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+    from vioquad_drake.control.pampc_reference_nlp import _defect_function, defect_sparsity
+    N = problem.horizon
+    data = horizon_data(problem, default_landing_reference(), 1.0, pad_estimate(), True)
+    data.accel_W = np.array([0.2, -0.1, 0.3])
+    pattern = np.zeros((NX * N, NX * (N + 1) + NU * N), dtype=bool)
+    rows, cols = zip(*defect_sparsity(N))
+    pattern[rows, cols] = True
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        x, u = random_states(rng, N + 1)
+        z = InitializeAutoDiff(np.concatenate([x.ravel(), u[:N].ravel()]))
+        J = ExtractGradient(_defect_function(problem, data)(z.ravel()))
+        assert not np.any(J[~pattern]), np.argwhere((J != 0) & ~pattern)[:5]
+        assert np.count_nonzero(J) > 0.8 * pattern.sum()   # the pattern is not padded out
+
+
 def test_perception_residual_is_the_normalised_projection_of_4_19(problem):
     rng = np.random.default_rng(1)
     x, _ = random_states(rng, 6)
@@ -315,7 +335,6 @@ def test_a_moving_pad_is_predicted_along_the_horizon(problem):
     assert np.all(off.w_perception == 0.0)
 
 
-@pytest.mark.slow      # by CPU time (> 4 s): make test-fast leaves it out
 def test_one_iteration_from_the_shifted_solution_reaches_the_converged_nlp(problem):
     """Pampc's warm step with iterations = 1: along a closed loop on the rate model (2.1) at 50 Hz on the
     landing plan, perception on, each step is one Gauss-Newton iteration from the previous

@@ -56,7 +56,7 @@ def run(results: dict, args):
     from vioquad_drake.vehicle.sim_vehicle import SimVehicle
 
     scenario = Scenario()
-    params = SimVehicle(scenario).params        # tau_max and h_r of the project's quadrotor
+    params = SimVehicle(scenario.vehicle, scenario.world, scenario.pad).params   # tau_max, h_r
     camera = CameraModel.from_camera_config(scenario.sensors.down_camera)
     X_WA = pad_pose(scenario.pad)
     start = X_WA.translation() + _START_OFFSET
