@@ -34,11 +34,12 @@ def test_full_stack_lands_on_the_pad(landing):
     assert summary["landing_error_m"] <= 0.05
     assert summary["touchdown_speed_mps"] <= 0.5
     assert summary["pad_in_view_fraction"] == 1.0
-    # The VIO up to the touchdown, what the landing flew on: its RMS and its largest error.
-    # (After the impact, with the motors off, the estimate has drifted by decimetres on some
-    # renderings: docs/DECISIONS.md, "VIO".)
+    # The VIO up to the touchdown, what the landing flew on (its RMS and its largest error),
+    # and over the whole run: the IMU's interval means keep the gear's impact whole, so the
+    # estimate does not drift on the ground after it (docs/DECISIONS.md, "VIO").
     assert summary["vio_ate_flight_rmse_m"] < 0.05
     assert summary["vio_max_error_m"] < 0.05
+    assert summary["vio_ate_rmse_m"] < 0.05
     assert summary["pad_estimate_error_m"] < 0.05
     assert summary["planner_solves"] >= 2          # take-off and at least one landing plan
     events = json.loads((out / "mission_events.json").read_text())

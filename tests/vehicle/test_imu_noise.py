@@ -12,6 +12,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, RandomSource, VectorLogSink
 
 from vioquad_drake.config.scenario import ImuBiasStep, ImuConfig, scenario_from_text
+from vioquad_drake.vehicle.imu_integrator import ImuIntegrator
 from vioquad_drake.vehicle.imu_noise import NOISE_SIZE, ImuNoise, walk_step_std, white_noise_std
 
 RATE = 200.0
@@ -98,6 +99,16 @@ def test_free_fall_reads_zero_and_the_gyro_reads_the_spin():
     np.testing.assert_allclose(late[:, 3:6].mean(axis=0), [0.0, 0.0, 1.5], atol=2e-3)
 
 
+def connect_truth(builder, noise, accel_port, gyro_port, time_step=0.002):
+    """The true signal into ImuNoise: `accel` and `gyro`, and their running integral through
+    an ImuIntegrator at `time_step` (what SimVehicle wires for `sampling: mean`)."""
+    integrator = builder.AddSystem(ImuIntegrator(time_step))
+    for name, port in (("accel", accel_port), ("gyro", gyro_port)):
+        builder.Connect(port, noise.GetInputPort(name))
+        builder.Connect(port, integrator.GetInputPort(name))
+    builder.Connect(integrator.GetOutputPort("integral"), noise.GetInputPort("integral"))
+
+
 def noise_only_diagram(config, bias_step=None):
     """ImuNoise on a constant true signal, with its RandomSource."""
     builder = DiagramBuilder()
@@ -107,8 +118,7 @@ def noise_only_diagram(config, bias_step=None):
     gyro = builder.AddSystem(ConstantVectorSource(truth[3:6]))
     random = builder.AddSystem(RandomSource(RandomDistribution.kGaussian, NOISE_SIZE,
                                             1.0 / config.rate_hz))
-    builder.Connect(accel.get_output_port(), noise.GetInputPort("accel"))
-    builder.Connect(gyro.get_output_port(), noise.GetInputPort("gyro"))
+    connect_truth(builder, noise, accel.get_output_port(), gyro.get_output_port())
     builder.Connect(random.get_output_port(), noise.GetInputPort("noise"))
     diagram = builder.Build()
     return diagram, noise, np.array(truth)

@@ -174,10 +174,14 @@ TRUTH = np.array([0.1, -0.2, 9.81, 0.01, 0.02, -0.03])
 def imu_samples(config, thrusts, seconds, seed=3, **imu_kwargs):
     """ImuNoise on a constant truth and constant rotor thrusts: (times, imu (n, 6))."""
     builder = DiagramBuilder()
+    from tests.vehicle.test_imu_noise import connect_truth
     noise = builder.AddSystem(ImuNoise(config, **imu_kwargs))
+    ports = {}
     for name, value in (("accel", TRUTH[0:3]), ("gyro", TRUTH[3:6]), ("rotor_thrusts", thrusts)):
-        source = builder.AddSystem(ConstantVectorSource(np.asarray(value, dtype=float)))
-        builder.Connect(source.get_output_port(), noise.GetInputPort(name))
+        ports[name] = builder.AddSystem(
+            ConstantVectorSource(np.asarray(value, dtype=float))).get_output_port()
+    connect_truth(builder, noise, ports["accel"], ports["gyro"])
+    builder.Connect(ports["rotor_thrusts"], noise.GetInputPort("rotor_thrusts"))
     random = builder.AddSystem(RandomSource(RandomDistribution.kGaussian, NOISE_SIZE, 1.0 / RATE))
     builder.Connect(random.get_output_port(), noise.GetInputPort("noise"))
     sinks = {}

@@ -55,7 +55,9 @@ def imu_sensor_yaml(imu_config) -> str:
     return ("# General sensor definitions.\nsensor_type: imu\n"
             "comment: vioquad_drake simulated IMU (Drake Accelerometer + Gyroscope + ImuNoise)\n\n"
             "# Sensor extrinsics wrt. the body-frame.\n" + _matrix_yaml(np.eye(4)) +
-            f"rate_hz: {imu_config.rate_hz:g}\n\n"
+            f"rate_hz: {imu_config.rate_hz:g}\n"
+            f"sampling: {imu_config.sampling}   # mean: each sample is the mean over the period "
+            "before its stamp; point: the value at it\n\n"
             "# inertial sensor noise model parameters (static)\n"
             f"gyroscope_noise_density: {imu_config.gyro_noise_density:.6g}     # [ rad / s / sqrt(Hz) ]\n"
             f"gyroscope_random_walk: {imu_config.gyro_random_walk if imu_config.bias_walk else 0.0:.6g}"

@@ -10,6 +10,10 @@ with n_k, m_k standard normal. The normal samples come from a Drake `RandomSourc
 With `vibration.enabled` the rotors' vibration, after the IMU's anti-alias filter and aliased
 by its sampling (vehicle/imu_vibration.py), is added to the measurement (not to `imu_bias`):
 input `rotor_thrusts` (4, N; declared always, read only then), the rotor angles in the state.
+With `sampling: mean` (the default) the true part of a sample is the mean over the sample
+period before it, from ImuIntegrator's running integral (input `integral`, read only then; the
+first sample, with no period before it, is the instantaneous value); with `point`, the
+instantaneous value of `accel` and `gyro` (vehicle/imu_integrator.py says why the mean).
 Layout of `imu` and `imu_bias`: [accel (3, m/s^2), gyro (3, rad/s)], body axes.
 """
 
@@ -25,8 +29,11 @@ from vioquad_drake.vehicle.imu_vibration import (NUM_ROTORS, advance_phases, rot
                                                  vibration_model, vibration_sample)
 
 NOISE_SIZE = 12      # white (accel 3, gyro 3), then walk (accel 3, gyro 3)
-# imu (6), bias incl. step (6), sample time (1), rotor angles (4), rotor speeds (4)
-STATE_SIZE = 13 + 2 * NUM_ROTORS
+SAMPLING = ("mean", "point")
+# imu (6), bias incl. step (6), sample time (1), rotor angles (4), rotor speeds (4), the true
+# signal's integral at the sample (6: `sampling: mean`)
+INTEGRAL = slice(13 + 2 * NUM_ROTORS, 19 + 2 * NUM_ROTORS)
+STATE_SIZE = 19 + 2 * NUM_ROTORS
 
 
 def white_noise_std(density: float, rate_hz: float) -> float:
@@ -58,6 +65,12 @@ def noise_scales(config) -> tuple:
     return white, walk
 
 
+def interval_mean(integral, previous_integral, t: float, t_previous: float) -> np.ndarray:
+    """The mean of a signal over [t_previous, t] from its running integral at both ends."""
+    return (np.asarray(integral, dtype=float) - np.asarray(previous_integral, dtype=float)) / (
+        t - t_previous)
+
+
 def noisy_sample(true_imu, walk_bias, noise, white_std, walk_std, offset):
     """One sample: (measurement (6), new walk bias (6))."""
     noise = np.asarray(noise, dtype=float)
@@ -66,7 +79,8 @@ def noisy_sample(true_imu, walk_bias, noise, white_std, walk_std, offset):
 
 
 class ImuNoise(LeafSystem):
-    """Inputs `accel` (3), `gyro` (3) (true specific force and rate, body axes), `noise` (12),
+    """Inputs `accel` (3), `gyro` (3) (true specific force and rate, body axes), `integral` (6:
+    their integrals, ImuIntegrator's; read only with `sampling: mean`), `noise` (12),
     `rotor_thrusts` (4, N: read only with vibration on); outputs `imu` (6), `imu_bias` (6: the
     bias in the current sample, fault step included) and `imu_time` (1: the current sample's
     time, -1 before the first). Vibration needs the vehicle's `thrust_coefficient`,
@@ -75,6 +89,10 @@ class ImuNoise(LeafSystem):
     def __init__(self, config, bias_step_config=None, *, thrust_coefficient=None,
                  hover_thrust=None):
         super().__init__()
+        if config.sampling not in SAMPLING:
+            raise ValueError(f"ImuNoise: sampling must be one of {SAMPLING}, got "
+                             f"{config.sampling!r}")
+        self._mean = config.sampling == "mean"
         self._white, self._walk = noise_scales(config)
         self._step = bias_step_config
         self._vibration = None
@@ -84,12 +102,13 @@ class ImuNoise(LeafSystem):
             self._vibration = vibration_model(config.vibration, thrust_coefficient, hover_thrust)
         self._accel = self.DeclareVectorInputPort("accel", 3)
         self._gyro = self.DeclareVectorInputPort("gyro", 3)
+        self._integral = self.DeclareVectorInputPort("integral", IMU_SIZE)
         self._noise = self.DeclareVectorInputPort("noise", NOISE_SIZE)
         self._thrusts = self.DeclareVectorInputPort("rotor_thrusts", NUM_ROTORS)
         b0 = np.concatenate([config.accel_bias_initial, config.gyro_bias_initial]).astype(float)
         # Before the first sample: at rest, level, with the initial bias; rotors at angle 0.
         initial = np.concatenate([np.array([0.0, 0.0, GRAVITY, 0.0, 0.0, 0.0]) + b0, b0, [-1.0],
-                                  np.zeros(2 * NUM_ROTORS)])
+                                  np.zeros(2 * NUM_ROTORS), np.zeros(IMU_SIZE)])
         self.DeclareDiscreteState(BasicVector(initial))
         # An unrestricted update, like the cameras' image holds: it runs before the plant's
         # step at the same instant, so every sensor sample at t sees the plant state of t.
@@ -107,15 +126,21 @@ class ImuNoise(LeafSystem):
         x = context.get_discrete_state_vector().CopyToVector()
         offset = bias_step(self._step, t)
         walk_bias = x[6:12] - bias_step(self._step, x[12])   # the state holds walk + step
-        true_imu = np.concatenate([self._accel.Eval(context), self._gyro.Eval(context)])
+        integral = x[INTEGRAL]
+        if self._mean:
+            integral = self._integral.Eval(context)
+        if self._mean and x[12] >= 0.0:
+            true_imu = interval_mean(integral, x[INTEGRAL], t, x[12])
+        else:      # `point`, or the first sample: no period before it
+            true_imu = np.concatenate([self._accel.Eval(context), self._gyro.Eval(context)])
         y, walk_bias = noisy_sample(true_imu, walk_bias, self._noise.Eval(context),
                                     self._white, self._walk, offset)
-        rotors = x[13:]
+        rotors = x[13:13 + 2 * NUM_ROTORS]
         if self._vibration is not None:
             rotors, vibration = self._vibrate(context, t, x)
             y = y + vibration
         state.get_mutable_discrete_state().get_mutable_vector(0).SetFromVector(
-            np.concatenate([y, walk_bias + offset, [t], rotors]))
+            np.concatenate([y, walk_bias + offset, [t], rotors, integral]))
 
     def _vibrate(self, context, t, x):
         """(rotor angles and speeds (8), vibration (6)) at this sample."""
@@ -125,7 +150,8 @@ class ImuNoise(LeafSystem):
         if x[12] < 0.0:      # the first sample: the rotors' angles start here
             theta = x[13:13 + NUM_ROTORS]
         else:
-            theta = advance_phases(x[13:13 + NUM_ROTORS], x[13 + NUM_ROTORS:], omega, t - x[12])
+            theta = advance_phases(x[13:13 + NUM_ROTORS],
+                                   x[13 + NUM_ROTORS:13 + 2 * NUM_ROTORS], omega, t - x[12])
         return (np.concatenate([theta, omega]),
                 vibration_sample(model, theta, omega, thrusts))
 

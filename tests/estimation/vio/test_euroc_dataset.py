@@ -5,7 +5,7 @@ ground truth starting after the IMU), cut to a few rows."""
 import numpy as np
 import pytest
 
-from vioquad_drake.estimation.vio.euroc_dataset import EurocDataset
+from vioquad_drake.estimation.vio.euroc_dataset import EurocDataset, EurocError
 
 CAM0_YAML = """%YAML:1.0
 ---
@@ -116,3 +116,20 @@ def test_reads_the_real_euroc_layout(mh01):
     # the rectified pair: the baseline of the real rig, ~11 cm
     rig = ds.stereo_rig()
     assert rig.baseline == pytest.approx(0.110, abs=0.002)
+
+
+def test_imu_sampling_is_point_for_euroc_and_read_from_our_sensor_yaml(mh01):
+    """EuRoC's own imu0/sensor.yaml has no `sampling`: point samples. Ours says `mean` (the
+    recorder writes the scenario's) and the offline VIO integrates them as means; a value
+    that is neither is refused, naming the file."""
+    from vioquad_drake.estimation.vio.offline_runner import params_for
+    from vioquad_drake.estimation.vio.vio_estimator import VioParams
+    assert EurocDataset(mh01).imu.sampling == "point"
+    assert not params_for(EurocDataset(mh01), VioParams()).imu_interval_means
+    yaml_path = mh01 / "mav0" / "imu0" / "sensor.yaml"
+    text = yaml_path.read_bytes().decode()
+    yaml_path.write_text(text + "sampling: mean\n")
+    assert params_for(EurocDataset(mh01), VioParams()).imu_interval_means
+    yaml_path.write_text(text + "sampling: average\n")
+    with pytest.raises(EurocError, match=r"imu0/sensor.yaml: sampling must be mean or point"):
+        EurocDataset(mh01).imu

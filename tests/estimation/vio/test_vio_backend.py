@@ -133,6 +133,31 @@ def test_vision_beats_imu_only_propagation_by_10x(vision_run, flight):
     assert err_imu > 10 * err_vision
 
 
+def test_interval_mean_samples_are_integrated_as_means():
+    """The flight's IMU noise-free at 2 kHz, then at 200 Hz either sampled (point) or averaged
+    over each period (mean, `sensors.imu.sampling: mean`). IMU-only propagation of the means
+    integrated as means (`imu_interval_means`) drifts as little as the point samples'
+    midpoint rule; the midpoint rule between means lags half a sample and drifts more."""
+    import dataclasses as dc
+    duration, n = 6.0, 10
+    fine = lawnmower_flight(duration, rest=1.0, seed=4, yaw=0.3, rate=2000.0, noise=False)
+    k = np.arange(0, len(fine.t_imu), n)
+    means = [fine.imu[0]] + [(0.5 * fine.imu[a] + fine.imu[a + 1:b].sum(axis=0)
+                              + 0.5 * fine.imu[b]) / n for a, b in zip(k[:-1], k[1:])]
+    point = dc.replace(fine, t_imu=fine.t_imu[k], imu=fine.imu[k], truth_t=fine.t_imu[k],
+                       truth=fine.truth[k], bias=np.zeros((len(k), 6)))
+    mean = dc.replace(point, imu=np.array(means))
+
+    def drift(flight, as_means):
+        est = make_estimator(flight, params=VioParams(vision=False, imu_interval_means=as_means))
+        times, states, _ = run_estimator(est, flight, duration)
+        return np.sqrt(np.mean(position_errors(flight, times, states) ** 2))
+
+    reference = drift(point, False)
+    assert drift(mean, True) < 1.1 * reference
+    assert drift(mean, False) > 1.4 * reference
+
+
 def _started_backend():
     _, _, rig = scenario_stereo()
     backend = VioBackend(BackendParams(), rig.fx, rig.fy, rig.cx, rig.cy, rig.baseline, rig.T_IL)

@@ -85,6 +85,7 @@ class EurocImu:
     gyro: np.ndarray         # (n, 3) rad/s, IMU axes
     accel: np.ndarray        # (n, 3) m/s^2, IMU axes
     noise: dict              # gyroscope_noise_density, ... when the yaml gives them
+    sampling: str = "point"  # sensor.yaml's `sampling` (ours; EuRoC's own files: point)
 
 
 @dataclasses.dataclass
@@ -148,13 +149,18 @@ class EurocDataset:
         stamps = rows[:, 0].astype(np.int64)
         values = rows[:, 1:7].astype(float)
         order = np.argsort(stamps, kind="stable")
+        sampling = str(cal.get("sampling", "point"))
+        if sampling not in ("mean", "point"):
+            raise EurocError(f"{d / 'sensor.yaml'}: sampling must be mean or point, got "
+                             f"{sampling!r}")
         noise = {k: float(cal[k]) for k in ("gyroscope_noise_density", "gyroscope_random_walk",
                                             "accelerometer_noise_density",
                                             "accelerometer_random_walk") if k in cal}
         return EurocImu(T_BS=_matrix(cal.get("T_BS", np.eye(4).ravel().tolist()),
                                      d / "sensor.yaml", "T_BS"),
                         stamps_ns=stamps[order], gyro=values[order, 0:3],
-                        accel=values[order, 3:6], noise=noise)
+                        accel=values[order, 3:6], noise=noise,
+                        sampling=sampling)
 
     def _ground_truth(self):
         d = self.root / "state_groundtruth_estimate0"

@@ -45,14 +45,16 @@ def _read(path, needed=True):
 
 
 def params_for(dataset: EurocDataset, params: VioParams) -> VioParams:
-    """The dataset's IMU noise (imu0/sensor.yaml) replaces the defaults where given."""
+    """The dataset's IMU noise and sampling (imu0/sensor.yaml) replace the defaults where
+    given."""
     n = dataset.imu.noise
     keys = dict(gyro_noise_density="gyroscope_noise_density",
                 gyro_random_walk="gyroscope_random_walk",
                 accel_noise_density="accelerometer_noise_density",
                 accel_random_walk="accelerometer_random_walk")
     backend = dataclasses.replace(params.backend, **{a: n[b] for a, b in keys.items() if b in n})
-    return dataclasses.replace(params, backend=backend)
+    return dataclasses.replace(params, backend=backend,
+                               imu_interval_means=dataset.imu.sampling == "mean")
 
 
 def initial_pose_from_ground_truth(dataset: EurocDataset):

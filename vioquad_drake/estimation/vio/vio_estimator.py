@@ -77,10 +77,14 @@ class VioParams:
     init: InitParams = InitParams()
     consistency: ConsistencyParams = ConsistencyParams()
     vision: bool = True                  # False: IMU-only propagation after initialisation
+    # Each IMU sample is the mean over the period before it (`sensors.imu.sampling: mean`, a
+    # recording's imu0/sensor.yaml `sampling: mean`), not the value at its instant.
+    imu_interval_means: bool = False
 
     @classmethod
     def from_configs(cls, vio_config, imu_config=None, vision: bool = True) -> "VioParams":
-        """From `scenario.VioConfig` (and the IMU's noise from `scenario.ImuConfig`)."""
+        """From `scenario.VioConfig` (and the IMU's noise and sampling from
+        `scenario.ImuConfig`)."""
         backend = dict(smoother_lag_s=vio_config.smoother_lag_s,
                        pixel_sigma=vio_config.pixel_sigma,
                        imu_noise_scale=vio_config.imu_noise_scale)
@@ -92,7 +96,8 @@ class VioParams:
         return cls(frontend=FrontEndParams.from_config(vio_config),
                    backend=BackendParams(**backend),
                    init=InitParams.from_config(vio_config.init),
-                   consistency=ConsistencyParams.from_config(vio_config), vision=vision)
+                   consistency=ConsistencyParams.from_config(vio_config), vision=vision,
+                   imu_interval_means=imu_config is not None and imu_config.sampling == "mean")
 
 
 def gravity_aligned_rotation(f_B, yaw: float) -> np.ndarray:
@@ -162,7 +167,8 @@ class VioEstimator:
             return
         sample = (float(t), accel, gyro)
         if not self.initialised and self._held is not None:
-            self._R_raw = self._R_raw @ rot_exp(self._held[2] * (t - self._held[0]))
+            rate = gyro if self.p.imu_interval_means else self._held[2]   # over (t_held, t]
+            self._R_raw = self._R_raw @ rot_exp(rate * (t - self._held[0]))
         while self._pending and self._pending[0][0] <= t:
             t_c, measure, sees = self._pending.popleft()
             self._integrate(self._held, sample, t_c)
@@ -279,9 +285,11 @@ class VioEstimator:
 
     def _integrate(self, a, b, t_end: float):
         """Integrate from the last integrated time to t_end, inside the interval between
-        samples a and b, with the rates and specific force interpolated linearly to the
-        middle of the step: the midpoint rule (second order; a zero-order hold of the
-        samples lags by half a sample, a bias GTSAM's noise model cannot absorb)."""
+        samples a and b. Point samples: the rates and specific force interpolated linearly to
+        the middle of the step, the midpoint rule (second order; a zero-order hold of the
+        samples lags by half a sample, a bias GTSAM's noise model cannot absorb). Interval
+        means: b's values, the mean over (a, b] (the midpoint rule between two means would lag
+        by half a sample)."""
         t0 = self._t_integrated
         if t0 is None or a is None:
             self._t_integrated = float(t_end)
@@ -290,10 +298,13 @@ class VioEstimator:
         if dt <= 0:
             return
         if self._kf_pim is not None:
-            span = b[0] - a[0]
-            lam = 0.0 if span <= 0 else np.clip((t0 + 0.5 * dt - a[0]) / span, 0.0, 1.0)
-            accel = (1 - lam) * a[1] + lam * b[1]
-            gyro = (1 - lam) * a[2] + lam * b[2]
+            if self.p.imu_interval_means:
+                accel, gyro = b[1], b[2]
+            else:
+                span = b[0] - a[0]
+                lam = 0.0 if span <= 0 else np.clip((t0 + 0.5 * dt - a[0]) / span, 0.0, 1.0)
+                accel = (1 - lam) * a[1] + lam * b[1]
+                gyro = (1 - lam) * a[2] + lam * b[2]
             # GTSAM rotates the step's specific force with the attitude at its start: give it
             # the mid-step force seen from there (first order in the half-step rotation)
             w = gyro - self._kf_pim.biasHat().gyroscope()
