@@ -27,3 +27,7 @@ estimator:
   kind: vio
 mission:
   kind: search_and_land
+sensors:
+  # The VIO integrates the IMU by what its samples are: the D435i's are its sensor's readings
+  # at their stamps, not means over a period (sensors.imu.sampling).
+  imu: {sampling: point}

@@ -124,9 +124,11 @@ class ImuConfig:
     rate_hz: float = field(200.0, min=10.0, max=2000.0,
                            doc="sample rate; the VIO and the state-source switch run at it, Hz")
     sampling: str = field("mean", choices=["mean", "point"],
-                          doc="mean: each sample is the mean over its period, as an IMU's "
+                          doc="what a sample is, for the simulated IMU and for the VIO that "
+                              "integrates it: mean: the mean over its period, as an IMU's "
                               "anti-alias filter and decimation give (an impact's velocity "
-                              "change is kept whole); point: the value at the sample instant")
+                              "change is kept whole); point: the value at the sample instant "
+                              "(a real IMU's raw readings, e.g. the D435i's)")
     gyro_noise_density: float = field(1.7e-4, min=0.0, doc="rad/s/sqrt(Hz)")
     accel_noise_density: float = field(2.0e-3, min=0.0, doc="m/s^2/sqrt(Hz)")
     gyro_random_walk: float = field(1.9e-5, min=0.0, doc="gyro bias random walk, rad/s^2/sqrt(Hz)")
