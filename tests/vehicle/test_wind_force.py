@@ -61,6 +61,30 @@ def total_force(forces):
     return sum(f.F_Bq_W.translational() for f in forces)
 
 
+def test_the_one_wrench_is_the_hub_forces_and_their_moments_plus_the_body_drag():
+    """drag_wrench against the model written per hub: rotor_drag at each hub's airspeed
+    (v - wind + omega x h), summed, with moments h x f about the CoM (np.cross), plus
+    R (-k |v_B| v_B) from the body-axis airspeed; random attitudes, rates, thrusts and wind."""
+    from vioquad_drake.vehicle.wind_force import drag_wrench, rotor_drag, rotor_speeds
+    rng = np.random.default_rng(8)
+    hubs_B = rng.normal(size=(4, 3)) * 0.2
+    for _ in range(200):
+        q = rng.normal(size=4)
+        x = np.concatenate([q, rng.normal(size=3), rng.normal(size=3) * 2, rng.normal(size=3) * 3])
+        thrusts, wind = rng.uniform(-1.0, 8.0, 4), rng.normal(size=3) * 4
+        R = quat_to_rotation(q / np.linalg.norm(q))
+        air = x[10:13] - wind
+        h_W = hubs_B @ R.T
+        f = rotor_drag(R, air + np.cross(x[7:10], h_W), rotor_speeds(thrusts, K_T), C_ROTOR)
+        v_B = R.T @ air
+        body = R @ (-K_BODY * np.linalg.norm(v_B) * v_B)
+        moment, force = drag_wrench(x.tolist(), thrusts.tolist(), wind.tolist(),
+                                    hubs_B.tolist(), K_T, C_ROTOR, K_BODY.tolist())
+        np.testing.assert_allclose(force, f.sum(axis=0) + body, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(moment, np.cross(h_W, f).sum(axis=0), rtol=1e-12,
+                                   atol=1e-12)
+
+
 def test_still_air_at_rest_is_exactly_no_force():
     forces = force_system(plant_state(), np.full(4, 3.7), np.zeros(3))
     for f in forces:
