@@ -210,7 +210,8 @@ def make_render_engine(kind: str):
     of one made once per process: clones share its texture and mesh libraries (a clone is what
     SceneGraph itself makes for every Context, each with its own GL state), so the pad's and
     the world's textures are decoded and uploaded once per process, not once per diagram
-    (0.8 s of each rendered diagram's build here). VTK's clones share nothing: made anew."""
+    (0.8 s of each rendered diagram's build here); a file changed on disk is seen by the next
+    process. VTK's clones share nothing: made anew."""
     if kind == "gl":
         if find_display() is None:
             raise MissingDependencyError("RenderEngineGl needs an X display (see "
