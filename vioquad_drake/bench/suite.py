@@ -34,8 +34,10 @@ def new_results() -> dict:
 
 
 def selected_parts(only=()) -> list:
-    """The modules of PARTS whose name contains one of `only` (all of them without it)."""
-    return [name for name in PARTS if not only or any(o in name for o in only)]
+    """The modules of PARTS whose own name (after "vioquad_drake.bench.") contains one of
+    `only` (all of them without it)."""
+    return [name for name in PARTS
+            if not only or any(o in name.rsplit(".", 1)[-1] for o in only)]
 
 
 def run_parts(results: dict, args, only=()) -> None:
