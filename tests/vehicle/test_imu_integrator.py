@@ -12,8 +12,7 @@ from pydrake.systems.primitives import VectorLogSink
 from vioquad_drake.config.scenario import Scenario
 from vioquad_drake.core.port_types import GRAVITY
 from vioquad_drake.core.rotations import quat_to_rotation
-from vioquad_drake.vehicle.imu_integrator import advance_integral
-from vioquad_drake.vehicle.imu_noise import interval_mean
+from vioquad_drake.vehicle.imu_integrator import advance_integral, interval_mean
 from vioquad_drake.vehicle.sim_vehicle import SimVehicle
 
 

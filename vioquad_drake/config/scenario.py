@@ -27,6 +27,7 @@ from vioquad_drake.config.mission_config import MissionConfig
 from vioquad_drake.config.planner_config import PlannerConfig, planner_half_angles
 from vioquad_drake.config.wind_config import AeroConfig, WindConfig
 from vioquad_drake.core.paths import ScenarioNotFound, find_scenario
+from vioquad_drake.core.port_types import IMU_SAMPLING
 
 __all__ = ["Scenario", "load_scenario", "ScenarioError", "dump_scenario", "MavlinkConfig",
            "HardwareCamerasConfig", "PlannerConfig", "MissionConfig"]
@@ -123,7 +124,7 @@ class ImuConfig:
     enabled: bool = field(True, doc="the simulated IMU (the VIO needs it)")
     rate_hz: float = field(200.0, min=10.0, max=2000.0,
                            doc="sample rate; the VIO and the state-source switch run at it, Hz")
-    sampling: str = field("mean", choices=["mean", "point"],
+    sampling: str = field("mean", choices=list(IMU_SAMPLING),
                           doc="what a sample is, for the simulated IMU and for the VIO that "
                               "integrates it: mean: the mean over its period, as an IMU's "
                               "anti-alias filter and decimation give (an impact's velocity "

@@ -11,6 +11,7 @@ linearisation; near the reference the two agree).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 
 import numpy as np
@@ -74,7 +75,8 @@ def _defect_function(problem: PampcProblem, data: HorizonData):
     return defect
 
 
-def defect_sparsity(N: int) -> list:
+@functools.lru_cache(maxsize=None)
+def defect_sparsity(N: int) -> tuple:
     """(row, column) of every entry of the defects' Jacobian that can be nonzero, the columns
     ordered [x_0..x_N, u_0..u_{N-1}] as `_defect_function`'s argument: defect i reads x_i
     (Ad's structural nonzeros), x_{i+1} (-I) and u_i (Bd's)."""
@@ -88,7 +90,7 @@ def defect_sparsity(N: int) -> list:
         pairs += [(r0 + r, NX * i + c) for r, c in zip(a_rows, a_cols)]
         pairs += [(r0 + r, NX * (i + 1) + r) for r in range(NX)]
         pairs += [(r0 + r, n_x + NU * i + c) for r, c in zip(b_rows, b_cols)]
-    return [(int(r), int(c)) for r, c in pairs]
+    return tuple((int(r), int(c)) for r, c in pairs)
 
 
 def _perception_function(problem: PampcProblem, data: HorizonData):

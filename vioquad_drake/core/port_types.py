@@ -23,6 +23,7 @@ STATE_SIZE = 13          # [r_W, v_W, q_WB (w, x, y, z), omega_B]
 MODEL_STATE_SIZE = 10    # [r_W, v_W, q_WB], the rate model (2.1)
 CONTROL_SIZE = 4         # [tau (m/s^2), omega_B (rad/s)]
 IMU_SIZE = 6             # [specific force a_B, omega_B]
+IMU_SAMPLING = ("mean", "point")   # what an IMU sample is (sensors.imu.sampling)
 VEHICLE_COMMAND_SIZE = 3  # [arm, offboard, land]
 # vehicle_command's land: nothing, the autopilot's own landing (PX4: LAND, or its precision
 # landing with vehicle.mavlink.land_mode precland), or its precision landing whatever land_mode.

@@ -22,14 +22,19 @@ from pydrake.math import RotationMatrix
 
 # ---- vectorised numpy (hot paths) ---------------------------------------------------------
 
+def quat_rotation_rows(w: float, x: float, y: float, z: float) -> tuple:
+    """R(q) of one unit quaternion as three row tuples of plain floats (the 500 Hz rate loop
+    and the drag use it without numpy)."""
+    return ((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+            (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+            (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
+
+
 def quat_to_rotation(q) -> np.ndarray:
     """R(q) for unit quaternions [w, x, y, z] (..., 4) -> (..., 3, 3), body to world."""
     q = np.asarray(q, dtype=float)
-    if q.ndim == 1:         # one quaternion (the 500 Hz rate loop, the drag): plain floats
-        w, x, y, z = q.tolist()
-        return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    if q.ndim == 1:         # one quaternion: plain floats
+        return np.array(quat_rotation_rows(*q.tolist()))
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     R = np.empty(q.shape[:-1] + (3, 3))
     R[..., 0, 0] = 1 - 2 * (y * y + z * z)

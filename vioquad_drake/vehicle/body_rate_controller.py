@@ -12,6 +12,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from vioquad_drake.core.port_types import CONTROL_SIZE, VEHICLE_COMMAND_SIZE
+from vioquad_drake.core.rotations import quat_rotation_rows
 
 
 def allocation_matrix(rotor_xy, moment_ratio: float, spin) -> np.ndarray:
@@ -69,15 +70,9 @@ def rate_loop_step(u, plant_state, memory, p: RateLoop) -> list:
     appended (13). torque = J alpha + omega x J omega."""
     qw, qx, qy, qz = plant_state[0:4]
     n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    qw, qx, qy, qz = qw / n, qx / n, qy / n, qz / n
+    R = quat_rotation_rows(qw / n, qx / n, qy / n, qz / n)
     wx, wy, wz = plant_state[7:10]
-    # omega_B = R_WB^T omega_W, R_WB from the unit quaternion
-    omega = [(1 - 2 * (qy * qy + qz * qz)) * wx + 2 * (qx * qy + qw * qz) * wy
-             + 2 * (qx * qz - qw * qy) * wz,
-             2 * (qx * qy - qw * qz) * wx + (1 - 2 * (qx * qx + qz * qz)) * wy
-             + 2 * (qy * qz + qw * qx) * wz,
-             2 * (qx * qz + qw * qy) * wx + 2 * (qy * qz - qw * qx) * wy
-             + (1 - 2 * (qx * qx + qy * qy)) * wz]
+    omega = [R[0][i] * wx + R[1][i] * wy + R[2][i] * wz for i in range(3)]   # R_WB^T omega_W
     integral, d_filt, alpha = [0.0] * 3, [0.0] * 3, [0.0] * 3
     lim = p.integrator_limit
     for i in range(3):

@@ -34,6 +34,12 @@ def advance_integral(integral, value, t_last: float, t: float) -> np.ndarray:
     return np.asarray(integral, dtype=float) + np.asarray(value, dtype=float) * (t - t_last)
 
 
+def interval_mean(integral, previous_integral, t: float, t_previous: float) -> np.ndarray:
+    """The mean of a signal over [t_previous, t] from its running integral at both ends."""
+    return (np.asarray(integral, dtype=float) - np.asarray(previous_integral, dtype=float)) / (
+        t - t_previous)
+
+
 class ImuIntegrator(LeafSystem):
     """Inputs `accel` (3), `gyro` (3): the true specific force and body rate (body axes) at the
     current state; output `integral` (6) of both since t = 0. `time_step`: the plant's."""

@@ -24,12 +24,12 @@ import math
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from vioquad_drake.core.port_types import GRAVITY, IMU_SIZE
+from vioquad_drake.core.port_types import GRAVITY, IMU_SAMPLING, IMU_SIZE
+from vioquad_drake.vehicle.imu_integrator import interval_mean
 from vioquad_drake.vehicle.imu_vibration import (NUM_ROTORS, advance_phases, rotor_speeds,
                                                  vibration_model, vibration_sample)
 
 NOISE_SIZE = 12      # white (accel 3, gyro 3), then walk (accel 3, gyro 3)
-SAMPLING = ("mean", "point")
 # imu (6), bias incl. step (6), sample time (1), rotor angles (4), rotor speeds (4), the true
 # signal's integral at the sample (6: `sampling: mean`)
 INTEGRAL = slice(13 + 2 * NUM_ROTORS, 19 + 2 * NUM_ROTORS)
@@ -65,12 +65,6 @@ def noise_scales(config) -> tuple:
     return white, walk
 
 
-def interval_mean(integral, previous_integral, t: float, t_previous: float) -> np.ndarray:
-    """The mean of a signal over [t_previous, t] from its running integral at both ends."""
-    return (np.asarray(integral, dtype=float) - np.asarray(previous_integral, dtype=float)) / (
-        t - t_previous)
-
-
 def noisy_sample(true_imu, walk_bias, noise, white_std, walk_std, offset):
     """One sample: (measurement (6), new walk bias (6))."""
     noise = np.asarray(noise, dtype=float)
@@ -89,8 +83,8 @@ class ImuNoise(LeafSystem):
     def __init__(self, config, bias_step_config=None, *, thrust_coefficient=None,
                  hover_thrust=None):
         super().__init__()
-        if config.sampling not in SAMPLING:
-            raise ValueError(f"ImuNoise: sampling must be one of {SAMPLING}, got "
+        if config.sampling not in IMU_SAMPLING:
+            raise ValueError(f"ImuNoise: sampling must be one of {IMU_SAMPLING}, got "
                              f"{config.sampling!r}")
         self._mean = config.sampling == "mean"
         self._white, self._walk = noise_scales(config)

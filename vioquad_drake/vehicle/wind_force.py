@@ -15,6 +15,8 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem
 
+from vioquad_drake.core.rotations import quat_rotation_rows
+
 
 
 def rotor_speeds(thrusts, thrust_coefficient: float) -> np.ndarray:
@@ -39,10 +41,7 @@ def drag_wrench(plant_state, thrusts, wind_W, hubs_B, thrust_coefficient: float,
     of its time."""
     qw, qx, qy, qz, _, _, _, wx, wy, wz, vx, vy, vz = plant_state
     n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    qw, qx, qy, qz = qw / n, qx / n, qy / n, qz / n
-    R = ((1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)),
-         (2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)),
-         (2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)))
+    R = quat_rotation_rows(qw / n, qx / n, qy / n, qz / n)
     ax, ay, az = vx - wind_W[0], vy - wind_W[1], vz - wind_W[2]
     zx, zy, zz = R[0][2], R[1][2], R[2][2]                  # the rotor axis z_B in W
     # body drag, in B then back to W

@@ -16,6 +16,7 @@ import numpy as np
 import yaml
 
 from vioquad_drake.core.errors import DatasetError
+from vioquad_drake.core.port_types import IMU_SAMPLING
 
 
 class EurocError(DatasetError):
@@ -150,7 +151,7 @@ class EurocDataset:
         values = rows[:, 1:7].astype(float)
         order = np.argsort(stamps, kind="stable")
         sampling = str(cal.get("sampling", "point"))
-        if sampling not in ("mean", "point"):
+        if sampling not in IMU_SAMPLING:
             raise EurocError(f"{d / 'sensor.yaml'}: sampling must be mean or point, got "
                              f"{sampling!r}")
         noise = {k: float(cal[k]) for k in ("gyroscope_noise_density", "gyroscope_random_walk",
