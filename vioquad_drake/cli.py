@@ -9,7 +9,14 @@ A bad scenario or argument prints one `error: ...` line and exits with 2; a run 
 import argparse
 import importlib
 import importlib.metadata
+import os
 import sys
+
+# One BLAS thread unless the user asked for more, set before numpy loads OpenBLAS. On a
+# 2-core machine its threads spin through the small products and factorisations the
+# planner uses: the planner bench's CPU time at p95 went from 21.8 to 13.0 ms (cone) and from
+# 14.0 to 7.6 ms (sampled), with the wall time unchanged. The campaign workers already did this.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 # name -> (module, one-line help). A command is listed here once its module exists.
 COMMANDS = {

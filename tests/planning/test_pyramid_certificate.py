@@ -311,7 +311,7 @@ def test_an_infeasible_refusal_names_the_families_of_its_farkas_certificate(scen
     p = plan_landing(0.0, r0, v0, np.zeros(3), 2.527263167878549, PAD, 5.341522505712471,
                      np.zeros(3), config, cam, 0.1, envelope=envelope, heading_symmetry=1)
     assert not p.success and p.reference is None
-    assert "QP infeasible: infeasible together, the " in p.message, p.message
+    assert "QP infeasible" in p.message and "infeasible together, the " in p.message, p.message
     named = p.message.split("infeasible together, the ")[1].split(" rows")[0].split(" and ")
     assert set(named) <= {"line of sight", "tilt", "thrust", "depth"} and "line of sight" in named
     assert p.refused_family == "line of sight"

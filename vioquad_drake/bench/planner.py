@@ -89,6 +89,9 @@ def grid(config, camera, envelope, rest_height, starts, method, overrides=None) 
     cfg = (dataclasses.replace(config, fov=False) if method == "none"
            else dataclasses.replace(config, fov=True, fov_method=method, **(overrides or {})))
     rows = []
+    r0, v0, yaw0, pad_yaw = starts[0]     # warm-up: the method's first imports are not timed
+    plan_landing(0.0, r0, v0, np.zeros(3), yaw0, PAD, pad_yaw, np.zeros(3), cfg, camera,
+                 rest_height, envelope=envelope, heading_symmetry=1)
     for r0, v0, yaw0, pad_yaw in starts:
         wall, cpu = time.perf_counter(), time.process_time()
         plan = plan_landing(0.0, r0, v0, np.zeros(3), yaw0, PAD, pad_yaw, np.zeros(3), cfg,

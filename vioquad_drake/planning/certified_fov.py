@@ -170,6 +170,10 @@ def certified_plan(prob, C0, solve, geometry: fc.CertificateGeometry, thrust, en
             return CertifiedResult(tried.C, f"certified {where}: {how}", t_switch,
                                    margin=tried.margin, certificate=cert(tried.C, beta, gamma))
         last_fail = tried.message
+        if tried.first_segment:
+            # Another split of the same total budget rescued 1 of 2000 such starts (planner
+            # grids of seeds 15-17 and a narrow camera) and cost a refusal 10 ms each.
+            break
     return refusal(rows, C0, prob, last_fail)
 
 
@@ -181,6 +185,7 @@ class Attempt:
     margin: float = float("nan")
     unconstrained: bool = False   # C is the unconstrained optimum (no QP)
     start_family: str = ""        # a row on the start's own values broken: its family
+    first_segment: bool = False   # the first segment's rows alone are infeasible
 
 
 def attempt(prob, C0, solve, rows, shortcut: bool = True) -> Attempt:
@@ -189,7 +194,7 @@ def attempt(prob, C0, solve, rows, shortcut: bool = True) -> Attempt:
     coefficient in them) are exact: they must hold, with no margin for a solver. With
     `shortcut`, the unconstrained optimum C0 is the answer when it meets every row."""
     G, h, scale = prob.basis.reduce(rows.rows, return_scale=True)
-    fixed = np.linalg.norm(G * scale[:, None], axis=1) < 1e-9 * np.max(scale)
+    fixed = np.sqrt(np.einsum("ij,ij->i", G, G)) * scale < 1e-9 * np.max(scale)
     res0 = rows.residual(C0)
     if np.any(res0[fixed] > 1e-9):
         return Attempt(None, start_family=rows.family[fixed][int(np.argmax(res0[fixed]))])
@@ -200,10 +205,13 @@ def attempt(prob, C0, solve, rows, shortcut: bool = True) -> Attempt:
         if margin0 >= accept:
             return Attempt(C0, f"the unconstrained plan meets every row (margin {margin0:.4f})",
                            margin0, unconstrained=True)
-    C, status, converged, rows_in = _generate(solve, G, h - TIGHTEN * solve.tolerance,
-                                              res0[~fixed] / scale_q)
+    seg = rows.rows.seg[~fixed]
+    first = seg == seg.min()
+    C, status, converged, rows_in, first_only = _generate(
+        solve, G, h - TIGHTEN * solve.tolerance, res0[~fixed] / scale_q, first)
     if C is None:
-        return Attempt(None, f"QP {status}{farkas_families(solve, rows.family[~fixed][rows_in])}")
+        return Attempt(None, f"QP {status}{farkas_families(solve, rows.family[~fixed][rows_in])}",
+                       first_segment=first_only)
     if not converged:
         return Attempt(None, f"the QP solver ({solve.name}) did not converge ({status})")
     res = rows.residual(C) / scale
@@ -238,22 +246,34 @@ def refusal(rows, C0, prob, last_fail: str, method: str = "certified") -> Certif
                            family=fam)
 
 
-def _generate(solve, G, h, res_guide):
+def _generate(solve, G, h, res_guide, first):
     """min |z|^2 s.t. G z <= h by constraint generation: the solver gets the rows the guide
     breaks or nearly meets, then every row a solution breaks (beyond the solver's tolerance),
-    until none does; the solution is then the optimum over all rows. (C or None, status,
-    converged, the rows in the last QP (mask))."""
+    until none does; the solution is then the optimum over all rows. The rows of the first
+    segment (mask `first`) are solved on their own before: a start that cannot be certified
+    is refused there (rows infeasible on their own are infeasible with the rest), on a
+    fraction of the rows; on the planner grid that decided 23 of 24 infeasible QPs, in 4 ms
+    where the whole set took 12-47 ms. (C or None, status, converged, the rows in the last QP
+    (mask), whether the first segment's rows alone decided.)"""
     mask = res_guide > -GENERATION_SLACK
+    if np.any(first) and not np.all(first):
+        C, status, converged = solve.reduced(G[first], h[first])
+        if C is None and "nfeasible" in status:     # nnls "infeasible", OSQP "kInfeasible..."
+            return C, f"{status} (the first segment's rows alone)", converged, first, True
+        if C is not None and converged:
+            # Its binding rows and the rows its solution breaks start the rounds.
+            near = G @ solve.last_z - h
+            mask |= (near > solve.tolerance) | (first & (near > -GENERATION_SLACK))
     status, converged, C = "", False, None
     for _ in range(MAX_GENERATION_ROUNDS):
         if not np.any(mask):
             mask[np.argmax(res_guide)] = True
         C, status, converged = solve.reduced(G[mask], h[mask])
         if C is None or not converged:
-            return C, status, converged, mask
+            return C, status, converged, mask, False
         z = solve.last_z
         violated = (G @ z - h > solve.tolerance) & ~mask
         if not np.any(violated):
-            return C, status, converged, mask
+            return C, status, converged, mask, False
         mask |= violated
-    return C, status + " (rows still being added at the round limit)", False, mask
+    return C, status + " (rows still being added at the round limit)", False, mask, False

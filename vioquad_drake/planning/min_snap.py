@@ -36,10 +36,10 @@ _FALLING = np.array([[factorial(i) / factorial(i - p) if i >= p else 0.0
 def basis(order: int, p: int, s) -> np.ndarray:
     """d^p/ds^p of [1, s, ..., s^n] at s (N,) -> (N, n+1)."""
     s = np.atleast_1d(np.asarray(s, dtype=float))
-    i = np.arange(order + 1)
-    powers = np.clip(i - p, 0, None)
-    out = _FALLING[p, : order + 1] * s[:, None] ** powers
-    out[:, :p] = 0.0
+    out = np.zeros((len(s), order + 1))
+    if p <= order:
+        # Powers by repeated products (np.vander), several times faster than float pow.
+        out[:, p:] = _FALLING[p, p: order + 1] * np.vander(s, order + 1 - p, increasing=True)
     return out
 
 
@@ -299,7 +299,7 @@ class ReducedBasis:
         for d in range(self.dims):
             G[:, d * r:(d + 1) * r] = np.einsum("ri,rik->rk", rows.coef[:, d, :], Nseg)
             h -= np.einsum("ri,ri->r", rows.coef[:, d, :], x0[d, rows.seg])
-        scale = np.linalg.norm(G, axis=1)
+        scale = np.sqrt(np.einsum("ij,ij->i", G, G))
         scale = np.where(scale > 1e-12, scale, 1.0)
         if return_scale:
             return G / scale[:, None], h / scale, scale
