@@ -486,3 +486,32 @@ def test_moving_pad_is_replanned_often():
                             valid=True)
         f.step()
     assert f.request.seq == seq + 1 and f.mem.mode == "landing"
+
+
+@pytest.mark.parametrize("duration, descent, regenerates",
+                         [(1.35, 0.0, False), (1.35, 0.1, True), (4.0, 0.0, True)])
+def test_near_a_plans_end_regeneration_needs_the_vehicle_to_have_come_down(duration, descent,
+                                                                           regenerates):
+    """0.5 m above the pad the thesis's t_dur still allows a regeneration, and at 0.6 of a
+    1.35 s plan only 0.54 s of it is left (< regen_min_tdur). If the vehicle has not come down
+    since the plan began, the plan is flown to its end: a narrow camera's regenerations near
+    the pad first hold height, and regenerating each before the vehicle had followed its
+    descent held a campaign run at 0.35-0.58 m for 60 s. Having come down 0.1 m, or with 4 s
+    of plan, it regenerates at 0.6 of the plan as before (the last regenerations near the pad
+    refine the touchdown point)."""
+    from vioquad_drake.planning.time_allocation import thesis_duration
+    f = airborne_search()
+    f.pad = pad(t_last=f.t)
+    f.x = state([4, 4, 0.5 + descent])
+    f.step()
+    f.answer(duration=duration)
+    f.step()
+    assert f.mem.mode == "landing"
+    seq = f.request.seq
+    f.x = state([4, 4, 0.5])
+    cfg = f.cfg
+    assert thesis_duration(0.5 + cfg.camera_p_BC[2], 0.0, cfg.s_base, cfg.mu) > cfg.regen_min_tdur
+    for _ in range(int(0.6 * duration / DT) + 3):
+        f.pad = pad(t_last=f.t)
+        f.step()
+    assert (f.request.seq == seq + 1) == regenerates and f.mem.mode == "landing"

@@ -251,3 +251,30 @@ def test_scenario_with_an_alpha_wider_than_the_camera_is_a_scenario_error():
     ax, ay = planner_half_angles(narrow.planner, cam.intrinsics)
     assert ax == pytest.approx(np.arctan(240 / 554) - 0.05, abs=2e-3)
     assert ay == pytest.approx(np.arctan(320 / 554) - 0.05, abs=2e-3)
+
+
+@pytest.mark.parametrize("max_climb", [2.5, 1.0])
+def test_climb_rows_bound_the_flown_height(scenario, max_climb):
+    """Starts whose certified plan climbed more than planner.max_climb (and were refused for
+    it after the solve) get a plan that climbs no more: the reference's height sampled at
+    20 kHz stays below the higher of the start and the end plus max_climb. Too small a limit
+    is a refusal whose infeasibility certificate names the climb rows."""
+    from vioquad_drake.bench.planner import grid_starts
+    from vioquad_drake.config.planner_config import camera_half_angles
+    cam = camera_for(scenario, "centred")
+    starts = grid_starts(500, 15, camera_half_angles(cam.intrinsics))   # the bench's grid
+    end = 0.1 + scenario.planner.end_height_margin
+    for i in (125, 72):          # climbed 4.63 m and 6.55 m without the rows
+        r0, v0, yaw0, pad_yaw = starts[i]
+        config = dataclasses.replace(scenario.planner, max_climb=max_climb)
+        p = plan_landing(0.0, r0, v0, np.zeros(3), yaw0, PAD, pad_yaw, np.zeros(3), config,
+                         cam, 0.1, envelope=envelope(scenario), heading_symmetry=1)
+        assert p.success, p.message
+        ref = p.reference
+        x, _ = ref.sample_many(np.linspace(ref.t0, ref.t0 + ref.duration, 20001))
+        assert np.max(x[:, 2]) <= max(r0[2], PAD[2] + end) + max_climb + 1e-6
+        low = dataclasses.replace(scenario.planner, max_climb=0.3)
+        q = plan_landing(0.0, r0, v0, np.zeros(3), yaw0, PAD, pad_yaw, np.zeros(3), low, cam,
+                         0.1, envelope=envelope(scenario), heading_symmetry=1)
+        assert not q.success and q.reference is None
+        assert "infeasible together, the climb and" in q.message, q.message

@@ -52,12 +52,14 @@ class PlannerConfig:
     v_land: float = field(0.3, min=0.05, max=2.0, doc="descent speed at and after the end, m/s")
     end_height_margin: float = field(0.05, min=0.0, max=1.0,
                                      doc="plan ends h_r + this above the pad, m")
-    max_climb: float = field(2.5, min=0.0, doc="a landing plan climbing more than this above "
-                             "its start is refused (the mission recentres instead), m")
+    max_climb: float = field(2.5, min=0.0, doc="a landing plan climbs at most this above the "
+                             "higher of its start and end (certified: rows of its QP; other "
+                             "methods refuse a higher plan and the mission recentres), m")
     regen_fraction: float = field(0.6, min=0.1, max=1.0,
                                   doc="replan after this fraction of the plan's duration")
     regen_min_tdur: float = field(0.6, min=0.0,
-                                  doc="replan only while the thesis's t_dur exceeds this, s")
+                                  doc="replan only while the thesis's t_dur exceeds this, and "
+                                  "with less of the plan left only after coming down 5 cm, s")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -49,6 +49,7 @@ RECENTER_AFTER_S = 1.0         # infeasible this long (or out of view again): re
 RECENTER_SPEED = 0.5           # m/s, the goto above the pad
 MOVING_PAD_SPEED = 0.05        # m/s: a pad estimated faster than this is moving
 MOVING_PAD_REPLAN_S = 0.5      # and its landing plan is regenerated at least this often
+REGEN_MIN_DESCENT = 0.05       # m: near a plan's end, regenerate only after coming down this much
 SLOW_DOWN_SPEED = 0.3          # m/s horizontal: above it a refused plan brakes first
 SLOW_DOWN_DECEL = 1.5          # m/s^2: the stop is where this deceleration would end
 PRECLAND_PAD_STD_M = 0.05      # px4_precland: the pad position's std below this is converged
@@ -111,6 +112,8 @@ class SupervisorMemory:
     touchdown_timer: float = 0.0
     plan_t: float = 0.0              # start of the reference being flown
     plan_duration: float = 0.0
+    plan_end: float = 0.0            # end of the reference being flown (flying on keeps it)
+    plan_start_z: float = 0.0        # the vehicle's height when it began to fly that reference
     plan_ok: bool = False            # a reference from a successful plan is being flown
     awaiting: bool = False           # the newest request has not been answered yet
     landing_started: float | None = None
@@ -167,6 +170,8 @@ def _plan_arrived(mem: SupervisorMemory, inp: SupervisorInputs):
     mem.awaiting = False
     if inp.plan.success:
         mem.plan_ok, mem.plan_t, mem.plan_duration = True, inp.plan.t, inp.plan.duration
+        mem.plan_end = inp.plan.t + inp.plan.duration
+        mem.plan_start_z = float(inp.x[2])
     return bool(inp.plan.success)
 
 
@@ -434,7 +439,9 @@ def supervisor_step(mem: SupervisorMemory, inp: SupervisorInputs, cfg: Superviso
                 _retry_or_abort(mem, inp, cfg, _recover,
                                 f"regeneration failed: {inp.plan.message}", "recoveries")
                 return mem
-            mem.plan_t = t        # the current plan is still valid (or too low to matter): fly on
+            # The current plan is still valid (or too low to matter): fly on, and try again
+            # at regen_fraction of what is left of it.
+            mem.plan_t, mem.plan_duration = t, max(mem.plan_end - t, 0.0)
         if _check_touchdown(mem, inp, cfg, dt, "landed"):
             return mem
         lost = t - mem.last_pad_time > cfg.pad_lost_timeout
@@ -447,7 +454,14 @@ def supervisor_step(mem: SupervisorMemory, inp: SupervisorInputs, cfg: Superviso
             # A moving pad's constant-velocity prediction holds for a short while only (it
             # turns at the ends of its path): replan often.
             due = due or t - mem.plan_t >= MOVING_PAD_REPLAN_S
-        if not mem.awaiting and due and t_dur > cfg.regen_min_tdur and not lost:
+        # Near its end, only if the plan being flown has brought the vehicle down: a narrow
+        # camera's regenerations near the pad first hold height, and regenerating each at 0.6
+        # of its 1.35 s, before the vehicle had followed its descent, held it at 0.35-0.58 m
+        # for 60 s. Then the plan is flown to its end.
+        left = mem.plan_end - t
+        came_down = mem.plan_start_z - float(inp.x[2]) >= REGEN_MIN_DESCENT
+        if (not mem.awaiting and due and t_dur > cfg.regen_min_tdur
+                and (left > cfg.regen_min_tdur or came_down) and not lost):
             # Regenerate with the newest pad estimate, flying the current plan meanwhile.
             _request(mem, t, KIND_LANDING, keep_flying=True)
     elif mode == "slow_down":

@@ -6,9 +6,10 @@ Per plan: the certified segments (all, or all but the last when the body-over-pa
 certified, see `fov_certificate.switch_height`); the start's own tilt and line of sight (the
 first Bernstein coefficient of a segment is the start value: a start outside the budget is
 refused at once); the split of alpha - kappa between tilt and line of sight per segment from
-what the unconstrained plan uses; then the QP over the rows, tightened by TIGHTEN, at most
-len(SPLITS) + 1 splits. The unconstrained optimum is the answer when it already meets the rows
-with the margin (it is then the QP's optimum).
+what the unconstrained plan uses; then the QP over the rows and the climb rows
+(`fov_certificate.climb_rows`, planner.max_climb), tightened by TIGHTEN, at most len(SPLITS) + 1
+splits (one when the first segment's rows alone are infeasible). The unconstrained optimum is
+the answer when it already meets the rows with the margin (it is then the QP's optimum).
 """
 
 from __future__ import annotations
@@ -143,6 +144,11 @@ def certified_plan(prob, C0, solve, geometry: fc.CertificateGeometry, thrust, en
     splits = [base] + [(np.full(m, s * total), np.full(m, (1 - s) * total)) for s in SPLITS]
     pads_at_break = prob.pads(L.breaks[:-1])
     last_fail = ""
+    # planner.max_climb above the higher of the start and the end, as rows (`climb_rows`).
+    climb = None
+    if np.isfinite(cfg.max_climb):
+        z_top = max(r0[2], prob.pads([L.breaks[-1]])[0][2] + end_height) + cfg.max_climb
+        climb = fc.climb_rows(L, z_top, pieces)
 
     def cert(C, beta, gamma):
         return Certificate(layout=L, C=C, segments=tuple(certified),
@@ -160,6 +166,8 @@ def certified_plan(prob, C0, solve, geometry: fc.CertificateGeometry, thrust, en
         gamma[0] = total - beta[0]
         rows = fc.certificate_rows(L, certified, beta, gamma, geometry, pads_at_break,
                                    prob.pad_velocity, thrust, g, K=K, pieces=pieces)
+        if climb is not None:
+            rows = fc.CertificateRows.join(rows, climb)
         tried = attempt(prob, C0, solve, rows, shortcut=i == 0)
         if tried.start_family:
             fam = tried.start_family

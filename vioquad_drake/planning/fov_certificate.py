@@ -26,7 +26,7 @@ import numpy as np
 
 from vioquad_drake.planning.min_snap import LocalRows, PiecewiseLayout
 
-TILT, THRUST, SIGHT = "tilt", "thrust", "line of sight"
+TILT, THRUST, SIGHT, CLIMB = "tilt", "thrust", "line of sight", "climb"
 
 
 def piece_breaks(pieces: int, first: bool = False) -> tuple:
@@ -115,6 +115,11 @@ class CertificateRows:
     def residual(self, C) -> np.ndarray:
         return self.rows.residual(C)
 
+    @staticmethod
+    def join(*parts: "CertificateRows") -> "CertificateRows":
+        return CertificateRows(LocalRows.stack([p.rows for p in parts]),
+                               np.concatenate([p.family for p in parts]))
+
 
 class RowCollector:
     """Rows added block by block (segment, coefficients (R, 3, n+1), bounds (R,), family),
@@ -185,6 +190,21 @@ def certificate_rows(layout: PiecewiseLayout, segments, beta, gamma, geometry: C
         const = N @ lb[:, :2].T                                        # (K, rp)
         const = const + cK * tg * lb[None, :, 2] + cK * M - cK * tg * geometry.depth_offset(d)
         add(k, coef.reshape(-1, 3, n + 1), -const.reshape(-1), SIGHT)
+    return out.rows()
+
+
+def climb_rows(layout: PiecewiseLayout, z_max: float, pieces: int = 2) -> CertificateRows:
+    """r_z(t) <= z_max on every segment: the height's Bernstein coefficients on the same pieces
+    as the certificate's rows (the convex hull bounds the polynomial), family CLIMB. As rows,
+    the QP finds the plan that keeps the pad in view without climbing more, where a climb
+    checked after the solve could only refuse the unconstrained-in-height optimum."""
+    n = layout.order
+    out = RowCollector()
+    for k in range(layout.segments):
+        Bp = bernstein_matrix(n, piece_breaks(pieces, k == 0))
+        coef = np.zeros((len(Bp), 3, n + 1))
+        coef[:, 2] = Bp
+        out.add(k, coef, np.full(len(Bp), float(z_max)), CLIMB)
     return out.rows()
 
 
