@@ -260,9 +260,9 @@ def _generate(solve, G, h, res_guide, first):
     until none does; the solution is then the optimum over all rows. The rows of the first
     segment (mask `first`) are solved on their own before: a start that cannot be certified
     is refused there (rows infeasible on their own are infeasible with the rest), on a
-    fraction of the rows; on the planner grid that decided 23 of 24 infeasible QPs, in 4 ms
-    where the whole set took 12-47 ms. (C or None, status, converged, the rows in the last QP
-    (mask), whether the first segment's rows alone decided.)"""
+    fraction of the rows; on the planner grid's first 250 starts that decided 23 of 24
+    infeasible QPs, in 4 ms where the whole set took 12-47 ms. (C or None, status, converged,
+    the rows in the last QP (mask), whether the first segment's rows alone decided.)"""
     mask = res_guide > -GENERATION_SLACK
     if np.any(first) and not np.all(first):
         C, status, converged = solve.reduced(G[first], h[first])
