@@ -112,7 +112,6 @@ class SupervisorMemory:
     touchdown_timer: float = 0.0
     plan_t: float = 0.0              # start of the reference being flown
     plan_duration: float = 0.0
-    plan_end: float = 0.0            # end of the reference being flown (flying on keeps it)
     plan_start_z: float = 0.0        # the vehicle's height when it began to fly that reference
     plan_ok: bool = False            # a reference from a successful plan is being flown
     awaiting: bool = False           # the newest request has not been answered yet
@@ -170,7 +169,6 @@ def _plan_arrived(mem: SupervisorMemory, inp: SupervisorInputs):
     mem.awaiting = False
     if inp.plan.success:
         mem.plan_ok, mem.plan_t, mem.plan_duration = True, inp.plan.t, inp.plan.duration
-        mem.plan_end = inp.plan.t + inp.plan.duration
         mem.plan_start_z = float(inp.x[2])
     return bool(inp.plan.success)
 
@@ -441,7 +439,7 @@ def supervisor_step(mem: SupervisorMemory, inp: SupervisorInputs, cfg: Superviso
                 return mem
             # The current plan is still valid (or too low to matter): fly on, and try again
             # at regen_fraction of what is left of it.
-            mem.plan_t, mem.plan_duration = t, max(mem.plan_end - t, 0.0)
+            mem.plan_t, mem.plan_duration = t, max(mem.plan_t + mem.plan_duration - t, 0.0)
         if _check_touchdown(mem, inp, cfg, dt, "landed"):
             return mem
         lost = t - mem.last_pad_time > cfg.pad_lost_timeout
@@ -458,7 +456,7 @@ def supervisor_step(mem: SupervisorMemory, inp: SupervisorInputs, cfg: Superviso
         # camera's regenerations near the pad first hold height, and regenerating each at 0.6
         # of its 1.35 s, before the vehicle had followed its descent, held it at 0.35-0.58 m
         # for 60 s. Then the plan is flown to its end.
-        left = mem.plan_end - t
+        left = mem.plan_t + mem.plan_duration - t
         came_down = mem.plan_start_z - float(inp.x[2]) >= REGEN_MIN_DESCENT
         if (not mem.awaiting and due and t_dur > cfg.regen_min_tdur
                 and (left > cfg.regen_min_tdur or came_down) and not lost):

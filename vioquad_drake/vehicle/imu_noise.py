@@ -120,9 +120,7 @@ class ImuNoise(LeafSystem):
         x = context.get_discrete_state_vector().CopyToVector()
         offset = bias_step(self._step, t)
         walk_bias = x[6:12] - bias_step(self._step, x[12])   # the state holds walk + step
-        integral = x[INTEGRAL]
-        if self._mean:
-            integral = self._integral.Eval(context)
+        integral = self._integral.Eval(context) if self._mean else x[INTEGRAL]
         if self._mean and x[12] >= 0.0:
             true_imu = interval_mean(integral, x[INTEGRAL], t, x[12])
         else:      # `point`, or the first sample: no period before it

@@ -188,11 +188,6 @@ def add_imu(builder, vehicle, config, bias_step=None):
                         sensor.get_body_velocities_input_port())
     builder.Connect(plant.get_body_spatial_accelerations_output_port(),
                     accel.get_body_accelerations_input_port())
-    if config.sampling == "mean":
-        # the running integrals at the plant's step, whose means ImuNoise samples
-        integrator = builder.AddNamedSystem("imu_integrator", ImuIntegrator(plant.time_step()))
-        builder.Connect(accel.get_measurement_output_port(), integrator.GetInputPort("accel"))
-        builder.Connect(gyro.get_measurement_output_port(), integrator.GetInputPort("gyro"))
     random = builder.AddNamedSystem("imu_random", RandomSource(
         RandomDistribution.kGaussian, NOISE_SIZE, 1.0 / config.rate_hz))
     noise = builder.AddNamedSystem("imu_noise", ImuNoise(
@@ -203,6 +198,10 @@ def add_imu(builder, vehicle, config, bias_step=None):
     builder.Connect(random.get_output_port(), noise.GetInputPort("noise"))
     builder.Connect(vehicle.motors.get_output_port(), noise.GetInputPort("rotor_thrusts"))
     if config.sampling == "mean":
+        # the running integrals at the plant's step, whose means ImuNoise samples
+        integrator = builder.AddNamedSystem("imu_integrator", ImuIntegrator(plant.time_step()))
+        builder.Connect(accel.get_measurement_output_port(), integrator.GetInputPort("accel"))
+        builder.Connect(gyro.get_measurement_output_port(), integrator.GetInputPort("gyro"))
         builder.Connect(integrator.GetOutputPort("integral"), noise.GetInputPort("integral"))
     for name in ("imu", "imu_time", "imu_bias"):
         builder.ExportOutput(noise.GetOutputPort(name), name)

@@ -18,7 +18,6 @@ from pydrake.systems.framework import LeafSystem
 from vioquad_drake.core.rotations import quat_rotation_rows
 
 
-
 def rotor_speeds(thrusts, thrust_coefficient: float) -> np.ndarray:
     """omega = sqrt(T / k_T), rad/s (a rotor without thrust does not turn)."""
     return np.sqrt(np.maximum(np.asarray(thrusts, dtype=float), 0.0) / thrust_coefficient)
