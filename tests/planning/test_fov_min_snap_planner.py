@@ -226,3 +226,29 @@ def test_a_regeneration_rising_back_up_is_not_flown_while_the_current_plan_holds
                              moved, current)
     assert flown.success and ref is not None, flown.message
     assert _rise(ref, 0.45) > REGEN_MAX_RISE      # it rises, and is flown: the old plan fails
+
+
+def test_the_first_plan_after_construction_loads_nothing():
+    """Constructing the planner system warms up what its first plan needs: in a fresh process,
+    a first plan that needs the exact QP solver imports no module (importing scipy.optimize
+    alone took 0.3-0.7 s here, a stall of the control loop in real time)."""
+    import subprocess
+    import sys
+    code = (
+        "import sys, numpy as np\n"
+        "from vioquad_drake.config.scenario import Scenario\n"
+        "from vioquad_drake.core.camera_model import CameraModel\n"
+        "from vioquad_drake.planning.fov_min_snap_planner import FovMinSnapPlanner\n"
+        "from vioquad_drake.planning.landing_planner import plan_landing\n"
+        "s = Scenario()\n"
+        "cam = CameraModel.from_camera_config(s.sensors.down_camera)\n"
+        "FovMinSnapPlanner(s.planner, s.search, cam, 0.1)\n"
+        "before = set(sys.modules)\n"
+        "p = plan_landing(0.0, [3.4, 4.0, 1.5], [-0.7, 0.0, 0.0], np.zeros(3), 0.3,\n"
+        "                 [4.0, 4.0, 0.0], 0.3, np.zeros(3), s.planner, cam, 0.1)\n"
+        "assert p.solves > 0, p.message\n"
+        "print(sorted(set(sys.modules) - before))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]", out.stdout

@@ -313,5 +313,36 @@ def test_an_infeasible_refusal_names_the_families_of_its_farkas_certificate(scen
     assert not p.success and p.reference is None
     assert "QP infeasible" in p.message and "infeasible together, the " in p.message, p.message
     named = p.message.split("infeasible together, the ")[1].split(" rows")[0].split(" and ")
-    assert set(named) <= {"line of sight", "tilt", "thrust", "depth"} and "line of sight" in named
+    assert set(named) <= {"line of sight", "tilt", "thrust", "depth", "climb"}
+    assert "line of sight" in named
     assert p.refused_family == "line of sight"
+
+
+@pytest.mark.parametrize("max_climb", [2.5, 1.5])
+def test_the_climb_rows_bound_the_flown_height_of_image_plans(scenario, max_climb):
+    """Grid starts whose image plan, from the sampled plan's references, climbed 9.4 m and
+    4.9 m and was refused for it after the solve: with planner.max_climb as rows they get a
+    plan whose height, sampled at 20 kHz, stays below the higher of the start and the end
+    plus max_climb. Too small a limit is a refusal whose infeasibility certificate names the
+    climb rows, never a plan that climbs."""
+    from vioquad_drake.bench.planner import grid_starts
+    from vioquad_drake.config.planner_config import camera_half_angles
+    cam = camera_for(scenario, "centred")
+    starts = grid_starts(500, 15, camera_half_angles(cam.intrinsics))   # the bench's grid
+    env = flight_envelope(scenario.controller.pampc, 18.67)
+    end = 0.1 + scenario.planner.end_height_margin
+    for i in (197, 170):
+        r0, v0, yaw0, pad_yaw = starts[i]
+        config = dataclasses.replace(scenario.planner, fov_method="certified_image",
+                                     max_climb=max_climb)
+        p = plan_landing(0.0, r0, v0, np.zeros(3), yaw0, PAD, pad_yaw, np.zeros(3), config,
+                         cam, 0.1, envelope=env, heading_symmetry=1)
+        assert p.success, p.message
+        ref = p.reference
+        x, _ = ref.sample_many(np.linspace(ref.t0, ref.t0 + ref.duration, 20001))
+        assert np.max(x[:, 2]) <= max(r0[2], PAD[2] + end) + max_climb + 1e-6
+        low = dataclasses.replace(config, max_climb=1.0)
+        q = plan_landing(0.0, r0, v0, np.zeros(3), yaw0, PAD, pad_yaw, np.zeros(3), low, cam,
+                         0.1, envelope=env, heading_symmetry=1)
+        assert not q.success and q.reference is None, q.message
+        assert "infeasible together, the climb and" in q.message, q.message

@@ -10,7 +10,9 @@ the certified interval for the certified method, and over the whole plan), the f
 plans within (4.21) at 1 kHz (thrust and body rates from flatness, the PAMPC envelope), the
 median plan duration, and the wall and CPU time of each plan_landing call (build + solve +
 checks), median / p95 / p99, refusals included. Wall times are inflated by the machine's load;
-CPU time is the process's own."""
+CPU time is the process's own. The certified methods' feasible share is given on the starts
+where the sampled plan passes its 10 kHz check, and on those of them where their claim does not
+already fail at the start itself (`claim_witness`: no plan can be certified from there)."""
 
 import dataclasses
 import time
@@ -70,6 +72,30 @@ def outside_px(plan, camera, t_end=None) -> float:
         out = np.maximum.reduce([-0.5 - uv[:, 0], uv[:, 0] - (w - 0.5), -0.5 - uv[:, 1],
                                  uv[:, 1] - (h - 0.5), np.zeros(len(t))])
     return float(np.max(np.where(depth > 0, out, np.inf)))
+
+
+def claim_witness(camera, r0, yaw0, pad, attitude_margin, error, radius, axes=600, rim=90,
+                  seed=0) -> bool:
+    """True when the certified methods' claim provably fails at the start itself, so that no
+    plan can be certified from it: a point of the kept disc (its rim, shifted to a corner of
+    the position error box) that projects outside the image, or behind the camera, for an
+    attitude exactly `attitude_margin` from the level start's about one of `axes` random
+    axes (the camera's own intrinsics and mount). A search for a witness: False is not a proof
+    that the claim holds."""
+    from vioquad_drake.core.rotations import quat_multiply, quat_to_rotation, yaw_to_quat
+    rng = np.random.default_rng(seed)
+    ax = rng.normal(size=(axes, 3))
+    ax /= np.linalg.norm(ax, axis=1, keepdims=True)
+    q_err = np.hstack([np.full((axes, 1), np.cos(attitude_margin / 2)),
+                       np.sin(attitude_margin / 2) * ax])
+    R = quat_to_rotation(quat_multiply(q_err, np.tile(yaw_to_quat(yaw0), (axes, 1))))
+    th = np.linspace(0.0, 2.0 * np.pi, rim, endpoint=False)
+    box = error * np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+    ring = radius * np.stack([np.cos(th), np.sin(th), np.zeros(rim)], axis=1)
+    pts = (np.asarray(pad, dtype=float) + box[:, None, :] + ring[None, :, :]).reshape(-1, 3)
+    uv, depth = camera.project_many(pts[None, :, :], np.asarray(r0, dtype=float)[None, None],
+                                    R[:, None, :, :])
+    return bool(not np.all(camera.in_image(uv, depth)))
 
 
 def within_envelope(plan, envelope) -> bool:
@@ -160,15 +186,30 @@ def run(results: dict, args):
               f"{s['cpu_ms']['median']:.1f} p95 {s['cpu_ms']['p95']:.1f} p99 "
               f"{s['cpu_ms']['p99']:.1f}  wall p99 {s['wall_ms']['p99']:.1f}  refused "
               f"{s['refused_by_family']}")
-    # Certified on the starts where the sampled plan passes the 10 kHz check.
+    # Certified on the starts where the sampled plan passes the 10 kHz check, and on those of
+    # them where the certified claim does not already fail at the start (`claim_witness`).
     passing = [i for i, r in enumerate(rows["sampled"]) if r["success"] and r["px"] == 0]
-    out["where_sampled_passes"] = {}
-    for method in runs:
+    out["where_sampled_passes"], out["where_the_claim_can_hold"] = {}, {}
+    witnessed = {}
+    for method, (_, overrides) in runs.items():
         if method.startswith("certified"):
+            cfg = dataclasses.replace(scenario.planner, **(overrides or {}))
+            claim = (cfg.fov_margin, cfg.fov_position_margin, cfg.fov_keep_radius)
+            if claim not in witnessed:
+                witnessed[claim] = {i for i in passing if claim_witness(
+                    camera, starts[i][0], starts[i][2], PAD, *claim)}
+                print(f"planner: the claim (attitude, position, disc) {claim} fails at the "
+                      f"start itself on {len(witnessed[claim])} of the {len(passing)} starts "
+                      "where the sampled plan passes the 10 kHz check")
+            possible = [i for i in passing if i not in witnessed[claim]]
             ok = sum(rows[method][i]["success"] for i in passing)
+            ok_possible = sum(rows[method][i]["success"] for i in possible)
             out["where_sampled_passes"][method] = ok / len(passing) if passing else None
+            out["where_the_claim_can_hold"][method] = (ok_possible / len(possible)
+                                                       if possible else None)
             print(f"planner {method} feasible on {ok}/{len(passing)} of the starts where the "
-                  "sampled plan passes the 10 kHz check")
+                  f"sampled plan passes the 10 kHz check, {ok_possible}/{len(possible)} where "
+                  "the claim can hold at the start")
     walls = []
     for _ in range(5 if args.quick else 10):
         t = time.perf_counter()

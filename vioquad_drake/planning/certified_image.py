@@ -7,9 +7,11 @@ beta around it: the largest angle the reference plan's thrust takes from z_ref t
 slack (BETA_SLACKS, tried in turn, within [BETA_FLOOR, BETA_MAX]; the short first pieces of
 segment 0 get START_SLACK only: the start fixes the thrust there). The reference plan is the
 unconstrained optimum, then (if that gives no acceptable plan) the sampled method's. Each set of
-rows goes through `certified_fov.attempt` (the QP, the float64 acceptance); an accepted plan's
-references are refined from it (`refine`). A start outside its own rows at the smallest budget
-is refused at once.
+rows, with planner.max_climb as rows (`fov_certificate.climb_rows`), goes through
+`certified_fov.attempt` (the QP, the float64 acceptance); after the first set, the first
+segment's rows are built and solved alone first (`_attempt`). An accepted plan's references are
+refined from it (`refine`). A start outside its own rows at the smallest budget is refused at
+once.
 """
 
 from __future__ import annotations
@@ -25,7 +27,12 @@ from vioquad_drake.planning.certified_fov import (CertifiedResult, RecheckedRows
 
 BETA_FLOOR = 0.02      # rad: smallest tilt budget of a piece
 BETA_MAX = 0.45        # rad: the image shrinks by the budget: more is hardly ever certified
-BETA_SLACKS = (0.01, 0.03, 0.08)   # budget above the reference plan's own spread, per try
+# Budget above the reference plan's own spread, tried in turn: the unconstrained plan's
+# references with each of BETA_SLACKS, a further reference's with the first only. With the
+# climb as rows, on four grids of 500 starts (bench/planner.py, seeds 15-17, and 15 with the
+# fx = fy = 554 camera) a slack of 0.08, or a further reference with more than 0.01, certified
+# none of the 2000 starts the others had not.
+BETA_SLACKS = (0.01, 0.03)
 FIRST_PIECE_S = 0.1    # s: pieces of segment 0 shorter than this get START_SLACK only
 START_SLACK = 0.01
 REFINE_ROUNDS = 3      # the references re-taken from the accepted plan at most this often
@@ -70,7 +77,34 @@ def tilt_budgets(prob, C0, segments, slack: float) -> tuple:
     return tuple(betas), tuple(zs)
 
 
-def refine(prob, C0, solve, tried, cert, certified, slack, pads_at_break):
+def _attempt(prob, C0, solve, cert, pads_at_break, climb, first_alone: bool,
+             shortcut: bool = False):
+    """`attempt` on the certificate's rows and the climb rows -> (Attempt, rows). With
+    `first_alone`, the first certified segment's rows are built and solved on their own
+    first: when they are infeasible the rest is never built (rows that cannot hold on their
+    own cannot hold with the others; most refused references end there). `shortcut` as in
+    `attempt`."""
+    segs = cert.segments
+    if first_alone and len(segs) > 1:
+        head = cert.rows(pads_at_break, segs[:1])
+        if climb is not None:
+            head = fc.CertificateRows.join(head, climb.where(climb.rows.seg == segs[0]))
+        pre = attempt(prob, C0, solve, head, shortcut=False)
+        if pre.start_family or pre.C is None and "nfeasible" in pre.message:
+            return dataclasses.replace(pre, message=pre.message.replace(
+                "QP infeasible", "QP infeasible (the first segment's rows alone)", 1),
+                first_segment=True), head
+        rows = fc.CertificateRows.join(head, cert.rows(pads_at_break, segs[1:]))
+        if climb is not None:
+            rows = fc.CertificateRows.join(rows, climb.where(climb.rows.seg != segs[0]))
+    else:
+        rows = cert.rows(pads_at_break)
+        if climb is not None:
+            rows = fc.CertificateRows.join(rows, climb)
+    return attempt(prob, C0, solve, rows, shortcut=shortcut), rows
+
+
+def refine(prob, C0, solve, tried, cert, certified, slack, pads_at_break, climb):
     """The references (z_ref, beta) taken again from the accepted plan, which tilts where the
     unconstrained one did not, and the QP solved again, while its cost (|z|^2 of the reduced
     coordinates: the snap cost above the unconstrained one's) falls by REFINE_GAIN; every
@@ -79,7 +113,7 @@ def refine(prob, C0, solve, tried, cert, certified, slack, pads_at_break):
     for _ in range(REFINE_ROUNDS):
         beta, z_ref = tilt_budgets(prob, tried.C, certified, slack)
         cand = dataclasses.replace(cert, beta=beta, z_ref=z_ref)
-        again = attempt(prob, C0, solve, cand.rows(pads_at_break), shortcut=False)
+        again, _ = _attempt(prob, C0, solve, cand, pads_at_break, climb, first_alone=False)
         if again.C is None:
             break
         new_cost = float(solve.last_z @ solve.last_z)
@@ -121,6 +155,12 @@ def certified_image_plan(prob, C0, solve, geometry: pc.PyramidGeometry, thrust, 
     pads_at_break = prob.pads(L.breaks[:-1])
     acceptable = acceptable or (lambda C: (True, ""))
     last_fail, rows = "", None
+    # planner.max_climb as rows, as the cone has them (fov_certificate.climb_rows).
+    climb = None
+    if np.isfinite(cfg.max_climb):
+        r0z = L.evaluate(C0, [prob.t0], 0)[0][2]
+        z_top = max(r0z, prob.pads([L.breaks[-1]])[0][2] + end_height) + cfg.max_climb
+        climb = fc.climb_rows(L, z_top, pieces)
 
     def references():
         yield "the unconstrained plan", C0
@@ -128,14 +168,15 @@ def certified_image_plan(prob, C0, solve, geometry: pc.PyramidGeometry, thrust, 
             yield name, C
 
     for r, (ref_name, ref) in enumerate(references()):
-        for i, slack in enumerate(BETA_SLACKS):
+        for i, slack in enumerate(BETA_SLACKS if r == 0 else BETA_SLACKS[:1]):
             beta, z_ref = tilt_budgets(prob, ref, certified, slack)
             cert = ImageCertificate(layout=L, C=C0, segments=certified,
                                     pad_velocity=prob.pad_velocity, thrust=tuple(thrust),
                                     gravity=g, K=K, pieces=pieces, t0=prob.t0, beta=beta,
                                     z_ref=z_ref, yaw_coeffs=prob.yaw_coeffs, geometry=geometry)
-            rows = cert.rows(pads_at_break)
-            tried = attempt(prob, C0, solve, rows, shortcut=r == 0 and i == 0)
+            first = r == 0 and i == 0
+            tried, rows = _attempt(prob, C0, solve, cert, pads_at_break, climb,
+                                   first_alone=not first, shortcut=first)
             if tried.start_family:
                 if r == 0 and i == 0:
                     fam = tried.start_family
@@ -150,7 +191,7 @@ def certified_image_plan(prob, C0, solve, geometry: pc.PyramidGeometry, thrust, 
                                    f" (references from {ref_name}, tilt slack {slack})")
             if not tried.unconstrained:
                 tried, cert, rounds = refine(prob, C0, solve, tried, cert, certified, slack,
-                                             pads_at_break)
+                                             pads_at_break, climb)
                 how += f", refined {rounds}x" if rounds else ""
             ok, why = acceptable(tried.C)
             if not ok:    # a larger budget leaves more room to tilt instead of climbing

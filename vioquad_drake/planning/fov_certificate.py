@@ -115,6 +115,12 @@ class CertificateRows:
     def residual(self, C) -> np.ndarray:
         return self.rows.residual(C)
 
+    def where(self, mask) -> "CertificateRows":
+        """The rows where `mask` (R,) is True."""
+        r = self.rows
+        return CertificateRows(LocalRows(r.seg[mask], r.coef[mask], r.ub[mask]),
+                               self.family[mask])
+
     @staticmethod
     def join(*parts: "CertificateRows") -> "CertificateRows":
         return CertificateRows(LocalRows.stack([p.rows for p in parts]),

@@ -50,6 +50,7 @@ from vioquad_drake.planning.certified_fov import certified_plan
 from vioquad_drake.planning.certified_image import certified_image_plan
 from vioquad_drake.planning.flyability import (dense_times, envelope_check, nearest_heading,
                                                yaw_duration)
+from vioquad_drake.planning.least_distance import least_distance
 from vioquad_drake.planning.min_snap import QP_SOLVERS, Boundary, PiecewiseLayout, ReducedBasis
 from vioquad_drake.planning.time_allocation import landing_duration
 
@@ -409,8 +410,10 @@ def _plan(t0, r0, v0, a0, yaw0, pad_position, pad_yaw, pad_velocity, config, cam
 
 
 def warm_up(config) -> None:
-    """Factor the landing QP's structure for `config` once (the ReducedBasis cache), so the
-    first plan in the control loop costs what the others do."""
+    """Factor the landing QP's structure for `config` once (the ReducedBasis cache) and load
+    the exact solver (importing scipy.optimize takes 0.3-0.7 s here), so the first plan in
+    the control loop costs what the others do."""
+    least_distance(np.ones((1, 1)), np.ones(1))
     layout = PiecewiseLayout(np.linspace(0.0, 1.0, config.segments + 1), config.order)
     zeros = np.zeros(3)
     ReducedBasis(layout, K_PSI, Boundary({0: [0.0], 1: [0.0]}),

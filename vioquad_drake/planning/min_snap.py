@@ -292,13 +292,19 @@ class ReducedBasis:
         (OSQP's ADMM is happiest with comparable rows); with `return_scale` also each row's
         length before (residuals / scale are in the units of OSQP's tolerance)."""
         r = self.N.shape[1]
-        Nseg = self._N3[rows.seg]                                # (R, n+1, r)
-        G = np.empty((len(rows), self.dims * r))
-        h = rows.ub.copy()
+        R = len(rows)
+        G = np.empty((R, self.dims, r))
         x0 = self.x0.reshape(self.dims, self.layout.segments, self.layout.n_coef)
-        for d in range(self.dims):
-            G[:, d * r:(d + 1) * r] = np.einsum("ri,rik->rk", rows.coef[:, d, :], Nseg)
-            h -= np.einsum("ri,ri->r", rows.coef[:, d, :], x0[d, rows.seg])
+        # Rows come in runs of one segment: each run is one matrix product with its segment's
+        # basis (a tall-skinny one, which OpenBLAS runs on one thread), not a copy of the basis
+        # gathered per row.
+        n1 = self.layout.n_coef
+        cut = np.flatnonzero(np.diff(rows.seg)) + 1
+        for a, b in zip(np.concatenate([[0], cut]), np.concatenate([cut, [R]])):
+            G[a:b] = (rows.coef[a:b].reshape(-1, n1) @ self._N3[rows.seg[a]]).reshape(b - a,
+                                                                                    self.dims, r)
+        h = rows.ub - np.einsum("rdi,rdi->r", rows.coef, x0[:, rows.seg].transpose(1, 0, 2))
+        G = G.reshape(R, self.dims * r)
         scale = np.sqrt(np.einsum("ij,ij->i", G, G))
         scale = np.where(scale > 1e-12, scale, 1.0)
         if return_scale:

@@ -51,13 +51,16 @@ def reference_attitude(z_ref, psi_ref: float) -> np.ndarray:
 
 
 def cone_normals(z_ref, K: int) -> np.ndarray:
-    """K unit vectors perpendicular to z_ref, evenly around it (K, 3)."""
-    z = np.asarray(z_ref, dtype=float) / np.linalg.norm(z_ref)
-    e1 = cross(z, np.array([1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0]))
-    e1 /= np.linalg.norm(e1)
+    """K unit vectors perpendicular to z_ref, evenly around it: (K, 3), or (P, K, 3) for
+    z_ref (P, 3)."""
+    z = np.asarray(z_ref, dtype=float)
+    z = z / np.linalg.norm(z, axis=-1, keepdims=True)
+    helper = np.where((np.abs(z[..., 0]) < 0.9)[..., None], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+    e1 = cross(z, helper)
+    e1 /= np.linalg.norm(e1, axis=-1, keepdims=True)
     e2 = cross(z, e1)
     ang = 2.0 * pi * np.arange(K) / K
-    return np.cos(ang)[:, None] * e1 + np.sin(ang)[:, None] * e2
+    return (np.cos(ang)[:, None] * e1[..., None, :] + np.sin(ang)[:, None] * e2[..., None, :])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -171,12 +174,11 @@ def pyramid_rows(layout: PiecewiseLayout, segments, beta, yaw_coeffs, geometry: 
     out = fc.RowCollector()
     add = out.add
 
+    prep = {}
     for k in segments:
         ends = fc.piece_breaks(pieces, k == 0)
         P = len(ends) - 1
         Tk = layout.durations[k]
-        Ba = (fc.bernstein_matrix(n - 2, ends) @ D2 / Tk ** 2).reshape(P, n - 1, n + 1)
-        Bp = fc.bernstein_matrix(n, ends).reshape(P, n + 1, n + 1)
         psi_ref, delta = yaw_enclosure(layout, yaw_coeffs, k, ends)
         b_k = np.broadcast_to(np.asarray(beta[k], dtype=float), (P,))
         zr = (np.tile(VERTICAL, (P, 1)) if z_ref is None
@@ -188,37 +190,55 @@ def pyramid_rows(layout: PiecewiseLayout, segments, beta, yaw_coeffs, geometry: 
             spin = np.asarray(delta) / np.cos(tau)
         else:
             eps, spin = geometry.rotation_budget(b_k, delta, tau), np.zeros(P)
+        prep[k] = (ends, b_k, zr, np.asarray(psi_ref, dtype=float), np.asarray(eps, dtype=float),
+                   np.asarray(spin, dtype=float))
+    # The face rows of every piece in one call per kind of region (turned or not).
+    faces = {}
+    for turns in (False, True):
+        ks = [k for k in segments if bool(np.any(prep[k][5] > 0)) == turns]
+        if not ks:
+            continue
+        parts = geometry.face_rows_many(*(np.concatenate([prep[k][i] for k in ks])
+                                          for i in (3, 4, 2, 5)), turns=turns)
+        at = np.cumsum([0] + [len(prep[k][1]) for k in ks])
+        for j, k in enumerate(ks):
+            faces[k] = tuple(x[at[j]:at[j + 1]] for x in parts)
+
+    for k in segments:
+        ends, b_k, zr = prep[k][:3]
+        P = len(ends) - 1
+        Tk = layout.durations[k]
+        Ba = (fc.bernstein_matrix(n - 2, ends) @ D2 / Tk ** 2).reshape(P, n - 1, n + 1)
+        Bp = fc.bernstein_matrix(n, ends).reshape(P, n + 1, n + 1)
         l0 = np.asarray(pad_at_break[k], dtype=float)
         lv = np.asarray(pad_velocity, dtype=float) * Tk
-        L_all, margin_all, o_all, q_all, depth_all = geometry.face_rows_many(
-            np.asarray(psi_ref, dtype=float), np.asarray(eps, dtype=float), zr, spin,
-            turns=bool(np.any(spin > 0)))
-        for p in range(P):
-            A_p, B_p = Ba[p], Bp[p]
-            ra = len(A_p)
-            tb, z = np.tan(b_k[p]), zr[p]
-            # (T): m_j . (a + g e3) <= cK tan(beta) z_ref . (a + g e3), m_j around z_ref
-            W = cone_normals(z, K) - cK * tb * z[None, :]                    # (K, 3)
-            coef = W[:, None, :, None] * A_p[None, :, None, :]               # (K, ra, 3, n+1)
-            add(k, coef.reshape(-1, 3, n + 1), np.repeat(-gravity * W[:, 2], ra), fc.TILT)
-            # (F): tau_min <= z_ref . (a + g e3) <= tau_max cos(beta)
-            coef = np.stack([z[None, :, None] * A_p[:, None, :],
-                             -z[None, :, None] * A_p[:, None, :]])            # (2, ra, 3, n+1)
-            add(k, coef.reshape(-1, 3, n + 1),
-                np.concatenate([np.full(ra, tau_max * np.cos(b_k[p]) - gravity * z[2]),
-                                np.full(ra, gravity * z[2] - tau_min)]), fc.THRUST)
-            # (P): L (l - r - q) >= margin  <=>  L r <= L l - L q - margin, per Bernstein
-            # coefficient of the piece (l is linear in s: its coefficients are l0 + b_s lv).
-            L, margin, o, q = L_all[p], margin_all[p], o_all[p], q_all[p]
-            depth_margin = depth_all[p]
-            lin = B_p[:, 1]
-            pads = l0[None, :] + lin[:, None] * lv[None, :]                  # (rp, 3)
-            coef = L[:, None, :, None] * B_p[None, :, None, :]               # (R, rp, 3, n+1)
-            ub = (pads @ L.T).T - (L @ q)[:, None] - margin[:, None]         # (R, rp)
-            add(k, coef.reshape(-1, 3, n + 1), ub.reshape(-1), fc.SIGHT)
-            # (D): o . (l - r - q) >= depth_margin
-            coef = o[None, :, None] * B_p[:, None, :]
-            add(k, coef, pads @ o - o @ q - depth_margin, DEPTH)
+        L_all, margin_all, o_all, q_all, depth_all = faces[k]
+        # Every piece at once: (piece, row, Bernstein coefficient, axis, monomial).
+        ra, rp = Ba.shape[1], Bp.shape[1]
+        tb = np.tan(b_k)
+        # (T): m_j . (a + g e3) <= cK tan(beta) z_ref . (a + g e3), m_j around z_ref
+        W = cone_normals(zr, K) - (cK * tb)[:, None, None] * zr[:, None, :]   # (P, K, 3)
+        coef = W[:, :, None, :, None] * Ba[:, None, :, None, :]             # (P, K, ra, 3, n+1)
+        add(k, coef.reshape(-1, 3, n + 1),
+            np.repeat(-gravity * W[:, :, 2].reshape(-1), ra), fc.TILT)
+        # (F): tau_min <= z_ref . (a + g e3) <= tau_max cos(beta)
+        za = zr[:, None, :, None] * Ba[:, :, None, :]                       # (P, ra, 3, n+1)
+        ub_hi = np.repeat(tau_max * np.cos(b_k) - gravity * zr[:, 2], ra)
+        ub_lo = np.repeat(gravity * zr[:, 2] - tau_min, ra)
+        add(k, np.concatenate([za, -za]).reshape(-1, 3, n + 1),
+            np.concatenate([ub_hi, ub_lo]), fc.THRUST)
+        # (P): L (l - r - q) >= margin  <=>  L r <= L l - L q - margin, per Bernstein
+        # coefficient of the piece (l is linear in s: its coefficients are l0 + b_s lv).
+        pads = l0 + Bp[:, :, 1, None] * lv                                   # (P, rp, 3)
+        coef = L_all[:, :, None, :, None] * Bp[:, None, :, None, :]         # (P, R, rp, 3, n+1)
+        ub = (np.einsum("pjc,prc->prj", pads, L_all)
+              - np.einsum("prc,pc->pr", L_all, q_all)[:, :, None] - margin_all[:, :, None])
+        add(k, coef.reshape(-1, 3, n + 1), ub.reshape(-1), fc.SIGHT)
+        # (D): o . (l - r - q) >= depth_margin
+        coef = o_all[:, None, :, None] * Bp[:, :, None, :]                  # (P, rp, 3, n+1)
+        ub = (np.einsum("pjc,pc->pj", pads, o_all)
+              - np.einsum("pc,pc->p", o_all, q_all)[:, None] - depth_all[:, None])
+        add(k, coef.reshape(-1, 3, n + 1), ub.reshape(-1), DEPTH)
     return out.rows()
 
 
