@@ -68,3 +68,27 @@ def test_generation_meets_one_solve_over_every_row(row_sets):
                 assert "first segment" in status
     # Both kinds occurred, and some refusal was decided on the first segment's rows alone.
     assert (SOLVED, False) in outcomes and (INFEASIBLE, True) in outcomes, outcomes
+
+
+def test_generation_guided_by_a_nearby_plan_meets_one_solve_too(row_sets):
+    """A refinement starts the rounds from the rows a nearby plan (here the optimum moved by
+    noise) breaks or nearly meets, without the first segment's separate solve: still the
+    optimum of the whole set."""
+    rng = np.random.default_rng(3)
+    solved = 0
+    for prob, rows in row_sets:
+        G, h, scale = prob.basis.reduce(rows.rows, return_scale=True)
+        free = np.sqrt(np.einsum("ij,ij->i", G, G)) * scale >= 1e-9 * np.max(scale)
+        G, h = G[free], h[free] - 3e-5
+        whole = least_distance(G, h)
+        if whole.status != SOLVED:
+            continue
+        near = whole.z + 0.05 * np.linalg.norm(whole.z) * rng.normal(size=whole.z.shape) / (
+            np.sqrt(len(whole.z)))
+        solve = _Solver(prob.basis, "nnls")
+        C, status, converged, _, first_decided = cf._generate(
+            solve, G, h, G @ near - h, np.zeros(len(h), dtype=bool))
+        assert C is not None and converged and not first_decided, status
+        np.testing.assert_allclose(solve.last_z, whole.z, atol=1e-6)
+        solved += 1
+    assert solved >= 2

@@ -111,11 +111,13 @@ def within_envelope(plan, envelope) -> bool:
 
 
 def grid(config, camera, envelope, rest_height, starts, method, overrides=None) -> dict:
-    from vioquad_drake.planning.landing_planner import plan_landing
+    from vioquad_drake.planning.landing_planner import plan_landing, warm_up
     cfg = (dataclasses.replace(config, fov=False) if method == "none"
            else dataclasses.replace(config, fov=True, fov_method=method, **(overrides or {})))
     rows = []
-    r0, v0, yaw0, pad_yaw = starts[0]     # warm-up: the method's first imports are not timed
+    # Warm-up as the planner system does it, and one plan: first imports are not timed.
+    warm_up(cfg)
+    r0, v0, yaw0, pad_yaw = starts[0]
     plan_landing(0.0, r0, v0, np.zeros(3), yaw0, PAD, pad_yaw, np.zeros(3), cfg, camera,
                  rest_height, envelope=envelope, heading_symmetry=1)
     for r0, v0, yaw0, pad_yaw in starts:

@@ -196,11 +196,14 @@ class Attempt:
     first_segment: bool = False   # the first segment's rows alone are infeasible
 
 
-def attempt(prob, C0, solve, rows, shortcut: bool = True) -> Attempt:
+def attempt(prob, C0, solve, rows, shortcut: bool = True, guide=None) -> Attempt:
     """The QP over `rows` (fc.CertificateRows), accepted only if its rows hold in float64 by
     ACCEPT_MARGIN. Rows on the start's own values (fixed by the boundary conditions, no free
     coefficient in them) are exact: they must hold, with no margin for a solver. With
-    `shortcut`, the unconstrained optimum C0 is the answer when it meets every row."""
+    `shortcut`, the unconstrained optimum C0 is the answer when it meets every row. `guide`
+    (coefficients, default C0): the rows it breaks or nearly meets start the constraint
+    generation; a guide other than C0 (a plan near the answer) also skips the first segment's
+    separate solve, which only shortens refusals."""
     G, h, scale = prob.basis.reduce(rows.rows, return_scale=True)
     fixed = np.sqrt(np.einsum("ij,ij->i", G, G)) * scale < 1e-9 * np.max(scale)
     res0 = rows.residual(C0)
@@ -215,8 +218,12 @@ def attempt(prob, C0, solve, rows, shortcut: bool = True) -> Attempt:
                            margin0, unconstrained=True)
     seg = rows.rows.seg[~fixed]
     first = seg == seg.min()
+    res_guide = res0[~fixed] / scale_q
+    if guide is not None:
+        res_guide = rows.residual(guide)[~fixed] / scale_q
+        first = np.zeros_like(first)
     C, status, converged, rows_in, first_only = _generate(
-        solve, G, h - TIGHTEN * solve.tolerance, res0[~fixed] / scale_q, first)
+        solve, G, h - TIGHTEN * solve.tolerance, res_guide, first)
     if C is None:
         return Attempt(None, f"QP {status}{farkas_families(solve, rows.family[~fixed][rows_in])}",
                        first_segment=first_only)

@@ -78,12 +78,12 @@ def tilt_budgets(prob, C0, segments, slack: float) -> tuple:
 
 
 def _attempt(prob, C0, solve, cert, pads_at_break, climb, first_alone: bool,
-             shortcut: bool = False):
+             shortcut: bool = False, guide=None):
     """`attempt` on the certificate's rows and the climb rows -> (Attempt, rows). With
     `first_alone`, the first certified segment's rows are built and solved on their own
     first: when they are infeasible the rest is never built (rows that cannot hold on their
-    own cannot hold with the others; most refused references end there). `shortcut` as in
-    `attempt`."""
+    own cannot hold with the others; most refused references end there). `shortcut` and
+    `guide` as in `attempt`."""
     segs = cert.segments
     if first_alone and len(segs) > 1:
         head = cert.rows(pads_at_break, segs[:1])
@@ -101,7 +101,7 @@ def _attempt(prob, C0, solve, cert, pads_at_break, climb, first_alone: bool,
         rows = cert.rows(pads_at_break)
         if climb is not None:
             rows = fc.CertificateRows.join(rows, climb)
-    return attempt(prob, C0, solve, rows, shortcut=shortcut), rows
+    return attempt(prob, C0, solve, rows, shortcut=shortcut, guide=guide), rows
 
 
 def refine(prob, C0, solve, tried, cert, certified, slack, pads_at_break, climb):
@@ -113,7 +113,8 @@ def refine(prob, C0, solve, tried, cert, certified, slack, pads_at_break, climb)
     for _ in range(REFINE_ROUNDS):
         beta, z_ref = tilt_budgets(prob, tried.C, certified, slack)
         cand = dataclasses.replace(cert, beta=beta, z_ref=z_ref)
-        again, _ = _attempt(prob, C0, solve, cand, pads_at_break, climb, first_alone=False)
+        again, _ = _attempt(prob, C0, solve, cand, pads_at_break, climb, first_alone=False,
+                            guide=tried.C)
         if again.C is None:
             break
         new_cost = float(solve.last_z @ solve.last_z)
