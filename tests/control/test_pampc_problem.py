@@ -12,6 +12,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from vioquad_drake.control.pampc_problem import (DEPTH_FLOOR, NU, NX, HorizonData, PampcProblem,
                                                  discrete_jacobian_masks, horizon_data,
                                                  initial_guess, model_step, perception_residual,
+                                                 perception_target,
                                                  rk4_jacobians, rollout, shift_solution, total_cost,
                                                  trajectory_cost, update_disturbance)
 from vioquad_drake.control.pampc_reference_nlp import solve_reference_nlp
@@ -111,6 +112,33 @@ def test_pad_straight_below_the_camera_is_at_the_principal_point(problem):
     pad = x[:, 0:3] + [0.0, 0.0, -1.5]      # under the body centre, so under the camera
     s, _ = perception_residual(x, pad, problem.R_BC, problem.p_BC)
     np.testing.assert_allclose(s, 0.0, atol=1e-12)
+
+
+def test_the_perception_target_is_the_view_from_the_landing_pose(problem):
+    """The residual is measured from where the pad is seen from the landing pose (level,
+    the body right above the pad): the image centre for the scenario's mount, on the body's
+    z axis; for the thesis's 0.108 m forward mount the point Drake's transforms put the pad at
+    from there, at any yaw, so that a body over the pad has no perception cost."""
+    from vioquad_drake.core.camera_model import down_camera_mount
+    from vioquad_drake.core.rotations import yaw_to_quat
+    heights = np.array([0.3, 0.8, 1.5, 3.0])
+    np.testing.assert_allclose(perception_target(heights, problem.R_BC, problem.p_BC), 0.0,
+                               atol=1e-15)
+    offset = type(CAMERA)(CAMERA.intrinsics, down_camera_mount((0.108, 0.0, 0.0)))
+    target = perception_target(heights, offset.R_BC, offset.p_BC)
+    pad = np.array([4.0, 4.0, 0.0])
+    for yaw in (0.0, 1.1, -2.5):
+        x = np.zeros((len(heights), NX))
+        x[:, 0:3] = pad + np.column_stack([np.zeros((len(heights), 2)), heights])
+        x[:, 6:10] = yaw_to_quat(yaw)
+        s, _ = perception_residual(x, np.tile(pad, (len(heights), 1)), offset.R_BC,
+                                   offset.p_BC, target=target)
+        np.testing.assert_allclose(s, 0.0, atol=1e-12)
+        for k in np.flatnonzero(heights >= 0.8):      # depth beyond the guard: s = p_C / z
+            X_WB = RigidTransform(RotationMatrix(Quaternion(x[k, 6:10])), x[k, 0:3])
+            p_C = (X_WB @ offset.X_BC).inverse() @ pad
+            np.testing.assert_allclose(target[k], p_C[:2] / p_C[2], rtol=2e-3, atol=1e-12)
+            assert np.linalg.norm(target[k]) > 0.108 / heights[k] * 0.95
 
 
 def test_perception_jacobian_matches_finite_differences(problem):

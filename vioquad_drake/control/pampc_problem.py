@@ -80,17 +80,21 @@ class PampcProblem:
 class HorizonData:
     """What the cost tracks over one horizon: x_d (N+1, 10), u_d (N, 4), the pad centre
     at each node (N+1, 3), the perception weight of each node (N+1,), before exp(-i/N)
-    (zero where the term is off), and an estimated disturbance acceleration in W held over
-    the horizon (zero: the plain model (2.1))."""
+    (zero where the term is off), an estimated disturbance acceleration in W held over
+    the horizon (zero: the plain model (2.1)), and the image point the perception residual
+    is measured from at each node (N+1, 2) (zero: the image centre; `perception_target`)."""
     x_ref: np.ndarray
     u_ref: np.ndarray
     pad_W: np.ndarray
     w_perception: np.ndarray
     accel_W: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    s_target: np.ndarray = None
 
     def __post_init__(self):
         self.w_perception = np.broadcast_to(
             np.asarray(self.w_perception, dtype=float), (len(self.x_ref),)).copy()
+        self.s_target = (np.zeros((len(self.x_ref), 2)) if self.s_target is None
+                         else np.asarray(self.s_target, dtype=float).reshape(-1, 2))
 
 
 def horizon_data(problem: PampcProblem, reference, t: float, pad=None,
@@ -109,11 +113,12 @@ def horizon_data(problem: PampcProblem, reference, t: float, pad=None,
         pad_W = pad.X_WA.translation()[None, :] + np.outer(times - t_pad, pad.v_W)
         depth = pad_in_camera(x_ref, pad_W, problem.R_BC, problem.p_BC)[:, 2]
         w = problem.w_perception * np.clip(depth / DEPTH_FLOOR, 0.0, 1.0)
+        target = perception_target(x_ref[:, 2] - pad_W[:, 2], problem.R_BC, problem.p_BC)
     else:
-        pad_W, w = np.zeros((problem.horizon + 1, 3)), 0.0
+        pad_W, w, target = np.zeros((problem.horizon + 1, 3)), 0.0, None
     return HorizonData(x_ref=x_ref, u_ref=np.asarray(u_ref[:-1], float), pad_W=pad_W,
                        w_perception=w, accel_W=np.zeros(3) if accel_W is None
-                       else np.asarray(accel_W, dtype=float))
+                       else np.asarray(accel_W, dtype=float), s_target=target)
 
 
 # ---- discretised dynamics ------------------------------------------------------------------
@@ -265,16 +270,31 @@ def pad_in_camera(x, pad_W, R_BC, p_BC, R_WB=None):
     return (p_B - p_BC) @ R_BC
 
 
-def perception_residual(x, pad_W, R_BC, p_BC, jacobian: bool = True):
-    """s = [x_c, y_c] / d(z_c) (..., 2) and ds/dx (..., 2, 10) (zero on the velocity)."""
+def perception_target(height, R_BC, p_BC) -> np.ndarray:
+    """(..., 2): s of the pad seen from the landing pose, level and right above the pad at
+    `height` (..., the body's): the image point the perception residual is measured from.
+    For a mount on the body's z axis it is the image centre, (4.19) as the thesis has it; for
+    an offset one (the thesis's 0.108 m forward) the centre cannot be reached where the
+    landing ends, and a cost toward it pulls the body off the pad by about the offset."""
+    h = np.asarray(height, dtype=float)
+    p_B = np.zeros(h.shape + (3,))
+    p_B[..., 2] = -h
+    p_C = (p_B - np.asarray(p_BC, dtype=float)) @ np.asarray(R_BC, dtype=float)
+    return p_C[..., 0:2] / guarded_depth(p_C[..., 2])[0][..., None]
+
+
+def perception_residual(x, pad_W, R_BC, p_BC, jacobian: bool = True, target=None):
+    """s = [x_c, y_c] / d(z_c) (..., 2), less `target` (..., 2) if given, and ds/dx
+    (..., 2, 10) (zero on the velocity)."""
     x = np.asarray(x, dtype=float)
     pad_W = np.asarray(pad_W, dtype=float)
     R = quat_to_rotation(x[..., 6:10])
     p_C = pad_in_camera(x, pad_W, R_BC, p_BC, R)
     d, dd = guarded_depth(p_C[..., 2])
     s = p_C[..., 0:2] / d[..., None]
+    out = s if target is None else s - target
     if not jacobian:
-        return s, None
+        return out, None
     RT_BC = R_BC.T
     dpC_dr = -np.einsum("ij,...kj->...ik", RT_BC, R)               # -R_BC^T R^T
     dpC_dq = np.einsum("ij,...jk->...ik", RT_BC,
@@ -285,7 +305,7 @@ def perception_residual(x, pad_W, R_BC, p_BC, jacobian: bool = True):
     J = np.zeros(x.shape[:-1] + (2, NX))
     J[..., 0:3] = ds_dpC @ dpC_dr
     J[..., 6:10] = ds_dpC @ dpC_dq
-    return s, J
+    return out, J
 
 
 # ---- cost ----------------------------------------------------------------------------------
@@ -299,7 +319,8 @@ def stage_costs(problem: PampcProblem, x, u, data: HorizonData) -> np.ndarray:
     e = x - x_ref
     c = np.sum(problem.state_weights * e * e, axis=1)
     if np.any(data.w_perception > 0.0):
-        s, _ = perception_residual(x, data.pad_W, problem.R_BC, problem.p_BC, jacobian=False)
+        s, _ = perception_residual(x, data.pad_W, problem.R_BC, problem.p_BC, jacobian=False,
+                                   target=data.s_target)
         c = c + data.w_perception * np.sum(s * s, axis=1)
     eu = u - data.u_ref
     c[:-1] += np.sum(problem.input_weights * eu * eu, axis=1)

@@ -101,7 +101,8 @@ def _perception_function(problem: PampcProblem, data: HorizonData):
         zv = ExtractValue(z).ravel() if _is_autodiff(z) else np.asarray(z, dtype=float)
         x = np.zeros((problem.horizon + 1, NX))
         x[:, PERCEPTION_STATE_INDICES] = zv.reshape(-1, len(PERCEPTION_STATE_INDICES))
-        s, J = perception_residual(x, data.pad_W, problem.R_BC, problem.p_BC)
+        s, J = perception_residual(x, data.pad_W, problem.R_BC, problem.p_BC,
+                                   target=data.s_target)
         value = float(np.sum(weight * np.sum(s * s, axis=1)))
         if not _is_autodiff(z):
             return value

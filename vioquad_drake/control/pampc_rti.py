@@ -171,7 +171,7 @@ class RtiSolver:
         w_s = data.w_perception
         if np.any(w_s > 0.0):
             start = time.perf_counter()
-            s, Js = perception_residual(x, data.pad_W, pb.R_BC, pb.p_BC)
+            s, Js = perception_residual(x, data.pad_W, pb.R_BC, pb.p_BC, target=data.s_target)
             jacobian_time += time.perf_counter() - start
             H += w_s[:, None, None] * np.einsum("nki,nkj->nij", Js, Js)
             g += w_s[:, None] * np.einsum("nki,nk->ni", Js, s)

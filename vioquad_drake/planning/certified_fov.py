@@ -91,6 +91,17 @@ class CertifiedResult:
     certificate: Certificate | None = None
 
 
+def max_climb_rows(prob, C0, end_height: float):
+    """planner.max_climb above the higher of the start and the end as rows
+    (`fov_certificate.climb_rows`), or None when it is unbounded."""
+    cfg, L = prob.config, prob.layout
+    if not np.isfinite(cfg.max_climb):
+        return None
+    r0z = L.evaluate(C0, [prob.t0], 0)[0][2]
+    z_top = max(r0z, prob.pads([L.breaks[-1]])[0][2] + end_height) + cfg.max_climb
+    return fc.climb_rows(L, z_top, int(cfg.fov_subdivisions))
+
+
 def _cone_angles(acc, w_xy, depth, M, gravity, K):
     """(tilt, line of sight) in the K-gon measure of the rows, at one time."""
     N = fc.normals(K)
@@ -144,11 +155,7 @@ def certified_plan(prob, C0, solve, geometry: fc.CertificateGeometry, thrust, en
     splits = [base] + [(np.full(m, s * total), np.full(m, (1 - s) * total)) for s in SPLITS]
     pads_at_break = prob.pads(L.breaks[:-1])
     last_fail = ""
-    # planner.max_climb above the higher of the start and the end, as rows (`climb_rows`).
-    climb = None
-    if np.isfinite(cfg.max_climb):
-        z_top = max(r0[2], prob.pads([L.breaks[-1]])[0][2] + end_height) + cfg.max_climb
-        climb = fc.climb_rows(L, z_top, pieces)
+    climb = max_climb_rows(prob, C0, end_height)
 
     def cert(C, beta, gamma):
         return Certificate(layout=L, C=C, segments=tuple(certified),

@@ -23,7 +23,7 @@ import numpy as np
 from vioquad_drake.planning import fov_certificate as fc
 from vioquad_drake.planning import pyramid_certificate as pc
 from vioquad_drake.planning.certified_fov import (CertifiedResult, RecheckedRows, attempt,
-                                                 refusal)
+                                                 max_climb_rows, refusal)
 
 BETA_FLOOR = 0.02      # rad: smallest tilt budget of a piece
 BETA_MAX = 0.45        # rad: the image shrinks by the budget: more is hardly ever certified
@@ -156,12 +156,7 @@ def certified_image_plan(prob, C0, solve, geometry: pc.PyramidGeometry, thrust, 
     pads_at_break = prob.pads(L.breaks[:-1])
     acceptable = acceptable or (lambda C: (True, ""))
     last_fail, rows = "", None
-    # planner.max_climb as rows, as the cone has them (fov_certificate.climb_rows).
-    climb = None
-    if np.isfinite(cfg.max_climb):
-        r0z = L.evaluate(C0, [prob.t0], 0)[0][2]
-        z_top = max(r0z, prob.pads([L.breaks[-1]])[0][2] + end_height) + cfg.max_climb
-        climb = fc.climb_rows(L, z_top, pieces)
+    climb = max_climb_rows(prob, C0, end_height)      # as the cone has them
 
     def references():
         yield "the unconstrained plan", C0
@@ -179,7 +174,7 @@ def certified_image_plan(prob, C0, solve, geometry: pc.PyramidGeometry, thrust, 
             tried, rows = _attempt(prob, C0, solve, cert, pads_at_break, climb,
                                    first_alone=not first, shortcut=first)
             if tried.start_family:
-                if r == 0 and i == 0:
+                if first:
                     fam = tried.start_family
                     return CertifiedResult(None, f"certified_image: infeasible start ({fam}): "
                                            f"the start state breaks its own {fam} rows",
