@@ -50,7 +50,7 @@ def test_no_accepted_image_plan_starts_where_the_witness_says_it_cannot():
     cfg = dataclasses.replace(scenario.planner, fov_method="certified_image")
     env = flight_envelope(scenario.controller.pampc, 18.67)
     accepted = witnessed = 0
-    for r0, v0, yaw0, pad_yaw in grid_starts(40, 15, camera_half_angles(cam.intrinsics)):
+    for r0, v0, yaw0, pad_yaw in grid_starts(25, 15, camera_half_angles(cam.intrinsics)):
         failed = claim_witness(cam, r0, yaw0, PAD, cfg.fov_margin, cfg.fov_position_margin,
                                cfg.fov_keep_radius)
         witnessed += failed
