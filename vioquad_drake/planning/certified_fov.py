@@ -91,12 +91,12 @@ class CertifiedResult:
     certificate: Certificate | None = None
 
 
-def max_climb_rows(prob, C0, end_height: float):
+def max_climb_rows(prob, C0, end_height: float) -> fc.CertificateRows:
     """planner.max_climb above the higher of the start and the end as rows
-    (`fov_certificate.climb_rows`), or None when it is unbounded."""
+    (`fov_certificate.climb_rows`); no rows when it is unbounded."""
     cfg, L = prob.config, prob.layout
     if not np.isfinite(cfg.max_climb):
-        return None
+        return fc.RowCollector().rows()
     r0z = L.evaluate(C0, [prob.t0], 0)[0][2]
     z_top = max(r0z, prob.pads([L.breaks[-1]])[0][2] + end_height) + cfg.max_climb
     return fc.climb_rows(L, z_top, int(cfg.fov_subdivisions))
@@ -171,10 +171,9 @@ def certified_plan(prob, C0, solve, geometry: fc.CertificateGeometry, thrust, en
             beta[0] = np.clip(beta[0], tilt0 + room, total - start_angles(beta[0])[1] - room)
         beta[0] = max(beta[0], tilt0)
         gamma[0] = total - beta[0]
-        rows = fc.certificate_rows(L, certified, beta, gamma, geometry, pads_at_break,
-                                   prob.pad_velocity, thrust, g, K=K, pieces=pieces)
-        if climb is not None:
-            rows = fc.CertificateRows.join(rows, climb)
+        rows = fc.CertificateRows.join(
+            fc.certificate_rows(L, certified, beta, gamma, geometry, pads_at_break,
+                                prob.pad_velocity, thrust, g, K=K, pieces=pieces), climb)
         tried = attempt(prob, C0, solve, rows, shortcut=i == 0)
         if tried.start_family:
             fam = tried.start_family
@@ -225,9 +224,8 @@ def attempt(prob, C0, solve, rows, shortcut: bool = True, guide=None) -> Attempt
                            margin0, unconstrained=True)
     seg = rows.rows.seg[~fixed]
     first = seg == seg.min()
-    res_guide = res0[~fixed] / scale_q
+    res_guide = (res0 if guide is None else rows.residual(guide))[~fixed] / scale_q
     if guide is not None:
-        res_guide = rows.residual(guide)[~fixed] / scale_q
         first = np.zeros_like(first)
     C, status, converged, rows_in, first_only = _generate(
         solve, G, h - TIGHTEN * solve.tolerance, res_guide, first)

@@ -84,23 +84,18 @@ def _attempt(prob, C0, solve, cert, pads_at_break, climb, first_alone: bool,
     first: when they are infeasible the rest is never built (rows that cannot hold on their
     own cannot hold with the others; most refused references end there). `shortcut` and
     `guide` as in `attempt`."""
-    segs = cert.segments
+    segs, join = cert.segments, fc.CertificateRows.join
     if first_alone and len(segs) > 1:
-        head = cert.rows(pads_at_break, segs[:1])
-        if climb is not None:
-            head = fc.CertificateRows.join(head, climb.where(climb.rows.seg == segs[0]))
+        in_head = climb.rows.seg == segs[0]
+        head = join(cert.rows(pads_at_break, segs[:1]), climb.where(in_head))
         pre = attempt(prob, C0, solve, head, shortcut=False)
         if pre.start_family or pre.C is None and "nfeasible" in pre.message:
             return dataclasses.replace(pre, message=pre.message.replace(
                 "QP infeasible", "QP infeasible (the first segment's rows alone)", 1),
                 first_segment=True), head
-        rows = fc.CertificateRows.join(head, cert.rows(pads_at_break, segs[1:]))
-        if climb is not None:
-            rows = fc.CertificateRows.join(rows, climb.where(climb.rows.seg != segs[0]))
+        rows = join(head, cert.rows(pads_at_break, segs[1:]), climb.where(~in_head))
     else:
-        rows = cert.rows(pads_at_break)
-        if climb is not None:
-            rows = fc.CertificateRows.join(rows, climb)
+        rows = join(cert.rows(pads_at_break), climb)
     return attempt(prob, C0, solve, rows, shortcut=shortcut, guide=guide), rows
 
 

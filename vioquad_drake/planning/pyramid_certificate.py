@@ -190,22 +190,22 @@ def pyramid_rows(layout: PiecewiseLayout, segments, beta, yaw_coeffs, geometry: 
             spin = np.asarray(delta) / np.cos(tau)
         else:
             eps, spin = geometry.rotation_budget(b_k, delta, tau), np.zeros(P)
-        prep[k] = (ends, b_k, zr, np.asarray(psi_ref, dtype=float), np.asarray(eps, dtype=float),
-                   np.asarray(spin, dtype=float))
+        prep[k] = dict(ends=ends, beta=b_k, z=zr, psi=np.asarray(psi_ref, dtype=float),
+                       eps=np.asarray(eps, dtype=float), spin=np.asarray(spin, dtype=float))
     # The face rows of every piece in one call per kind of region (turned or not).
     faces = {}
     for turns in (False, True):
-        ks = [k for k in segments if bool(np.any(prep[k][5] > 0)) == turns]
+        ks = [k for k in segments if bool(np.any(prep[k]["spin"] > 0)) == turns]
         if not ks:
             continue
-        parts = geometry.face_rows_many(*(np.concatenate([prep[k][i] for k in ks])
-                                          for i in (3, 4, 2, 5)), turns=turns)
-        at = np.cumsum([0] + [len(prep[k][1]) for k in ks])
+        parts = geometry.face_rows_many(*(np.concatenate([prep[k][key] for k in ks])
+                                          for key in ("psi", "eps", "z", "spin")), turns=turns)
+        at = np.cumsum([0] + [len(prep[k]["beta"]) for k in ks])
         for j, k in enumerate(ks):
             faces[k] = tuple(x[at[j]:at[j + 1]] for x in parts)
 
     for k in segments:
-        ends, b_k, zr = prep[k][:3]
+        ends, b_k, zr = prep[k]["ends"], prep[k]["beta"], prep[k]["z"]
         P = len(ends) - 1
         Tk = layout.durations[k]
         Ba = (fc.bernstein_matrix(n - 2, ends) @ D2 / Tk ** 2).reshape(P, n - 1, n + 1)
